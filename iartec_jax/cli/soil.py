@@ -1,0 +1,190 @@
+"""`iartec soil …`: reference experiments, fits and predictions (parse, call, print, plot)."""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from iartec_jax.cli.common import CLIError, Progress, plot_force_log
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("soil", help="foot–soil contact: experiments, fits, predictions")
+    s = p.add_subparsers(dest="soil_cmd", required=True, metavar="{experiment,fit,predict,list}")
+
+    e = s.add_parser("experiment", help="run a reference experiment on a reference soil → force log CSV")
+    e.add_argument("name", help="profile name (see `iartec soil list`)")
+    e.add_argument("--soil", required=True, help="built-in soil name or soil JSON file (SI fields)")
+    e.add_argument("--out", required=True, help="output force log CSV")
+    e.add_argument("--noise", type=float, default=0.2, help="sensor noise std [N] (default 0.2)")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--plot", metavar="PNG", help="write force-vs-depth/time figure")
+    e.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
+    e.set_defaults(func=cmd_experiment)
+
+    f = s.add_parser("fit", help="fit the PTP model to force logs → fit JSON (table + params + provenance)")
+    f.add_argument("logs", nargs="+", help="force log CSV files")
+    f.add_argument("--object", required=True, help="built-in object name or JSON shape spec")
+    f.add_argument("--out", required=True, help="output fit JSON")
+    f.add_argument("--cell", type=float, default=0.004, help="PTP cell size [m] (default 0.004)")
+    f.add_argument("--method", choices=("lm", "adam"), default="lm")
+    f.add_argument("--iters", type=int, default=30)
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_fit)
+
+    r = s.add_parser("predict", help="replay a log's trajectory through a fitted model → predicted log")
+    r.add_argument("fit", help="fit JSON from `iartec soil fit`")
+    r.add_argument("--log", required=True, help="force log CSV whose trajectory is replayed")
+    r.add_argument("--out", required=True, help="output predicted force log CSV")
+    r.add_argument("--form", choices=("smooth", "discrete"), help="PTP form (default: the fit's)")
+    r.add_argument("--plot", metavar="PNG")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_predict)
+
+    ls = s.add_parser("list", help="list built-in soils, objects and experiments")
+    ls.add_argument("--json", action="store_true")
+    ls.set_defaults(func=cmd_list)
+
+
+def _errors():
+    from iartec_jax.soil.logs import LogError
+    from iartec_jax.soil.lookup import FitFileError
+    from iartec_jax.soil.objects import ObjectError
+    from iartec_jax.soil.soils import SoilError
+    from iartec_jax.soil.testbed import ProfileError
+
+    return (LogError, FitFileError, ObjectError, SoilError, ProfileError)
+
+
+def cmd_experiment(args) -> dict:
+    from iartec_jax.soil import logs, soils, testbed
+
+    try:
+        prof = testbed.get_profile(args.name)
+        soil = soils.get_soil(args.soil)
+    except _errors() as e:
+        raise CLIError(str(e)) from None
+    if args.noise < 0:
+        raise CLIError("--noise must be ≥ 0")
+    t0 = time.perf_counter()
+    cols = testbed.run_experiment(prof, soil, noise=args.noise, seed=args.seed)
+    logs.write_log(args.out, cols)
+    if args.plot:
+        plot_force_log(args.plot, cols, None, title=f"{prof.name} ({prof.description}) on {args.soil}")
+    summary = dict(experiment=prof.name, object=prof.object, soil=args.soil, rows=int(len(cols["t"])),
+                   duration_s=float(cols["t"][-1]), fz_max_n=float(np.max(cols["fz"])),
+                   fx_min_n=float(np.min(cols["fx"])), max_depth_m=float(-np.min(cols["z"])),
+                   out=args.out, seconds=time.perf_counter() - t0)
+    print(f"{prof.name}: {summary['rows']} rows, {summary['duration_s']:.1f} s, max fz {summary['fz_max_n']:.1f} N, "
+          f"max depth {summary['max_depth_m'] * 1e3:.1f} mm → {args.out}")
+    return summary
+
+
+def cmd_fit(args) -> dict:
+    from iartec_jax.soil import fit, logs, lookup, objects
+
+    try:
+        shape = objects.get_object(args.object)
+        data = [logs.read_log(p) for p in args.logs]
+    except _errors() as e:
+        raise CLIError(str(e)) from None
+    if not (1e-3 <= args.cell <= 0.05):
+        raise CLIError("--cell must be within [0.001, 0.05] m")
+    prog = Progress("fit", args.iters)
+    res = fit.fit(data, shape, h=args.cell, method=args.method, iters=args.iters,
+                  progress=lambda i, n, c: prog.update(i, f"cost {c:.4g}"))
+    prog.close()
+    hz = args.cell
+    n_levels = int(np.ceil(max(-lg["z"].min() for lg in data) / hz)) + 12
+    p = res.params
+    import jax.numpy as jnp
+
+    table = np.asarray(fit.soil_table({k: jnp.asarray(v) for k, v in p.items()}, shape, hz, n_levels))
+    zref_n = lookup.Z_REF ** p["n"]
+    soil = dict(k_c=p["kc_ref"] / zref_n, k_phi=p["kphi_ref"] / zref_n, n=p["n"], c=p["c"],
+                phi=float(np.arctan(p["tan_phi"])), K=p["K"], B=p["B"], k_e=p["k_e"],
+                note="k_c and k_phi are separable only with logs of objects of different widths")
+    lookup.save_fit(args.out, shape=shape, h=(args.cell,) * 3, table=table,
+                    params=dict(c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"]),
+                    soil=soil, logs=data, errors=res.errors, method=args.method, smooth=True)
+    for path, errs in res.errors.items():
+        print(f"{path}: " + ", ".join(f"NRMSE {a} {v * 100:.1f}%" for a, v in errs.items()))
+    print(f"fit ({args.method}) in {res.seconds:.1f} s: n={p['n']:.3f}, p_ref={p['kphi_ref'] + p['kc_ref'] / shape.width:.0f} Pa "
+          f"at {lookup.Z_REF * 1e3:.0f} mm, c={p['c']:.0f} Pa, phi={np.degrees(soil['phi']):.1f} deg, "
+          f"K={p['K'] * 1e3:.1f} mm, B={p['B']:.3g} N/m^3, k_e={p['k_e']:.3g} Pa/m → {args.out}")
+    return dict(out=args.out, method=args.method, fit_s=res.seconds, iterations=len(res.history) - 1,
+                nrmse=res.errors, params=p, soil=soil)
+
+
+def cmd_predict(args) -> dict:
+    import jax.numpy as jnp
+
+    from iartec_jax.soil import fit, logs, lookup, ptp
+
+    try:
+        doc = lookup.load_fit(args.fit)
+        log = logs.read_log(args.log)
+    except _errors() as e:
+        raise CLIError(str(e)) from None
+    smooth = (args.form or doc.get("form", "smooth")) == "smooth"
+    shape, h = doc["shape"], doc["h"]
+    case = fit.prepare(log, shape, h[2], stride=1)
+    table = jnp.asarray(doc["table_pa"], jnp.float32)
+    pr = doc["params"]
+    params = ptp.PTPParams(table=table, c=jnp.asarray(pr["c"]), tan_phi=jnp.asarray(pr["tan_phi"]),
+                           K=jnp.asarray(pr["K"]), B=jnp.asarray(pr["B"]), k_e=jnp.asarray(pr.get("k_e", 1e8)))
+    grid = ptp.grid_for(case.traj, shape, h)
+    case = fit.LogCase(shape, grid, table.shape[0], case.traj, case.dt, case.target, case.weight, 1, log)
+    f = np.asarray(fit.forces(params, case, smooth=smooth))
+    out = {k: log[k] for k in ("t", "x", "y", "z", "yaw")}
+    out.update(fx=f[:, 0], fy=f[:, 1], fz=f[:, 2])
+    logs.write_log(args.out, out)
+    errs = {a: fit.nrmse(f[:, i], log[a]) for i, a in enumerate(fit.AXES)}
+    if args.plot:
+        plot_force_log(args.plot, log, out, title=f"prediction by {Path(args.fit).name} ({'smooth' if smooth else 'discrete'})")
+    print(f"predicted {len(log['t'])} rows → {args.out}: NRMSE fz {errs['fz'] * 100:.1f}%, fx {errs['fx'] * 100:.1f}%")
+    return dict(out=args.out, form="smooth" if smooth else "discrete", rows=int(len(log["t"])),
+                nrmse_fz=errs["fz"], nrmse_fx=errs["fx"], nrmse_fy=errs["fy"])
+
+
+def cmd_list(args) -> dict:
+    from iartec_jax.soil import objects, soils, testbed
+
+    print("soils:")
+    for k, v in soils.SOILS.items():
+        print(f"  {k:14s} n={v['n']:<5} k_c={v['k_c']:<9.4g} k_phi={v['k_phi']:<9.4g} c={v['c']:<7.4g} "
+              f"phi={np.degrees(v['phi']):.1f}  ({v['source']}; placeholders: {', '.join(v['placeholders'])})")
+    print("objects:")
+    for k, v in objects.OBJECTS.items():
+        print(f"  {k:10s} {v.to_dict()}")
+    print("experiments:")
+    for k, v in testbed.PROFILES.items():
+        print(f"  {k:15s} {v.object:10s} {v.description}")
+    return dict(soils=list(soils.SOILS), objects=list(objects.OBJECTS), experiments=list(testbed.PROFILES))
+
+
+def main_demo(args) -> dict:
+    """`iartec demo`: reference experiments on dry sand, a fit, predictions of unseen experiments."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {}
+    ns = argparse.Namespace
+    steps = [("S60_cycles", 1), ("S60_drag", 2), ("S60_steps", 3), ("RE24", 4)]
+    for name, seed in steps:
+        cmd_experiment(ns(name=name, soil=args.soil, out=str(out / f"{name}.csv"), noise=0.2, seed=seed,
+                          plot=None, json=False))
+    fitted = cmd_fit(ns(logs=[str(out / "S60_cycles.csv"), str(out / "S60_drag.csv")], object="S60",
+                        out=str(out / "fit_S60.json"), cell=0.004, method="lm", iters=30, json=False))
+    summary["fit_s"] = fitted["fit_s"]
+    for name in ("S60_steps", "RE24"):
+        pr = cmd_predict(ns(fit=str(out / "fit_S60.json"), log=str(out / f"{name}.csv"),
+                            out=str(out / f"{name}_pred.csv"), form=None, plot=str(out / f"{name}_pred.png"),
+                            json=False))
+        summary[f"{name}_nrmse_fz"] = pr["nrmse_fz"]
+        summary[f"{name}_nrmse_fx"] = pr["nrmse_fx"]
+    summary["out"] = str(out)
+    print(f"demo outputs in {out}/ (logs, fit_S60.json, *_pred.png)")
+    return summary
+

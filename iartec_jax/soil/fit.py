@@ -1,0 +1,214 @@
+"""Fit PTP soil parameters (or table values) to force logs by simulating the logged trajectories.
+
+Every log's trajectory is replayed through the smooth PTP model (one jitted lax.scan per log); the
+residuals are the force errors of each fitted axis divided by the log's range on that axis and by
+√T, so the cost is Σ NRMSE² over logs and axes. Two optimisers:
+
+* ``lm`` (default): Levenberg–Marquardt on the soil parameters, Jacobian by forward-mode
+  differentiation (``jax.jacfwd``) through the scan — a handful of tangents, no finite differences;
+* ``adam``: optax Adam on the same parameters, or on free, monotone table values (``table=True``).
+
+Soil parameters (SI): the normalised Bekker law p = (k_c'/b + k_phi') (z / Z_REF)^n with
+k_c' = k_c Z_REF^n [Pa·m], k_phi' = k_phi Z_REF^n [Pa]; cohesion c [Pa]; tan φ; Janosi K [m];
+bulldozing B [N/m^3]. With logs of one object only k_c'/b + k_phi' is identifiable; the split is
+kept near its start by the damping.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from iartec_jax.soil import lookup, ptp
+from iartec_jax.soil.logs import trajectory_of
+from iartec_jax.soil.objects import Shape
+
+AXES = ("fx", "fy", "fz")
+NAMES = ("log_kphi_ref", "kc_ref_x100", "n", "c_raw", "tanphi_raw", "log_K", "log_B", "log_k_e")
+
+
+def _softplus_inv(y):
+    return math.log(math.expm1(y))
+
+
+def decode(theta):
+    """Unconstrained θ (7,) → dict of physical parameters (SI)."""
+    return dict(
+        kphi_ref=jnp.exp(theta[0]), kc_ref=100.0 * theta[1], n=jnp.clip(theta[2], 0.1, 2.5),
+        c=1e3 * jax.nn.softplus(theta[3]), tan_phi=jax.nn.softplus(theta[4]),
+        K=jnp.exp(theta[5]), B=jnp.exp(theta[6]), k_e=jnp.exp(theta[7]),
+    )
+
+
+def encode(kphi_ref, kc_ref, n, c, tan_phi, K, B, k_e):
+    """Physical parameters (SI) → unconstrained θ (8,)."""
+    return np.array([math.log(kphi_ref), kc_ref / 100.0, n, _softplus_inv(max(c, 1.0) / 1e3),
+                     _softplus_inv(max(tan_phi, 1e-3)), math.log(K), math.log(B), math.log(k_e)],
+                    dtype=np.float32)
+
+
+def soil_table(p, shape: Shape, hz, n_levels):
+    """λ(N) of decoded params for a shape (Eq 4.27), jnp (n_levels,)."""
+    p_ref = jnp.maximum(p["kphi_ref"] + p["kc_ref"] / shape.width, 1.0)
+    N = jnp.arange(n_levels, dtype=jnp.float32)
+    z = jnp.maximum(N - 1.0, 0.0) * hz
+    return p_ref * jnp.where(z > 0, (jnp.where(z > 0, z, 1.0) / lookup.Z_REF) ** p["n"], 0.0)
+
+
+@dataclass(frozen=True)
+class LogCase:
+    """One log prepared for fitting: trajectory (sub-sampled), targets, weights, static grid."""
+
+    shape: Shape
+    grid: ptp.Grid
+    n_levels: int
+    traj: np.ndarray
+    dt: np.ndarray
+    target: np.ndarray     # (T, 3) fx, fy, fz [N]
+    weight: np.ndarray     # (3,) 1/(range·√T) per axis, 0 for axes not fitted
+    stride: int
+    log: dict
+
+
+def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> LogCase:
+    """Grid, sub-sampling and residual weights of a log. Lateral axes are fitted where their range
+    exceeds a tenth of fz's (elsewhere they hold only noise)."""
+    traj, dt = trajectory_of(log)
+    if stride is None:
+        step = np.abs(np.diff(traj[:, :3], axis=0)).max(axis=1)
+        typical = float(np.percentile(step, 90)) if step.size else h
+        stride = int(np.clip(np.floor(0.25 * h / max(typical, 1e-9)), 1, 10))
+    idx = np.arange(0, traj.shape[0], stride)
+    t = log["t"][idx]
+    dts = np.diff(t, prepend=t[0] - (t[1] - t[0]))
+    target = np.column_stack([log[a][idx] for a in AXES])
+    rng = target.max(axis=0) - target.min(axis=0)
+    use = np.array([rng[0] > 0.1 * rng[2], rng[1] > 0.1 * rng[2], True])
+    weight = np.where(use, 1.0 / (np.maximum(rng, 1e-6) * math.sqrt(len(idx))), 0.0)
+    grid = ptp.grid_for(traj, shape, h)
+    n_levels = int(math.ceil(max(0.0, -traj[:, 2].min()) / h)) + 6
+    return LogCase(shape, grid, n_levels, traj[idx].astype(np.float32), dts.astype(np.float32),
+                   target.astype(np.float32), weight.astype(np.float32), stride, log)
+
+
+def model_params(p, case: LogCase, table=None) -> ptp.PTPParams:
+    tab = soil_table(p, case.shape, case.grid.h[2], case.n_levels) if table is None else table
+    return ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"])
+
+
+def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
+    """Predicted (T, 3) forces of a case."""
+    st = ptp.init_state(case.grid, pos0=case.traj[0, :3], yaw0=case.traj[0, 3])
+    _, out = ptp.simulate(params, st, case.traj, case.dt, grid=case.grid, shape=case.shape, smooth=smooth)
+    return out.force
+
+
+def _residual_fn(case: LogCase):
+    def r(theta):
+        f = forces(model_params(decode(theta), case), case)
+        return ((f - case.target) * case.weight).reshape(-1)
+    return r
+
+
+def nrmse(pred, target) -> float:
+    """RMSE over the reference's range."""
+    rng = float(np.max(target) - np.min(target))
+    return float(np.sqrt(np.mean((np.asarray(pred) - np.asarray(target)) ** 2)) / max(rng, 1e-9))
+
+
+@dataclass
+class FitResult:
+    theta: np.ndarray
+    params: dict           # physical parameters (floats)
+    errors: dict           # per log: {axis: NRMSE}
+    history: list          # cost per iteration
+    seconds: float
+    method: str
+
+
+def initial_theta(cases: list[LogCase]) -> np.ndarray:
+    """Start from a curve fit of the first penetration log's loading branch (Eq 4.27 input)."""
+    p_ref, n = 2e4, 1.0
+    for c in cases:
+        try:
+            cf = lookup.fit_curve(c.shape, c.log["z"], c.log["fz"])
+            p_ref, n = cf["p_ref"], cf["n"]
+            break
+        except ValueError:
+            continue
+    return encode(p_ref, 0.0, n, 1e3, math.tan(math.radians(30)), 0.01, 5e4, 3e7)
+
+
+def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, method: str = "lm",
+        iters: int = 30, theta0=None, progress=None, stride: int | None = None) -> FitResult:
+    """Fit the soil parameters to one or several logs jointly (see module docstring)."""
+    shapes = shape if isinstance(shape, list) else [shape] * len(logs)
+    cases = [prepare(lg, s, h, stride) for lg, s in zip(logs, shapes)]
+    theta = jnp.asarray(initial_theta(cases) if theta0 is None else theta0)
+    res_fns = [jax.jit(_residual_fn(c)) for c in cases]
+    jac_fns = [jax.jit(jax.jacfwd(_residual_fn(c))) for c in cases]
+    t0 = time.perf_counter()
+
+    def cost(th):
+        return float(sum(jnp.sum(f(th) ** 2) for f in res_fns))
+
+    history = [cost(theta)]
+    if method == "lm":
+        mu = 1e-2
+        for it in range(iters):
+            JtJ = 0.0
+            Jtr = 0.0
+            for rf, jf in zip(res_fns, jac_fns):
+                r, J = rf(theta), jf(theta)
+                JtJ = JtJ + J.T @ J
+                Jtr = Jtr + J.T @ r
+            improved = False
+            for _ in range(8):
+                A = JtJ + mu * (jnp.diag(jnp.diag(JtJ)) + 1e-9 * jnp.eye(JtJ.shape[0]))
+                step = jnp.linalg.solve(A, -Jtr)
+                cand = theta + jnp.nan_to_num(step)
+                cc = cost(cand)
+                if np.isfinite(cc) and cc < history[-1]:
+                    theta, mu, improved = cand, max(mu / 3, 1e-7), True
+                    history.append(cc)
+                    break
+                mu *= 4
+            if progress:
+                progress(it + 1, iters, history[-1])
+            if not improved or (len(history) > 2 and history[-2] - history[-1] < 1e-6 * history[-2]):
+                break
+    elif method == "adam":
+        opt = optax.adam(0.03)
+        state = opt.init(theta)
+        fns = [_residual_fn(c) for c in cases]
+        vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th) ** 2) for f in fns)))
+        for it in range(iters):
+            v, g = vg(theta)
+            upd, state = opt.update(jnp.nan_to_num(g), state)
+            theta = optax.apply_updates(theta, upd)
+            history.append(float(v))
+            if progress:
+                progress(it + 1, iters, float(v))
+    else:
+        raise ValueError(f"unknown fit method {method!r} (lm, adam)")
+    seconds = time.perf_counter() - t0
+    p = {k: float(v) for k, v in decode(theta).items()}
+    errors = evaluate(p, cases)
+    return FitResult(np.asarray(theta), p, errors, history, seconds, method)
+
+
+def evaluate(p: dict, cases: list[LogCase], smooth: bool = True) -> dict:
+    """NRMSE per log and fitted axis (always fz and fx) of parameters `p` on prepared cases."""
+    out = {}
+    pj = {k: jnp.asarray(v) for k, v in p.items()}
+    for c in cases:
+        f = np.asarray(forces(model_params(pj, c), c, smooth=smooth))
+        name = c.log.get("path", "log")
+        out[name] = {a: nrmse(f[:, i], c.target[:, i]) for i, a in enumerate(AXES)
+                     if a in ("fx", "fz") or c.weight[i] > 0}
+    return out

@@ -1,0 +1,282 @@
+"""Plastic terramechanics particle (PTP) model (thesis §4.3, Eq 4.23–4.28), in JAX.
+
+The soil is a 3-D grid of volume cells; every cell below the surface (z < 0) starts with one
+particle. A rigid foot moving through the grid pushes the particles of the cells it newly occupies
+ahead of itself, along its motion: down into the first free cell beneath it (compaction), or
+sideways into the first free cell in front of it. Nothing pushes the particles back when the foot
+withdraws: the deformation is plastic and stays in the state.
+
+Forces on the foot (Eq 4.23): every free cell directly beneath the foot (the "contact cells")
+returns A_c·λ(N) upward, where N is its particle count and λ the lookup table (Eq 4.28); the
+contact cells shear with Janosi–Hanamoto, τ = (c + λ tanφ)(1 − e^{−|j|/K}) against the slip j
+accumulated in contact (Eq 4.24), slip of translation and of twist; the free cells in front of a
+horizontally moving foot resist with a bulldozing pressure B·depth per unit face area
+(Eq 4.25–4.26, a passive-earth-pressure form).
+
+Two forms share one code path:
+* discrete (``smooth=False``): occupancy is 1 where a cell centre lies inside the foot, particles
+  move in whole cells along the dominant motion axis, counts stay integral — the faithful model;
+* smooth (``smooth=True``): occupancy is the cell's approximate volume fraction (a linear ramp of
+  the signed distance), pushes are split between the motion axes in proportion, the velocity sign
+  is a tanh — piecewise differentiable, for gradient fitting.
+
+Both conserve the particle count exactly (up to float rounding). Units: m, s, N, Pa, rad.
+Only a window of cells around the foot is updated per step (static size), so the cost of a step is
+independent of the size of the soil bed.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from iartec_jax.soil.objects import Shape, footprint
+
+
+class Grid(NamedTuple):
+    """Static soil-bed geometry: min-corner `origin` (x, y, z) [m], cell size `h` (hx, hy, hz) [m],
+    `shape` (nx, ny, nz) cells, `n_above` layers above the surface z = 0."""
+
+    origin: tuple
+    h: tuple
+    shape: tuple
+    n_above: int
+
+
+def make_grid(x_range, y_range, depth, h, n_above=2) -> Grid:
+    """A grid covering [x0, x1] × [y0, y1] × [−depth, n_above·hz] with cubic (or given) cells."""
+    hx, hy, hz = (h, h, h) if isinstance(h, (int, float)) else tuple(h)
+    nx = max(1, int(math.ceil((x_range[1] - x_range[0]) / hx)))
+    ny = max(1, int(math.ceil((y_range[1] - y_range[0]) / hy)))
+    n_below = max(1, int(math.ceil(depth / hz)))
+    nz = n_below + n_above
+    return Grid((float(x_range[0]), float(y_range[0]), -n_below * hz), (hx, hy, hz), (nx, ny, nz), n_above)
+
+
+@chex.dataclass(frozen=True)
+class PTPParams:
+    """PTP parameters. table: λ(N) [Pa] at N = 0, 1, …, L−1 (linear between, extrapolated past
+    the end); c: cohesion [Pa]; tan_phi: tangent of the friction angle; K: shear modulus [m];
+    B: bulldozing coefficient [N/m^3] (pressure per metre of depth); k_e: elastic unloading
+    stiffness of the smooth form [Pa/m]."""
+
+    table: chex.Array
+    c: chex.Array
+    tan_phi: chex.Array
+    K: chex.Array
+    B: chex.Array
+    k_e: chex.Array
+
+
+@chex.dataclass(frozen=True)
+class PTPState:
+    """Soil and foot state. N: particles per cell (nx, ny, nz); occ: foot occupancy at the last step
+    (nx, ny, nz); zs: plastic surface height per column (nx, ny) [m] (the deepest the foot's
+    underside has been there, 0 if untouched); pos: foot lowest point (3,) [m]; yaw [rad]; slip:
+    translation slip in contact (2,) [m]; twist: rotation slip in contact [rad]."""
+
+    N: chex.Array
+    occ: chex.Array
+    zs: chex.Array
+    pos: chex.Array
+    yaw: chex.Array
+    slip: chex.Array
+    twist: chex.Array
+
+
+class StepOut(NamedTuple):
+    """Per-step outputs: force (3,) [N] and torque (3,) [N·m] of the soil on the foot (torque about
+    the foot's lowest point); contact_area [m^2]; sinkage [m] (depth of the lowest point)."""
+
+    force: jax.Array
+    torque: jax.Array
+    contact_area: jax.Array
+    sinkage: jax.Array
+
+
+def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0) -> PTPState:
+    """Undisturbed bed: one particle per cell below the surface, foot at `pos0` (outside soil)."""
+    nx, ny, nz = grid.shape
+    below = nz - grid.n_above
+    col = jnp.concatenate([jnp.ones(below), jnp.zeros(grid.n_above)])
+    N = jnp.broadcast_to(col, (nx, ny, nz)).astype(jnp.float32)
+    return PTPState(N=N, occ=jnp.zeros((nx, ny, nz), jnp.float32), zs=jnp.zeros((nx, ny), jnp.float32), pos=jnp.asarray(pos0, jnp.float32),
+                    yaw=jnp.asarray(yaw0, jnp.float32), slip=jnp.zeros(2, jnp.float32),
+                    twist=jnp.asarray(0.0, jnp.float32))
+
+
+def table_lookup(table, N):
+    """λ(N): linear interpolation of `table` at particle counts N, linear extrapolation beyond."""
+    L = table.shape[0]
+    i = jnp.clip(jnp.floor(N), 0, L - 2)
+    frac = N - i
+    i = i.astype(jnp.int32)
+    lo, hi = table[i], table[i + 1]
+    return jnp.maximum(lo + frac * (hi - lo), 0.0)
+
+
+def window_size(grid: Grid, shape: Shape, margin_cells: int = 3) -> tuple[int, int]:
+    """Static (wx, wy) of the updated window: the foot's footprint plus margins, capped by the grid."""
+    r = shape.half_extent_xy
+    wx = int(math.ceil(2 * r / grid.h[0])) + 2 * margin_cells
+    wy = int(math.ceil(2 * r / grid.h[1])) + 2 * margin_cells
+    return min(wx, grid.shape[0]), min(wy, grid.shape[1])
+
+
+def _behind(O, axis, sign):
+    """O shifted so that element i holds O[i - sign] along `axis` (zero fill)."""
+    n = O.shape[axis]
+    pad = [(0, 0)] * O.ndim
+    if sign > 0:
+        pad[axis] = (1, 0)
+        return jax.lax.slice_in_dim(jnp.pad(O, pad), 0, n, axis=axis)
+    pad[axis] = (0, 1)
+    return jax.lax.slice_in_dim(jnp.pad(O, pad), 1, n + 1, axis=axis)
+
+
+def _front(O, axis, sign):
+    """Unnormalised front weights: free cells whose neighbour behind (along the motion) is occupied."""
+    return (1.0 - O) * _behind(O, axis, sign)
+
+
+def _deposit(D, mass_line, axis, sign):
+    """Spread each line's moved mass over its front cells (normalised), or its end cell if none."""
+    tot = jnp.sum(D, axis=axis, keepdims=True)
+    n = D.shape[axis]
+    idx = jax.lax.broadcasted_iota(jnp.int32, D.shape, axis)
+    end = (idx == (n - 1 if sign > 0 else 0)).astype(D.dtype)
+    ok = tot > 1e-6
+    w = jnp.where(ok, D / jnp.where(ok, tot, 1.0), end)
+    return w * mass_line
+
+
+_DIRS = ((2, -1), (0, 1), (0, -1), (1, 1), (1, -1))  # down, +x, -x, +y, -y
+
+
+def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
+             smooth: bool = False, v0: float = 1e-3):
+    """Advance the soil by one foot motion to pose (`pos` (3,) [m], `yaw` [rad]) over `dt` [s].
+
+    Args:
+      params: PTPParams; state: PTPState; grid, shape, smooth: static.
+      v0: velocity scale [m/s] of the smooth sign in the bulldozing direction.
+    Returns:
+      (new PTPState, StepOut).
+    """
+    hx, hy, hz = grid.h
+    nx, ny, nz = grid.shape
+    wx, wy = window_size(grid, shape)
+    pos = jnp.asarray(pos, jnp.float32)
+    yaw = jnp.asarray(yaw, jnp.float32)
+    delta = pos - state.pos
+    dyaw = yaw - state.yaw
+
+    # window start (cells), centred on the new foot position
+    ix0 = jnp.clip(jnp.floor((pos[0] - grid.origin[0]) / hx).astype(jnp.int32) - wx // 2, 0, nx - wx)
+    iy0 = jnp.clip(jnp.floor((pos[1] - grid.origin[1]) / hy).astype(jnp.int32) - wy // 2, 0, ny - wy)
+    N = jax.lax.dynamic_slice(state.N, (ix0, iy0, 0), (wx, wy, nz))
+    occ = jax.lax.dynamic_slice(state.occ, (ix0, iy0, 0), (wx, wy, nz))
+    zs = jax.lax.dynamic_slice(state.zs, (ix0, iy0), (wx, wy))
+
+    cx = grid.origin[0] + (ix0 + jnp.arange(wx) + 0.5) * hx
+    cy = grid.origin[1] + (iy0 + jnp.arange(wy) + 0.5) * hy
+    cz = grid.origin[2] + (jnp.arange(nz) + 0.5) * hz
+    # the foot is its lower surface extruded upward (its leg displaces soil too)
+    c, s_ = jnp.cos(yaw), jnp.sin(yaw)
+    dxw, dyw = (cx - pos[0])[:, None], (cy - pos[1])[None, :]
+    d_xy, u = footprint(shape, c * dxw + s_ * dyw, -s_ * dxw + c * dyw)
+    zb = pos[2] + u                                        # (wx, wy) underside height [m]
+    if smooth:
+        # column coverage weights the forces (continuous in x, y); inside any touched column the
+        # occupancy is the vertical volume fraction below the underside (continuous in z)
+        cov = jnp.clip(0.5 - d_xy / min(hx, hy), 0.0, 1.0)
+        O = (cov > 0)[:, :, None] * jnp.clip(0.5 + (cz[None, None, :] - zb[:, :, None]) / hz, 0.0, 1.0)
+        f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
+    else:
+        cov = (d_xy < 0).astype(jnp.float32)
+        O = cov[:, :, None] * (cz[None, None, :] > zb[:, :, None]).astype(jnp.float32)
+        f = O * (1.0 - occ)
+    moved = N * f
+    Dz = _front(O, 2, -1)
+    N_new = N - moved + _deposit(Dz, jnp.sum(moved, axis=2, keepdims=True), 2, -1)
+
+    # --- forces ---------------------------------------------------------------------------------
+    A_xy = hx * hy
+    soil_here = jnp.clip(N_new, 0.0, 1.0)
+    chi_col = cov * jnp.sum(Dz * soil_here, axis=2)        # soil in contact beneath, per column
+    zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
+    if smooth:
+        # relaxation: particles are conserved per column, so the compaction beneath the foot is the
+        # depth of the column's plastic surface, N_front − 1 = −zs/hz in the continuous limit; the
+        # column unloads elastically (k_e) as the underside rises above that surface
+        lam_y = table_lookup(params.table, 1.0 - zs_new / hz)
+        gap = jnp.maximum(zb - zs_new, 0.0)
+        sigma_col = cov * jnp.maximum(lam_y - params.k_e * gap, 0.0)
+        chi_col = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
+    else:
+        sigma_col = jnp.sum(Dz * table_lookup(params.table, N_new), axis=2)   # λ(N), contact cells
+    fz_col = A_xy * sigma_col
+    n_contact = jnp.sum(chi_col)
+    contact = jnp.clip(n_contact, 0.0, 1.0) if smooth else (n_contact > 0.5).astype(jnp.float32)
+
+    slip = (state.slip + delta[:2]) * contact
+    twist = (state.twist + dyaw) * contact
+    rx = (cx - pos[0])[:, None] * jnp.ones((1, wy))
+    ry = jnp.ones((wx, 1)) * (cy - pos[1])[None, :]
+    sx = slip[0] - twist * ry
+    sy = slip[1] + twist * rx
+    smag = jnp.sqrt(sx * sx + sy * sy + 1e-14)
+    tau = (params.c * chi_col + sigma_col * params.tan_phi) * (1.0 - jnp.exp(-smag / params.K))
+    fsx = -A_xy * tau * sx / smag
+    fsy = -A_xy * tau * sy / smag
+
+    depth = jnp.maximum(-cz, 0.0)[None, None, :]
+    vel = delta / jnp.maximum(dt, 1e-9)
+    g = jnp.tanh(vel[:2] / v0) if smooth else jnp.sign(vel[:2])
+    Ob = cov[:, :, None] * O
+    bull = [jnp.sum(_front(Ob, a, sg) * soil_here * depth) for a, sg in _DIRS[1:]]
+    fbx = -params.B * (hy * hz) * (jnp.maximum(g[0], 0.0) * bull[0] - jnp.maximum(-g[0], 0.0) * bull[1])
+    fby = -params.B * (hx * hz) * (jnp.maximum(g[1], 0.0) * bull[2] - jnp.maximum(-g[1], 0.0) * bull[3])
+
+    fx = jnp.sum(fsx) + fbx
+    fy = jnp.sum(fsy) + fby
+    fz = jnp.sum(fz_col)
+    tq = jnp.stack([jnp.sum(ry * fz_col), -jnp.sum(rx * fz_col), jnp.sum(rx * fsy - ry * fsx)])
+    out = StepOut(force=jnp.stack([fx, fy, fz]), torque=tq, contact_area=A_xy * jnp.sum(chi_col),
+                  sinkage=jnp.maximum(-pos[2], 0.0))
+
+    new = PTPState(N=jax.lax.dynamic_update_slice(state.N, N_new, (ix0, iy0, 0)),
+                   occ=jax.lax.dynamic_update_slice(state.occ, O, (ix0, iy0, 0)),
+                   zs=jax.lax.dynamic_update_slice(state.zs, zs_new, (ix0, iy0)),
+                   pos=pos, yaw=yaw, slip=slip, twist=twist)
+    return new, out
+
+
+def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape: Shape, smooth=False):
+    """Drive the foot along `traj` (T, 4) rows (x, y, z, yaw) [m, rad]; `dt` [s] is a scalar or the
+    (T,) time step ending at each row (lax.scan).
+
+    Returns (final PTPState, StepOut with leading time axis T).
+    """
+    traj = jnp.asarray(traj, jnp.float32)
+    dts = jnp.broadcast_to(jnp.asarray(dt, jnp.float32), traj.shape[:1])
+
+    def body(s, row):
+        return ptp_step(params, s, row[0][:3], row[0][3], row[1], grid=grid, shape=shape, smooth=smooth)
+
+    return jax.lax.scan(body, state, (traj, dts))
+
+
+def grid_for(traj, shape: Shape, h, margin: float = 0.01, depth_cells: int = 3) -> Grid:
+    """A grid enclosing a trajectory (T, ≥3) of `shape` with horizontal `margin` [m] and
+    `depth_cells` cells for compaction below its deepest point; cell size `h` [m] (scalar or 3)."""
+    import numpy as np
+
+    traj = np.asarray(traj)
+    r = shape.half_extent_xy + margin
+    deepest = max(0.0, -float(traj[:, 2].min()))
+    return make_grid((traj[:, 0].min() - r, traj[:, 0].max() + r), (traj[:, 1].min() - r, traj[:, 1].max() + r),
+                     deepest + depth_cells * (h if isinstance(h, (int, float)) else h[2]), h)
