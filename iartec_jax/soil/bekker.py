@@ -106,12 +106,19 @@ def _gauss(f, a, b):
     return 0.5 * (b - a) * jnp.sum(jnp.asarray(_GL_W) * f(x))
 
 
+def _entry_angle(z, r):
+    """theta_1 = arccos(1 - z/r) written as 2 arcsin(sqrt(z / 2r)), with a finite gradient at z = 0."""
+    q = jnp.clip(z / (2.0 * r), 0.0, 1.0)
+    safe = jnp.where(q > _TINY, q, 1.0)
+    return jnp.where(q > _TINY, 2.0 * jnp.arcsin(jnp.sqrt(safe)), 0.0)
+
+
 def wheel_angles(z, r, slip, c1=0.43, c2=0.32, c3=0.0):
     """Entry, maximum-stress and exit angles of a rigid wheel (Eq 4.2–4.3) [rad].
 
     theta_1 = arccos(1 - z/r), theta_m = (c1 + c2 s) theta_1, theta_2 = -c3 theta_1.
     """
-    theta1 = jnp.arccos(jnp.clip(1.0 - z / r, -1.0, 1.0))
+    theta1 = _entry_angle(z, r)
     theta_m = (c1 + c2 * slip) * theta1
     theta2 = -c3 * theta1
     return theta1, theta_m, theta2
@@ -134,7 +141,7 @@ def wheel_normal_stress(theta, z, r, b, soil: BekkerSoil, slip, c1=0.43, c2=0.32
 
 def wheel_shear_displacement(theta, z, r, slip):
     """Shear displacement j(theta) = r[(theta_1 - theta) - (1 - s)(sin theta_1 - sin theta)] (Eq 4.6) [m]."""
-    theta1 = jnp.arccos(jnp.clip(1.0 - z / r, -1.0, 1.0))
+    theta1 = _entry_angle(z, r)
     return r * ((theta1 - theta) - (1.0 - slip) * (jnp.sin(theta1) - jnp.sin(theta)))
 
 

@@ -97,15 +97,15 @@ class StepOut(NamedTuple):
     sinkage: jax.Array
 
 
-def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0) -> PTPState:
-    """Undisturbed bed: one particle per cell below the surface, foot at `pos0` (outside soil)."""
+def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32) -> PTPState:
+    """Undisturbed bed: one particle per cell below the surface, foot at `pos0`; floats of `dtype`."""
     nx, ny, nz = grid.shape
     below = nz - grid.n_above
     col = jnp.concatenate([jnp.ones(below), jnp.zeros(grid.n_above)])
-    N = jnp.broadcast_to(col, (nx, ny, nz)).astype(jnp.float32)
-    return PTPState(N=N, occ=jnp.zeros((nx, ny, nz), jnp.float32), zs=jnp.zeros((nx, ny), jnp.float32), pos=jnp.asarray(pos0, jnp.float32),
-                    yaw=jnp.asarray(yaw0, jnp.float32), slip=jnp.zeros(2, jnp.float32),
-                    twist=jnp.asarray(0.0, jnp.float32))
+    N = jnp.broadcast_to(col, (nx, ny, nz)).astype(dtype)
+    return PTPState(N=N, occ=jnp.zeros((nx, ny, nz), dtype), zs=jnp.zeros((nx, ny), dtype),
+                    pos=jnp.asarray(pos0, dtype), yaw=jnp.asarray(yaw0, dtype), slip=jnp.zeros(2, dtype),
+                    twist=jnp.asarray(0.0, dtype))
 
 
 def table_lookup(table, N):
@@ -169,16 +169,18 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     hx, hy, hz = grid.h
     nx, ny, nz = grid.shape
     wx, wy = window_size(grid, shape)
-    pos = jnp.asarray(pos, jnp.float32)
-    yaw = jnp.asarray(yaw, jnp.float32)
+    dtype = state.N.dtype
+    pos = jnp.asarray(pos, dtype)
+    yaw = jnp.asarray(yaw, dtype)
+    zero = jnp.int32(0)
     delta = pos - state.pos
     dyaw = yaw - state.yaw
 
     # window start (cells), centred on the new foot position
     ix0 = jnp.clip(jnp.floor((pos[0] - grid.origin[0]) / hx).astype(jnp.int32) - wx // 2, 0, nx - wx)
     iy0 = jnp.clip(jnp.floor((pos[1] - grid.origin[1]) / hy).astype(jnp.int32) - wy // 2, 0, ny - wy)
-    N = jax.lax.dynamic_slice(state.N, (ix0, iy0, 0), (wx, wy, nz))
-    occ = jax.lax.dynamic_slice(state.occ, (ix0, iy0, 0), (wx, wy, nz))
+    N = jax.lax.dynamic_slice(state.N, (ix0, iy0, zero), (wx, wy, nz))
+    occ = jax.lax.dynamic_slice(state.occ, (ix0, iy0, zero), (wx, wy, nz))
     zs = jax.lax.dynamic_slice(state.zs, (ix0, iy0), (wx, wy))
 
     cx = grid.origin[0] + (ix0 + jnp.arange(wx) + 0.5) * hx
@@ -248,8 +250,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     out = StepOut(force=jnp.stack([fx, fy, fz]), torque=tq, contact_area=A_xy * jnp.sum(chi_col),
                   sinkage=jnp.maximum(-pos[2], 0.0))
 
-    new = PTPState(N=jax.lax.dynamic_update_slice(state.N, N_new, (ix0, iy0, 0)),
-                   occ=jax.lax.dynamic_update_slice(state.occ, O, (ix0, iy0, 0)),
+    new = PTPState(N=jax.lax.dynamic_update_slice(state.N, N_new, (ix0, iy0, zero)),
+                   occ=jax.lax.dynamic_update_slice(state.occ, O, (ix0, iy0, zero)),
                    zs=jax.lax.dynamic_update_slice(state.zs, zs_new, (ix0, iy0)),
                    pos=pos, yaw=yaw, slip=slip, twist=twist)
     return new, out
@@ -261,8 +263,8 @@ def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape:
 
     Returns (final PTPState, StepOut with leading time axis T).
     """
-    traj = jnp.asarray(traj, jnp.float32)
-    dts = jnp.broadcast_to(jnp.asarray(dt, jnp.float32), traj.shape[:1])
+    traj = jnp.asarray(traj, state.N.dtype)
+    dts = jnp.broadcast_to(jnp.asarray(dt, state.N.dtype), traj.shape[:1])
 
     def body(s, row):
         return ptp_step(params, s, row[0][:3], row[0][3], row[1], grid=grid, shape=shape, smooth=smooth)

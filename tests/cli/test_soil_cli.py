@@ -1,0 +1,62 @@
+import json
+
+import pytest
+
+from iartec_jax.cli.main import main
+
+
+def last_json(capsys):
+    out = capsys.readouterr().out.strip().splitlines()
+    return json.loads(out[-1])
+
+
+def test_experiment_fit_predict_round_trip(tmp_path, capsys):
+    pen, drag, other = tmp_path / "pen.csv", tmp_path / "drag.csv", tmp_path / "other.csv"
+    assert main(["soil", "experiment", "RE20", "--soil", "lete_sand", "--out", str(pen), "--json"]) == 0
+    s = last_json(capsys)
+    assert s["object"] == "S60F" and s["fz_max_n"] > 1
+    assert main(["soil", "experiment", "RE37", "--soil", "lete_sand", "--out", str(drag), "--seed", "1"]) == 0
+    assert main(["soil", "experiment", "RE45", "--soil", "lete_sand", "--out", str(other), "--seed", "2"]) == 0
+    capsys.readouterr()
+    fitp = tmp_path / "fit.json"
+    assert main(["soil", "fit", str(pen), str(drag), "--object", "S60F", "--out", str(fitp), "--cell", "0.005",
+                 "--iters", "15", "--json"]) == 0
+    s = last_json(capsys)
+    doc = json.loads(fitp.read_text())
+    assert doc["provenance"]["logs"][0]["sha256"] and doc["object"]["kind"] == "capsule"
+    assert s["fit_s"] > 0
+    pred, png = tmp_path / "pred.csv", tmp_path / "pred.png"
+    assert main(["soil", "predict", str(fitp), "--log", str(other), "--out", str(pred), "--plot", str(png), "--json"]) == 0
+    s = last_json(capsys)
+    assert s["nrmse_fz"] < 0.10
+    assert pred.read_text().splitlines()[0].startswith("t,x,y,z,fx,fy,fz")
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["soil", "experiment", "RE99", "--soil", "dry_sand"], "unknown experiment"),
+    (["soil", "experiment", "RE44", "--soil", "mud"], "unknown soil"),
+    (["soil", "fit", "{log}", "--object", "Q7"], "unknown object"),
+    (["soil", "fit", "{bad}", "--object", "S60"], "missing column"),
+    (["soil", "predict", "{bad}", "--log", "{log}"], "invalid JSON"),
+])
+def test_bad_input_one_line_error_no_output(tmp_path, capsys, argv, needle):
+    log = tmp_path / "log.csv"
+    log.write_text("t,x,y,z,fx,fy,fz\n0,0,0,0,0,0,0\n0.01,0,0,-0.001,0,0,1\n")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n0,0\n")
+    out = tmp_path / "out.any"
+    argv = [a.replace("{log}", str(log)).replace("{bad}", str(bad)) for a in argv] + ["--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not out.exists()
+
+
+def test_help_for_every_command(capsys):
+    for argv in (["--help"], ["soil", "--help"], ["soil", "experiment", "--help"], ["soil", "fit", "--help"],
+                 ["soil", "predict", "--help"], ["demo", "--help"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 0
+    assert "usage" in capsys.readouterr().out

@@ -1,0 +1,64 @@
+"""Fitting: identifiability on logs of the PTP model itself; prediction of unseen reference experiments."""
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from iartec_jax.soil import fit, objects, ptp, soils, testbed
+
+
+def _log_from(traj, forces, dt=0.01):
+    t = np.arange(len(traj)) * dt
+    d = dict(t=t, x=traj[:, 0], y=traj[:, 1], z=traj[:, 2], yaw=traj[:, 3],
+             fx=forces[:, 0], fy=forces[:, 1], fz=forces[:, 2])
+    d.update(path="synthetic", sha256="0" * 64)
+    return d
+
+
+def test_fit_recovers_known_parameters_from_noise_free_ptp_logs():
+    shape = objects.OBJECTS["S60"]
+    h = 0.005
+    true = dict(kphi_ref=2.0e4, kc_ref=0.0, n=1.05, c=1.2e3, tan_phi=0.55, K=0.008, B=3e5, k_e=1.5e8)
+    pen = np.stack([np.zeros(160), np.zeros(160),
+                    np.concatenate([np.linspace(0.004, -0.025, 80), np.linspace(-0.025, 0.004, 80)]), np.zeros(160)], 1)
+    drag = np.stack([np.concatenate([np.zeros(60), np.linspace(0, 0.06, 140)]), np.zeros(200),
+                     np.concatenate([np.linspace(0.004, -0.018, 60), np.full(140, -0.018)]), np.zeros(200)], 1)
+    logs = []
+    for tr in (pen, drag):
+        case = fit.prepare(_log_from(tr, np.zeros((len(tr), 3))), shape, h, stride=1)
+        f = np.asarray(fit.forces(fit.model_params({k: jnp.asarray(v) for k, v in true.items()}, case), case))
+        logs.append(_log_from(tr, f))
+    start = fit.encode(1.3e4, 0.0, 0.8, 2.5e3, 0.35, 0.015, 1e5, 5e7)
+    res = fit.fit(logs, shape, h=h, theta0=start, iters=40, stride=1)
+    p = res.params
+    assert p["n"] == pytest.approx(true["n"], rel=0.02)
+    assert p["kphi_ref"] + p["kc_ref"] / shape.width == pytest.approx(true["kphi_ref"], rel=0.02)
+    assert p["tan_phi"] == pytest.approx(true["tan_phi"], rel=0.1)
+    assert p["K"] == pytest.approx(true["K"], rel=0.1)
+    assert p["B"] == pytest.approx(true["B"], rel=0.15)
+    for errs in res.errors.values():
+        assert errs["fz"] < 0.01
+
+
+@pytest.mark.slow
+def test_fit_on_reference_predicts_unseen_experiment():
+    """Acceptance in miniature: fit penetration + drag of one soil, predict another experiment."""
+    soil = soils.get_soil("sandy_loam")
+    logs = {}
+    for i, name in enumerate(("RE44", "RE24", "S60_steps")):
+        cols = testbed.run_experiment(testbed.get_profile(name), soil, noise=0.2, seed=i)
+        cols.update(path=name, sha256="0" * 64)
+        logs[name] = cols
+    shape = objects.OBJECTS["S60"]
+    res = fit.fit([logs["RE44"], logs["RE24"]], shape, h=0.005, iters=25)
+    errs = fit.evaluate(res.params, [fit.prepare(logs["S60_steps"], shape, 0.005, stride=1)])["S60_steps"]
+    assert errs["fz"] <= 0.10
+    assert errs["fx"] <= 0.20
+
+
+def test_soil_table_quantisation_eq_4_27():
+    p = dict(kphi_ref=jnp.asarray(1e4), kc_ref=jnp.asarray(0.0), n=jnp.asarray(1.0))
+    tab = np.asarray(fit.soil_table(p, objects.OBJECTS["S60"], 0.005, 6))
+    np.testing.assert_allclose(tab, [0, 0, 1e4 * 0.25, 1e4 * 0.5, 1e4 * 0.75, 1e4], rtol=1e-5)
+    assert math.isclose(float(ptp.table_lookup(jnp.asarray(tab), jnp.asarray(7.0))), 1e4 * 1.5, rel_tol=1e-5)

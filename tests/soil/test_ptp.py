@@ -1,0 +1,211 @@
+"""PTP model: against an independent loop-based numpy implementation of the discrete rules,
+conservation and plasticity properties, smooth-form gradients against finite differences."""
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from jax.test_util import check_grads
+
+from iartec_jax.soil import bekker, objects, ptp, soils
+
+SHAPE = objects.OBJECTS["S60"]
+H = 0.006
+GRID = ptp.make_grid((-0.06, 0.06), (-0.05, 0.05), 0.04, H)
+
+
+def params_for(name="dry_sand", shape=SHAPE, hz=H, L=16, B=2e5, k_e=1e8):
+    s = soils.get_soil(name)
+    N = jnp.arange(L, dtype=jnp.float32)
+    table = bekker.bekker_pressure(jnp.maximum(N - 1, 0) * hz, shape.width, s.k_c, s.k_phi, s.n)
+    return ptp.PTPParams(table=table, c=s.c, tan_phi=jnp.tan(s.phi), K=s.K, B=jnp.asarray(B), k_e=jnp.asarray(k_e))
+
+
+def np_reference(params, grid, shape, traj, dt):
+    """Loop-based numpy implementation of the discrete PTP rules (independent of ptp.py)."""
+    nx, ny, nz = grid.shape
+    hx, hy, hz = grid.h
+    table = np.asarray(params.table, float)
+    lam = lambda n: max(np.interp(n, np.arange(len(table)), table) if n <= len(table) - 1 else  # noqa: E731
+                        table[-1] + (n - len(table) + 1) * (table[-1] - table[-2]), 0.0)
+    c, tphi, K, B = (float(v) for v in (params.c, params.tan_phi, params.K, params.B))
+    N = np.zeros((nx, ny, nz))
+    N[:, :, : nz - grid.n_above] = 1.0
+    occ = np.zeros_like(N, dtype=bool)
+    cz = grid.origin[2] + (np.arange(nz) + 0.5) * hz
+    prev = traj[0].copy()
+    slip = np.zeros(2)
+    forces = []
+    for row in traj:
+        x, y, z = row[:3]
+        delta = row[:3] - prev[:3]
+        O = np.zeros_like(occ)
+        for i in range(nx):
+            for j in range(ny):
+                px = grid.origin[0] + (i + 0.5) * hx - x
+                py = grid.origin[1] + (j + 0.5) * hy - y
+                if math.hypot(px, py) < shape.dims[0]:
+                    zb = z + shape.dims[0] - math.sqrt(shape.dims[0] ** 2 - px * px - py * py)
+                    O[i, j] = cz > zb
+        for i in range(nx):
+            for j in range(ny):
+                col = O[i, j]
+                if not col.any():
+                    continue
+                moved = sum(N[i, j, k] for k in range(nz) if col[k] and not occ[i, j, k])
+                for k in range(nz):
+                    if col[k] and not occ[i, j, k]:
+                        N[i, j, k] = 0.0
+                kf = int(np.argmax(col)) - 1
+                N[i, j, max(kf, 0)] += moved
+        fz, sig_cols = 0.0, []
+        for i in range(nx):
+            for j in range(ny):
+                col = O[i, j]
+                if col.any() and np.argmax(col) >= 1:
+                    kf = int(np.argmax(col)) - 1
+                    sig = lam(N[i, j, kf])
+                    fz += hx * hy * sig
+                    sig_cols.append((i, j, sig, min(max(N[i, j, kf], 0), 1)))
+        contact = sum(ch for *_, ch in sig_cols) > 0.5
+        slip = (slip + delta[:2]) if contact else np.zeros(2)
+        sm = math.sqrt(slip @ slip + 1e-14)
+        fx = fy = 0.0
+        for i, j, sig, ch in sig_cols:
+            tau = (c * ch + sig * tphi) * (1 - math.exp(-sm / K))
+            fx -= hx * hy * tau * slip[0] / sm
+            fy -= hx * hy * tau * slip[1] / sm
+        # bulldozing along x for the direction of motion
+        sgn = np.sign(delta[0] / dt)
+        if sgn != 0:
+            acc = 0.0
+            for j in range(ny):
+                for k in range(nz):
+                    for i in range(nx):
+                        behind = i - int(sgn)
+                        if 0 <= behind < nx and O[behind, j, k] and not O[i, j, k]:
+                            acc += min(max(N[i, j, k], 0), 1) * max(-cz[k], 0)
+            fx -= sgn * B * hy * hz * acc
+        forces.append((fx, fy, fz))
+        occ = O
+        prev = row.copy()
+    return N, np.array(forces)
+
+
+def make_traj(T=40, depth=0.02, drag=0.02):
+    z = np.concatenate([np.linspace(0.003, -depth, T // 2), np.full(T - T // 2, -depth)])
+    x = np.concatenate([np.zeros(T // 2), np.linspace(0, drag, T - T // 2)])
+    return np.stack([x, np.zeros(T), z, np.zeros(T)], 1).astype(np.float32)
+
+
+def test_discrete_matches_numpy_loops(maybe_jit):
+    params = params_for()
+    traj = make_traj()
+    run = maybe_jit(lambda st, tr: ptp.simulate(params, st, tr, 0.01, grid=GRID, shape=SHAPE))
+    final, out = run(ptp.init_state(GRID, pos0=traj[0, :3]), jnp.asarray(traj))
+    N_ref, f_ref = np_reference(params, GRID, SHAPE, traj, 0.01)
+    np.testing.assert_allclose(np.asarray(final.N), N_ref, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(out.force), f_ref, rtol=2e-4, atol=2e-3)
+    assert float(np.max(f_ref[:, 2])) > 5.0 and float(np.min(f_ref[:, 0])) < -0.5
+
+
+def test_flat_plate_quantises_bekker():
+    shape = objects.OBJECTS["plate50"]
+    h = 0.004
+    grid = ptp.make_grid((-0.04, 0.04), (-0.04, 0.04), 0.05, h)
+    params = params_for(shape=shape, hz=h, L=20)
+    z = np.linspace(0.004, -0.03, 120)
+    traj = np.stack([0 * z, 0 * z, z, 0 * z], 1)
+    s = soils.get_soil("dry_sand")
+    for smooth, tol in ((False, 0.2), (True, 0.06)):
+        _, out = ptp.simulate(params, ptp.init_state(grid, traj[0, :3]), traj, 0.01, grid=grid, shape=shape, smooth=smooth)
+        ref = np.asarray(bekker.bekker_pressure(-z, shape.width, s.k_c, s.k_phi, s.n)) * math.pi * 0.025**2
+        sel = -z > 0.01
+        rel = np.abs(np.asarray(out.force[sel, 2]) - ref[sel]) / ref[sel]
+        assert rel.max() < tol, (smooth, rel.max())
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+@given(data=st.data())
+def test_particles_conserved_and_plastic(smooth, data):
+    rng = np.random.default_rng(data.draw(st.integers(0, 10_000)))
+    T = 30
+    steps = rng.normal(size=(T, 4)) * np.array([0.002, 0.002, 0.003, 0.05])
+    traj = np.cumsum(steps, axis=0) + np.array([0, 0, -0.005, 0])
+    traj[:, 2] = np.clip(traj[:, 2], -0.03, 0.01)
+    traj = traj.astype(np.float32)
+    shape = data.draw(st.sampled_from([objects.OBJECTS[k] for k in ("S60", "cuboid235", "D70")]))
+    params = params_for(shape=shape)
+    st0 = ptp.init_state(GRID, pos0=traj[0, :3])
+    final, out = _sim(params, st0, traj, shape, smooth)
+    assert float(jnp.sum(final.N)) == pytest.approx(float(jnp.sum(st0.N)), rel=1e-5)
+    assert bool(jnp.all(jnp.isfinite(out.force))) and bool(jnp.all(final.N >= -1e-6))
+    # lift the foot clear: the deformation stays, the force vanishes
+    up = np.concatenate([traj[-1:], traj[-1:] + np.array([0, 0, 0.08, 0], np.float32)])
+    lifted, out2 = _sim(params, final, up, shape, smooth)
+    np.testing.assert_allclose(np.asarray(lifted.N), np.asarray(final.N), atol=1e-4)
+    assert float(jnp.abs(out2.force[-1]).max()) == 0.0
+
+
+_SIMS = {}
+
+
+def _sim(params, st0, traj, shape, smooth):
+    key = (shape, smooth, traj.shape)
+    if key not in _SIMS:
+        _SIMS[key] = jax.jit(lambda p, s, t: ptp.simulate(p, s, t, 0.01, grid=GRID, shape=shape, smooth=smooth))
+    return _SIMS[key](params, st0, traj)
+
+
+def test_smooth_gradients_match_finite_differences(x64):
+    traj = jnp.asarray(make_traj(T=30, depth=0.017, drag=0.013), jnp.float64)
+    base = params_for()
+    base = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), base)
+
+    def objective(scale_table, c, tan_phi, K, B, z_off):
+        p = base.replace(table=base.table * scale_table, c=c, tan_phi=tan_phi, K=K, B=B)
+        tr = traj.at[:, 2].add(z_off)
+        st0 = ptp.init_state(GRID, pos0=tr[0, :3], dtype=jnp.float64)
+        _, out = ptp.simulate(p, st0, tr, 0.01, grid=GRID, shape=SHAPE, smooth=True)
+        return jnp.sum(out.force[:, 2]) + 3.0 * jnp.sum(out.force[:, 0])
+
+    args = (1.0, float(base.c), float(base.tan_phi), float(base.K), float(base.B), 0.0011)
+    check_grads(objective, args, order=1, modes=["rev"], eps=1e-6, rtol=1e-3, atol=1e-3)
+
+
+@given(name=st.sampled_from(list(soils.SOILS)), seed=st.integers(0, 1000),
+       scale=st.floats(0.3, 3.0))
+def test_no_nan_in_smooth_forces_or_gradients(name, seed, scale):
+    rng = np.random.default_rng(seed)
+    traj = np.cumsum(rng.normal(size=(20, 4)) * np.array([0.002, 0.002, 0.004, 0.05]), 0).astype(np.float32)
+    traj[:, 2] = np.clip(traj[:, 2], -0.03, 0.01)
+    params = params_for(name)
+    params = params.replace(table=params.table * scale)
+    loss, grads = _grad_fn(params, jnp.asarray(traj))
+    assert np.isfinite(float(loss))
+    assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree_util.tree_leaves(grads))
+
+
+@jax.jit
+def _grad_fn(params, traj):
+    def loss(p, tr):
+        _, out = ptp.simulate(p, ptp.init_state(GRID, tr[0, :3]), tr, 0.01, grid=GRID, shape=SHAPE, smooth=True)
+        return jnp.sum(out.force**2)
+    return jax.value_and_grad(loss, argnums=(0, 1))(params, traj)
+
+
+def test_batch_of_feet_is_one_vmapped_call():
+    params = params_for()
+    traj = jnp.asarray(make_traj(T=20))
+    offs = jnp.linspace(0, 0.004, 6)
+    trajs = jnp.stack([traj.at[:, 2].add(-o) for o in offs])
+    states = jax.vmap(lambda t: ptp.init_state(GRID, t[0, :3]))(trajs)
+    f = jax.jit(jax.vmap(lambda s, t: ptp.simulate(params, s, t, 0.01, grid=GRID, shape=SHAPE)[1].force))
+    forces = f(states, trajs)
+    assert forces.shape == (6, 20, 3)
+    assert float(forces[-1, 10, 2]) > float(forces[0, 10, 2])  # deeper foot, more support
+    single = ptp.simulate(params, ptp.init_state(GRID, trajs[3, 0, :3]), trajs[3], 0.01, grid=GRID, shape=SHAPE)[1].force
+    np.testing.assert_allclose(np.asarray(forces[3]), np.asarray(single), rtol=1e-5, atol=1e-4)
