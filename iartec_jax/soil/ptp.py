@@ -46,7 +46,7 @@ class Grid(NamedTuple):
     n_above: int
 
 
-def make_grid(x_range, y_range, depth, h, n_above=2) -> Grid:
+def make_grid(x_range, y_range, depth, h, n_above=1) -> Grid:
     """A grid covering [x0, x1] × [y0, y1] × [−depth, n_above·hz] with cubic (or given) cells."""
     hx, hy, hz = (h, h, h) if isinstance(h, (int, float)) else tuple(h)
     nx = max(1, int(math.ceil((x_range[1] - x_range[0]) / hx)))
@@ -219,7 +219,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
         sigma_col = cov * jnp.maximum(lam_y - params.k_e * gap, 0.0)
         chi_col = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
     else:
-        sigma_col = jnp.sum(Dz * table_lookup(params.table, N_new), axis=2)   # λ(N), contact cells
+        # λ(N) of the contact cell (one per covered column: the front weights are one-hot)
+        sigma_col = jnp.sum(Dz, axis=2) * table_lookup(params.table, jnp.sum(Dz * N_new, axis=2))
     fz_col = A_xy * sigma_col
     n_contact = jnp.sum(chi_col)
     contact = jnp.clip(n_contact, 0.0, 1.0) if smooth else (n_contact > 0.5).astype(jnp.float32)
