@@ -132,34 +132,6 @@ def object_name(shape: Shape) -> str:
     return json.dumps(shape.to_dict())
 
 
-def sdf(shape: Shape, p, xp=jnp):
-    """Signed distance [m] from points p[..., 3] in the shape frame (origin at lowest point).
-
-    Negative inside. Works with jax.numpy (default) or numpy (`xp=np`).
-    """
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    if shape.kind == "sphere":
-        r = shape.dims[0]
-        return xp.sqrt(x * x + y * y + (z - r) ** 2 + 1e-20) - r
-    if shape.kind == "capsule":
-        r, L = shape.dims
-        zc = xp.clip(z, r, r + L)
-        return xp.sqrt(x * x + y * y + (z - zc) ** 2 + 1e-20) - r
-    if shape.kind == "cylinder":
-        r, hgt = shape.dims
-        dr = xp.sqrt(x * x + y * y + 1e-20) - r
-        dz = xp.abs(z - 0.5 * hgt) - 0.5 * hgt
-        out = xp.sqrt(xp.maximum(dr, 0.0) ** 2 + xp.maximum(dz, 0.0) ** 2 + 1e-20)
-        return xp.where((dr > 0) | (dz > 0), out, xp.maximum(dr, dz))
-    if shape.kind == "box":
-        hx, hy, hz = shape.dims[0] / 2, shape.dims[1] / 2, shape.dims[2] / 2
-        q = xp.stack([xp.abs(x) - hx, xp.abs(y) - hy, xp.abs(z - hz) - hz], axis=-1)
-        outside = xp.sqrt(xp.sum(xp.maximum(q, 0.0) ** 2, axis=-1) + 1e-20)
-        inside = xp.max(q, axis=-1)
-        return xp.where(xp.any(q > 0, axis=-1), outside, inside)
-    raise ObjectError(f"unknown shape kind {shape.kind!r}")
-
-
 def footprint(shape: Shape, x, y, xp=jnp):
     """Footprint of the shape seen from below, at points (x, y) of its frame [m].
 
@@ -198,12 +170,3 @@ def underside(shape: Shape, x, y):
         return np.where(x * x + y * y <= r * r, 0.0, np.inf)
     hx, hy = shape.dims[0] / 2, shape.dims[1] / 2
     return np.where((np.abs(x) <= hx) & (np.abs(y) <= hy), 0.0, np.inf)
-
-
-def to_shape_frame(points, pos, yaw, xp=jnp):
-    """World points [..., 3] into the frame of a shape whose lowest point is at `pos` with `yaw`."""
-    d = points - pos
-    c, s = xp.cos(yaw), xp.sin(yaw)
-    xr = c * d[..., 0] + s * d[..., 1]
-    yr = -s * d[..., 0] + c * d[..., 1]
-    return xp.stack([xr, yr, d[..., 2]], axis=-1)
