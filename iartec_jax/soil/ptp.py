@@ -118,7 +118,7 @@ def table_lookup(table, N):
     return jnp.maximum(lo + frac * (hi - lo), 0.0)
 
 
-def window_size(grid: Grid, shape: Shape, margin_cells: int = 3) -> tuple[int, int]:
+def window_size(grid: Grid, shape: Shape, margin_cells: int = 2) -> tuple[int, int]:
     """Static (wx, wy) of the updated window: the foot's footprint plus margins, capped by the grid."""
     r = shape.half_extent_xy
     wx = int(math.ceil(2 * r / grid.h[0])) + 2 * margin_cells
@@ -159,6 +159,9 @@ _DIRS = ((2, -1), (0, 1), (0, -1), (1, 1), (1, -1))  # down, +x, -x, +y, -y
 def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
              smooth: bool = False, v0: float = 1e-3):
     """Advance the soil by one foot motion to pose (`pos` (3,) [m], `yaw` [rad]) over `dt` [s].
+
+    The updated window extends `window_size`'s margin (2 cells) past the footprint, so the foot must
+    move less than one cell per step (sub-sample or refine the trajectory otherwise).
 
     Args:
       params: PTPParams; state: PTPState; grid, shape, smooth: static.
