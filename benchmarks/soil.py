@@ -17,7 +17,6 @@ import numpy as np
 import scipy.optimize
 
 from iartec_jax.soil import fit, objects, ptp, soils, testbed
-from iartec_jax.soil.logs import trajectory_of
 
 SHAPE = objects.OBJECTS["S60F"]
 H = 0.01
@@ -141,7 +140,7 @@ def bench_fit(quick):
     res = fit.fit([cols], shape, h=h, iters=iters)
     ours = time.perf_counter() - t0
     case = fit.prepare(cols, shape, h)
-    rf = jax.jit(fit._residual_fn(case))
+    rf = jax.jit(lambda th: fit._residual_fn(case)(th)[0])
     theta0 = fit.initial_theta([case])
     t0 = time.perf_counter()   # both timings include compilation
     sol = scipy.optimize.least_squares(lambda th: np.asarray(rf(jnp.asarray(th, jnp.float32)), float), theta0.astype(float),

@@ -109,10 +109,22 @@ def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
 
 
 def _residual_fn(case: LogCase):
+    """θ → (weighted residual vector, predicted forces (T, 3))."""
     def r(theta):
         f = forces(model_params(decode(theta), case), case)
-        return ((f - case.target) * case.weight).reshape(-1)
+        return ((f - case.target) * case.weight).reshape(-1), f
     return r
+
+
+def _jac_fn(case: LogCase):
+    """One compiled function per log: θ → (J, (residual, forces)), forward mode."""
+    rf = _residual_fn(case)
+
+    def with_value(theta):
+        r, f = rf(theta)
+        return r, (r, f)
+
+    return jax.jit(jax.jacfwd(with_value, has_aux=True))
 
 
 def nrmse(pred, target) -> float:
@@ -150,31 +162,28 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     shapes = shape if isinstance(shape, list) else [shape] * len(logs)
     cases = [prepare(lg, s, h, stride) for lg, s in zip(logs, shapes)]
     theta = jnp.asarray(initial_theta(cases) if theta0 is None else theta0)
-    res_fns = [jax.jit(_residual_fn(c)) for c in cases]
-    jac_fns = [jax.jit(jax.jacfwd(_residual_fn(c))) for c in cases]
     t0 = time.perf_counter()
-
-    def cost(th):
-        return float(sum(jnp.sum(f(th) ** 2) for f in res_fns))
-
-    history = [cost(theta)]
     if method == "lm":
+        jac_fns = [_jac_fn(c) for c in cases]
+
+        def evaluate_at(th):
+            outs = [jf(th) for jf in jac_fns]
+            cost = float(sum(jnp.sum(r**2) for _, (r, _) in outs))
+            return (cost if np.isfinite(cost) else np.inf), outs
+
+        cur, outs = evaluate_at(theta)
+        history = [cur]
         mu = 1e-2
         for it in range(iters):
-            JtJ = 0.0
-            Jtr = 0.0
-            for rf, jf in zip(res_fns, jac_fns):
-                r, J = rf(theta), jf(theta)
-                JtJ = JtJ + J.T @ J
-                Jtr = Jtr + J.T @ r
+            JtJ = sum(J.T @ J for J, _ in outs)
+            Jtr = sum(J.T @ r for J, (r, _) in outs)
             improved = False
             for _ in range(8):
                 A = JtJ + mu * (jnp.diag(jnp.diag(JtJ)) + 1e-9 * jnp.eye(JtJ.shape[0]))
-                step = jnp.linalg.solve(A, -Jtr)
-                cand = theta + jnp.nan_to_num(step)
-                cc = cost(cand)
-                if np.isfinite(cc) and cc < history[-1]:
-                    theta, mu, improved = cand, max(mu / 3, 1e-7), True
+                cand = theta + jnp.nan_to_num(jnp.linalg.solve(A, -Jtr))
+                cc, cand_outs = evaluate_at(cand)
+                if cc < history[-1]:
+                    theta, outs, mu, improved = cand, cand_outs, max(mu / 3, 1e-7), True
                     history.append(cc)
                     break
                 mu *= 4
@@ -182,11 +191,13 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
                 progress(it + 1, iters, history[-1])
             if not improved or (len(history) > 2 and history[-2] - history[-1] < 1e-6 * history[-2]):
                 break
+        preds = [np.asarray(f) for _, (_, f) in outs]
     elif method == "adam":
         opt = optax.adam(0.03)
         state = opt.init(theta)
         fns = [_residual_fn(c) for c in cases]
-        vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th) ** 2) for f in fns)))
+        vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th)[0] ** 2) for f in fns)))
+        history = []
         for it in range(iters):
             v, g = vg(theta)
             upd, state = opt.update(jnp.nan_to_num(g), state)
@@ -194,12 +205,19 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
             history.append(float(v))
             if progress:
                 progress(it + 1, iters, float(v))
+        preds = [np.asarray(jax.jit(lambda th, f=f: f(th)[1])(theta)) for f in fns]
     else:
         raise ValueError(f"unknown fit method {method!r} (lm, adam)")
     seconds = time.perf_counter() - t0
     p = {k: float(v) for k, v in decode(theta).items()}
-    errors = evaluate(p, cases)
+    errors = {c.log.get("path", "log"): _errors(f, c) for f, c in zip(preds, cases)}
     return FitResult(np.asarray(theta), p, errors, history, seconds, method)
+
+
+def _errors(pred, case: LogCase) -> dict:
+    """NRMSE of predicted forces (T, 3) per axis: fz and fx always, fy where it is fitted."""
+    return {a: nrmse(pred[:, i], case.target[:, i]) for i, a in enumerate(AXES)
+            if a in ("fx", "fz") or case.weight[i] > 0}
 
 
 def evaluate(p: dict, cases: list[LogCase], smooth: bool = True) -> dict:
@@ -207,8 +225,5 @@ def evaluate(p: dict, cases: list[LogCase], smooth: bool = True) -> dict:
     out = {}
     pj = {k: jnp.asarray(v) for k, v in p.items()}
     for c in cases:
-        f = np.asarray(forces(model_params(pj, c), c, smooth=smooth))
-        name = c.log.get("path", "log")
-        out[name] = {a: nrmse(f[:, i], c.target[:, i]) for i, a in enumerate(AXES)
-                     if a in ("fx", "fz") or c.weight[i] > 0}
+        out[c.log.get("path", "log")] = _errors(np.asarray(forces(model_params(pj, c), c, smooth=smooth)), c)
     return out

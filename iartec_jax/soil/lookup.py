@@ -39,7 +39,7 @@ def quantise(p_ref, n, hz, n_levels: int) -> np.ndarray:
     return p_ref * (z / Z_REF) ** n
 
 
-def footprint_force(shape: Shape, depth, p_ref, n, h=5e-4) -> np.ndarray:
+def footprint_force(shape: Shape, depth, p_ref, n, h=1e-3) -> np.ndarray:
     """Normal force [N] of a pressure law p = p_ref (δ/Z_REF)^n integrated over the footprint, each
     point at its local sinkage δ, for lowest-point depths `depth` (array) [m], virgin loading."""
     r = shape.half_extent_xy
@@ -66,6 +66,7 @@ def fit_curve(shape: Shape, z, fz):
     idx = loading_branch(z, fz)
     if idx.size < 5:
         raise ValueError("log has fewer than 5 loading samples below the surface; cannot fit a curve")
+    idx = idx[np.linspace(0, idx.size - 1, min(idx.size, 80)).round().astype(int)]
     depth, f = -np.asarray(z)[idx], np.asarray(fz)[idx]
     scale = max(f.max() - f.min(), 1e-9)
 
