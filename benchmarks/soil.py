@@ -71,7 +71,8 @@ def numpy_step(p, N, occ, pos_prev, pos, slip, dt):
             sh[1:] = Ob[:-1]
         else:
             sh[:-1] = Ob[1:]
-        fx -= g * float(p.B) * hy * hz * ((1 - Ob) * sh * np.clip(N, 0, 1) * np.maximum(-cz, 0)).sum()
+        press = float(p.B) * np.maximum(-cz, 0)
+        fx -= g * hy * hz * ((1 - Ob) * sh * np.clip(N, 0, 1) * press).sum()
     return N, O, slip, np.array([fx, fy, hx * hy * sig.sum()])
 
 

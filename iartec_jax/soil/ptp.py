@@ -153,7 +153,54 @@ def _deposit(D, mass_line, axis, sign):
     return w * mass_line
 
 
-_DIRS = ((2, -1), (0, 1), (0, -1), (1, 1), (1, -1))  # down, +x, -x, +y, -y
+def _smooth_columns(N, occ, d_xy, zb, cz, press_z, grid: Grid):
+    """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
+    hx, hy, hz = grid.h
+    # column coverage weights the forces (continuous in x, y); inside any touched column the
+    # occupancy is the vertical volume fraction below the underside (continuous in z)
+    cov = jnp.clip(0.5 - d_xy / min(hx, hy), 0.0, 1.0)
+    O = (cov > 0)[:, :, None] * jnp.clip(0.5 + (cz[None, None, :] - zb[:, :, None]) / hz, 0.0, 1.0)
+    f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
+    moved = N * f
+    Dz = _front(O, 2, -1)                                  # contact cells: free, foot above
+    N_new = N - moved + _deposit(Dz, jnp.sum(moved, axis=2, keepdims=True), 2, -1)
+    soil_here = jnp.clip(N_new, 0.0, 1.0)
+    Ob = cov[:, :, None] * O
+    press = soil_here * press_z
+    free = 1.0 - Ob
+    bull = [jnp.sum(free * _behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))]
+    return cov, O, N_new, None, None, None, bull
+
+
+def _discrete_columns(N, occ, d_xy, zb, cz, press_z, grid: Grid):
+    """Discrete form on column indices: the foot occupies cells k >= kb of each covered column
+    (extruded underside), so pushes, contact cells and front faces are index ranges."""
+    nz = N.shape[2]
+    k = jnp.arange(nz)
+    covered = d_xy < 0
+    kb = jnp.where(covered, jnp.sum(cz[None, None, :] <= zb[:, :, None], axis=2), nz)
+    kb_prev = nz - jnp.round(jnp.sum(occ, axis=2)).astype(kb.dtype)
+    newly = (k >= kb[:, :, None]) & (k < kb_prev[:, :, None])
+    moved = jnp.sum(jnp.where(newly, N, 0.0), axis=2)
+    kd = jnp.maximum(kb - 1, 0)                            # first free cell beneath (or the bottom)
+    N_new = jnp.where(newly, 0.0, N) + jnp.where(k == kd[:, :, None], moved[:, :, None], 0.0)
+    front = covered & (kb >= 1) & (kb <= nz - 1)
+    N_front = jnp.take_along_axis(N_new, kd[:, :, None], axis=2)[:, :, 0]
+    front_w = front.astype(N.dtype)
+    chi_col = front_w * jnp.clip(N_front, 0.0, 1.0)
+    O = (k >= kb[:, :, None]).astype(N.dtype)
+    # front faces: cells k in [kb(behind), kb(here)) are free here and occupied behind
+    C = jnp.concatenate([jnp.zeros(N.shape[:2] + (1,), N.dtype),
+                         jnp.cumsum(jnp.clip(N_new, 0.0, 1.0) * press_z, axis=2)], axis=2)
+    at = lambda idx: jnp.take_along_axis(C, idx[:, :, None], axis=2)[:, :, 0]  # noqa: E731
+    bull = []
+    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1)):
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (1, 0) if sign > 0 else (0, 1)
+        kb_b = jnp.pad(kb, pad, constant_values=nz)
+        kb_b = jax.lax.slice_in_dim(kb_b, 0 if sign > 0 else 1, kb.shape[axis] + (0 if sign > 0 else 1), axis=axis)
+        bull.append(jnp.sum(at(kb) - at(jnp.minimum(kb_b, kb))))
+    return covered.astype(N.dtype), O, N_new, N_front, front_w, chi_col, bull
 
 
 def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
@@ -194,25 +241,11 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     dxw, dyw = (cx - pos[0])[:, None], (cy - pos[1])[None, :]
     d_xy, u = footprint(shape, c * dxw + s_ * dyw, -s_ * dxw + c * dyw)
     zb = pos[2] + u                                        # (wx, wy) underside height [m]
-    if smooth:
-        # column coverage weights the forces (continuous in x, y); inside any touched column the
-        # occupancy is the vertical volume fraction below the underside (continuous in z)
-        cov = jnp.clip(0.5 - d_xy / min(hx, hy), 0.0, 1.0)
-        O = (cov > 0)[:, :, None] * jnp.clip(0.5 + (cz[None, None, :] - zb[:, :, None]) / hz, 0.0, 1.0)
-        f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
-    else:
-        cov = (d_xy < 0).astype(jnp.float32)
-        O = cov[:, :, None] * (cz[None, None, :] > zb[:, :, None]).astype(jnp.float32)
-        f = O * (1.0 - occ)
-    moved = N * f
-    Dz = _front(O, 2, -1)
-    N_new = N - moved + _deposit(Dz, jnp.sum(moved, axis=2, keepdims=True), 2, -1)
-
-    # --- forces ---------------------------------------------------------------------------------
+    press_z = params.B * jnp.maximum(-cz, 0.0)            # bulldozing pressure B·depth (nz,) [Pa]
+    columns = _smooth_columns if smooth else _discrete_columns
+    cov, O, N_new, lam_arg, front_w, chi_col, bull = columns(N, occ, d_xy, zb, cz, press_z, grid)
+    zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)   # plastic surface of the touched columns
     A_xy = hx * hy
-    soil_here = jnp.clip(N_new, 0.0, 1.0)
-    chi_col = cov * jnp.sum(Dz * soil_here, axis=2)        # soil in contact beneath, per column
-    zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
     if smooth:
         # relaxation: particles are conserved per column, so the compaction beneath the foot is the
         # depth of the column's plastic surface, N_front − 1 = −zs/hz in the continuous limit; the
@@ -222,8 +255,7 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
         sigma_col = cov * jnp.maximum(lam_y - params.k_e * gap, 0.0)
         chi_col = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
     else:
-        # λ(N) of the contact cell (one per covered column: the front weights are one-hot)
-        sigma_col = jnp.sum(Dz, axis=2) * table_lookup(params.table, jnp.sum(Dz * N_new, axis=2))
+        sigma_col = front_w * table_lookup(params.table, lam_arg)   # λ(N) of the contact cells
     fz_col = A_xy * sigma_col
     n_contact = jnp.sum(chi_col)
     contact = jnp.clip(n_contact, 0.0, 1.0) if smooth else (n_contact > 0.5).astype(jnp.float32)
@@ -239,13 +271,11 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     fsx = -A_xy * tau * sx / smag
     fsy = -A_xy * tau * sy / smag
 
-    depth = jnp.maximum(-cz, 0.0)[None, None, :]
     vel = delta / jnp.maximum(dt, 1e-9)
     g = jnp.tanh(vel[:2] / v0) if smooth else jnp.sign(vel[:2])
-    Ob = cov[:, :, None] * O
-    bull = [jnp.sum(_front(Ob, a, sg) * soil_here * depth) for a, sg in _DIRS[1:]]
-    fbx = -params.B * (hy * hz) * (jnp.maximum(g[0], 0.0) * bull[0] - jnp.maximum(-g[0], 0.0) * bull[1])
-    fby = -params.B * (hx * hz) * (jnp.maximum(g[1], 0.0) * bull[2] - jnp.maximum(-g[1], 0.0) * bull[3])
+    gp, gm = jnp.maximum(g, 0.0), jnp.maximum(-g, 0.0)
+    fbx = -(hy * hz) * (gp[0] * bull[0] - gm[0] * bull[1])
+    fby = -(hx * hz) * (gp[1] * bull[2] - gm[1] * bull[3])
 
     fx = jnp.sum(fsx) + fbx
     fy = jnp.sum(fsy) + fby

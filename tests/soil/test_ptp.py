@@ -87,8 +87,9 @@ def np_reference(params, grid, shape, traj, dt):
                     for i in range(nx):
                         behind = i - int(sgn)
                         if 0 <= behind < nx and O[behind, j, k] and not O[i, j, k]:
-                            acc += min(max(N[i, j, k], 0), 1) * max(-cz[k], 0)
-            fx -= sgn * B * hy * hz * acc
+                            depth = max(-cz[k], 0)
+                            acc += min(max(N[i, j, k], 0), 1) * B * depth
+            fx -= sgn * hy * hz * acc
         forces.append((fx, fy, fz))
         occ = O
         prev = row.copy()
