@@ -89,7 +89,7 @@ def bench_steps(quick):
     p = _params()
     T = 200 if quick else 1000
     trajs = jnp.asarray(feet_trajs(T, 6))
-    sim = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p, s, tr, 0.002, grid=GRID, shape=SHAPE)[1].force))
+    sim = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p, s, tr, 0.002, grid=GRID, shape=SHAPE, unroll=4)[1].force))
     st6 = jax.vmap(lambda tr: ptp.init_state(GRID, tr[0, :3]))(trajs)
     t0 = time.perf_counter()
     ref_forces = sim(st6, trajs).block_until_ready()
@@ -120,7 +120,7 @@ def bench_steps(quick):
     Tb = 20 if quick else 50
     tb = jnp.asarray(np.tile(feet_trajs(Tb, 6), (B, 1, 1)))
     stb = jax.vmap(lambda tr: ptp.init_state(GRID, tr[0, :3]))(tb)
-    simb = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p, s, tr, 0.002, grid=GRID, shape=SHAPE)[1].force))
+    simb = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p, s, tr, 0.002, grid=GRID, shape=SHAPE, unroll=4)[1].force))
     simb(stb, tb).block_until_ready()
     t0 = time.perf_counter()
     simb(stb, tb).block_until_ready()
@@ -137,18 +137,30 @@ def bench_fit(quick):
     shape = objects.OBJECTS["S60"]
     h = 0.004
     iters = 10 if quick else 30
-    t0 = time.perf_counter()
-    res = fit.fit([cols], shape, h=h, iters=iters)
-    ours = time.perf_counter() - t0
     case = fit.prepare(cols, shape, h)
+    theta0 = fit.initial_theta([case]).astype(float)
     rf = jax.jit(lambda th: fit._residual_fn(case)(th)[0])
-    theta0 = fit.initial_theta([case])
-    t0 = time.perf_counter()   # both timings include compilation
-    sol = scipy.optimize.least_squares(lambda th: np.asarray(rf(jnp.asarray(th, jnp.float32)), float), theta0.astype(float),
-                                       method="trf", x_scale="jac", diff_step=1e-3, max_nfev=iters * 10)
-    scipy_s = time.perf_counter() - t0
-    return dict(log_seconds=float(cols["t"][-1]), fit_s=ours, scipy_fit_s=scipy_s, fit_vs_scipy=ours / scipy_s,
-                fit_cost=res.history[-1], scipy_cost=float(np.sum(sol.fun**2)), scipy_nfev=int(sol.nfev))
+
+    def ours():
+        return fit.fit([cols], shape, h=h, iters=iters)
+
+    def theirs():
+        return scipy.optimize.least_squares(lambda th: np.asarray(rf(jnp.asarray(th, jnp.float32)), float), theta0,
+                                            method="trf", x_scale="jac", diff_step=1e-3, max_nfev=iters * 10)
+
+    times = {}
+    for name, f in (("ours", ours), ("scipy", theirs)):
+        t0 = time.perf_counter()
+        out = f()                       # cold: includes compiling the model
+        times[name + "_cold"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        out = f()                       # warm: compiled functions reused (a second fit of the same setup)
+        times[name + "_warm"] = time.perf_counter() - t0
+        times[name + "_cost"] = float(out.history[-1]) if name == "ours" else float(np.sum(out.fun**2))
+    return dict(log_seconds=float(cols["t"][-1]), fit_s=times["ours_warm"], scipy_fit_s=times["scipy_warm"],
+                fit_vs_scipy=times["ours_warm"] / times["scipy_warm"], fit_cold_s=times["ours_cold"],
+                scipy_fit_cold_s=times["scipy_cold"], fit_cold_vs_scipy=times["ours_cold"] / times["scipy_cold"],
+                fit_cost=times["ours_cost"], scipy_cost=times["scipy_cost"])
 
 
 def main():
@@ -165,9 +177,10 @@ def main():
           f"(max rel force diff {r['numpy_max_rel_force_diff']:.1e})")
     print(f"PTP batch of {r['batch_robots']} robots x 6 feet: {r['batch_steps_per_s']:,.0f} robot-steps/s "
           f"(compile {r['compile_s']:.1f} s)")
-    print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.1f} s, cost {r['fit_cost']:.4g}; "
-          f"scipy least_squares (same model, 2-point) {r['scipy_fit_s']:.1f} s, cost {r['scipy_cost']:.4g} "
-          f"-> ratio {r['fit_vs_scipy']:.2f}")
+    print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.2f} s warm / {r['fit_cold_s']:.2f} s cold, "
+          f"cost {r['fit_cost']:.4g}; scipy least_squares (same jitted model, 2-point) {r['scipy_fit_s']:.2f} s warm / "
+          f"{r['scipy_fit_cold_s']:.2f} s cold, cost {r['scipy_cost']:.4g} -> ratio {r['fit_vs_scipy']:.2f} warm, "
+          f"{r['fit_cold_vs_scipy']:.2f} cold")
     if a.json:
         print(json.dumps(r))
 

@@ -108,23 +108,35 @@ def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
     return out.force
 
 
+def _residual(theta, traj, dt, target, weight, shape, grid, n_levels):
+    """θ → (weighted residual vector, predicted forces (T, 3)) of one log."""
+    p = decode(theta)
+    params = ptp.PTPParams(table=soil_table(p, shape, grid.h[2], n_levels), c=p["c"], tan_phi=p["tan_phi"],
+                           K=p["K"], B=p["B"], k_e=p["k_e"])
+    st = ptp.init_state(grid, pos0=traj[0, :3], yaw0=traj[0, 3])
+    _, out = ptp.simulate(params, st, traj, dt, grid=grid, shape=shape, smooth=True)
+    return ((out.force - target) * weight).reshape(-1), out.force
+
+
+def _with_value(*args):
+    r, f = _residual(*args)
+    return r, (r, f)
+
+
+# compiled once per (shape, grid, n_levels, log length): repeated fits reuse it
+_jac = jax.jit(jax.jacfwd(_with_value, has_aux=True), static_argnums=(5, 6, 7))
+
+
 def _residual_fn(case: LogCase):
-    """θ → (weighted residual vector, predicted forces (T, 3))."""
-    def r(theta):
-        f = forces(model_params(decode(theta), case), case)
-        return ((f - case.target) * case.weight).reshape(-1), f
-    return r
+    """θ → (weighted residual vector, predicted forces (T, 3)) of a prepared log."""
+    return lambda theta: _residual(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
+                                   case.n_levels)
 
 
 def _jac_fn(case: LogCase):
-    """One compiled function per log: θ → (J, (residual, forces)), forward mode."""
-    rf = _residual_fn(case)
-
-    def with_value(theta):
-        r, f = rf(theta)
-        return r, (r, f)
-
-    return jax.jit(jax.jacfwd(with_value, has_aux=True))
+    """θ → (J, (residual, forces)) of a prepared log, forward mode, compiled (and cached)."""
+    return lambda theta: _jac(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
+                              case.n_levels)
 
 
 def nrmse(pred, target) -> float:
@@ -161,26 +173,29 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     """Fit the soil parameters to one or several logs jointly (see module docstring)."""
     shapes = shape if isinstance(shape, list) else [shape] * len(logs)
     cases = [prepare(lg, s, h, stride) for lg, s in zip(logs, shapes)]
-    theta = jnp.asarray(initial_theta(cases) if theta0 is None else theta0)
+    theta = np.asarray(initial_theta(cases) if theta0 is None else theta0, np.float32)
     t0 = time.perf_counter()
     if method == "lm":
         jac_fns = [_jac_fn(c) for c in cases]
 
         def evaluate_at(th):
-            outs = [jf(th) for jf in jac_fns]
-            cost = float(sum(jnp.sum(r**2) for _, (r, _) in outs))
+            # the compiled per-log function does all the JAX work; the 8×8 algebra is numpy float64
+            outs = [tuple(np.asarray(a, np.float64) for a in (J, r, f))
+                    for J, (r, f) in (jf(jnp.asarray(th, jnp.float32)) for jf in jac_fns)]
+            cost = float(sum(np.sum(r**2) for _, r, _ in outs))
             return (cost if np.isfinite(cost) else np.inf), outs
 
+        theta = np.asarray(theta, np.float64)
         cur, outs = evaluate_at(theta)
         history = [cur]
         mu = 1e-2
         for it in range(iters):
-            JtJ = sum(J.T @ J for J, _ in outs)
-            Jtr = sum(J.T @ r for J, (r, _) in outs)
+            JtJ = sum(J.T @ J for J, _, _ in outs)
+            Jtr = sum(J.T @ r for J, r, _ in outs)
             improved = False
             for _ in range(8):
-                A = JtJ + mu * (jnp.diag(jnp.diag(JtJ)) + 1e-9 * jnp.eye(JtJ.shape[0]))
-                cand = theta + jnp.nan_to_num(jnp.linalg.solve(A, -Jtr))
+                A = JtJ + mu * (np.diag(np.diag(JtJ)) + 1e-9 * np.eye(JtJ.shape[0]))
+                cand = theta + np.nan_to_num(np.linalg.solve(A, -Jtr))
                 cc, cand_outs = evaluate_at(cand)
                 if cc < history[-1]:
                     theta, outs, mu, improved = cand, cand_outs, max(mu / 3, 1e-7), True
@@ -191,7 +206,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
                 progress(it + 1, iters, history[-1])
             if not improved or (len(history) > 2 and history[-2] - history[-1] < 1e-6 * history[-2]):
                 break
-        preds = [np.asarray(f) for _, (_, f) in outs]
+        preds = [f for _, _, f in outs]
     elif method == "adam":
         opt = optax.adam(0.03)
         state = opt.init(theta)
@@ -209,7 +224,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     else:
         raise ValueError(f"unknown fit method {method!r} (lm, adam)")
     seconds = time.perf_counter() - t0
-    p = {k: float(v) for k, v in decode(theta).items()}
+    p = {k: float(v) for k, v in decode(jnp.asarray(theta, jnp.float32)).items()}
     errors = {c.log.get("path", "log"): _errors(f, c) for f, c in zip(preds, cases)}
     return FitResult(np.asarray(theta), p, errors, history, seconds, method)
 

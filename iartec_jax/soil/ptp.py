@@ -291,9 +291,11 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     return new, out
 
 
-def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape: Shape, smooth=False):
+def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape: Shape, smooth=False,
+             unroll: int = 1):
     """Drive the foot along `traj` (T, 4) rows (x, y, z, yaw) [m, rad]; `dt` [s] is a scalar or the
-    (T,) time step ending at each row (lax.scan).
+    (T,) time step ending at each row (lax.scan; `unroll` > 1 trades compile time for speed in long
+    rollouts).
 
     Returns (final PTPState, StepOut with leading time axis T).
     """
@@ -303,7 +305,7 @@ def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape:
     def body(s, row):
         return ptp_step(params, s, row[0][:3], row[0][3], row[1], grid=grid, shape=shape, smooth=smooth)
 
-    return jax.lax.scan(body, state, (traj, dts))
+    return jax.lax.scan(body, state, (traj, dts), unroll=unroll)
 
 
 def grid_for(traj, shape: Shape, h, margin: float = 0.01, depth_cells: int = 3) -> Grid:
