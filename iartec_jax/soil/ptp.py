@@ -36,6 +36,9 @@ import jax.numpy as jnp
 from iartec_jax.soil.objects import Shape, footprint
 
 
+NO_FOOT = 1e3  # underside height [m] recorded for columns the foot does not cover
+
+
 class Grid(NamedTuple):
     """Static soil-bed geometry: min-corner `origin` (x, y, z) [m], cell size `h` (hx, hy, hz) [m],
     `shape` (nx, ny, nz) cells, `n_above` layers above the surface z = 0."""
@@ -73,13 +76,14 @@ class PTPParams:
 
 @chex.dataclass(frozen=True)
 class PTPState:
-    """Soil and foot state. N: particles per cell (nx, ny, nz); occ: foot occupancy at the last step
-    (nx, ny, nz); zs: plastic surface height per column (nx, ny) [m] (the deepest the foot's
+    """Soil and foot state. N: particles per cell (nx, ny, nz); zb_prev: the foot's underside height
+    per column at the last step (nx, ny) [m] (NO_FOOT where it did not cover the column; it defines
+    the previous occupancy); zs: plastic surface height per column (nx, ny) [m] (the deepest the foot's
     underside has been there, 0 if untouched); pos: foot lowest point (3,) [m]; yaw [rad]; slip:
     translation slip in contact (2,) [m]; twist: rotation slip in contact [rad]."""
 
     N: chex.Array
-    occ: chex.Array
+    zb_prev: chex.Array
     zs: chex.Array
     pos: chex.Array
     yaw: chex.Array
@@ -103,19 +107,23 @@ def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32) ->
     below = nz - grid.n_above
     col = jnp.concatenate([jnp.ones(below), jnp.zeros(grid.n_above)])
     N = jnp.broadcast_to(col, (nx, ny, nz)).astype(dtype)
-    return PTPState(N=N, occ=jnp.zeros((nx, ny, nz), dtype), zs=jnp.zeros((nx, ny), dtype),
+    return PTPState(N=N, zb_prev=jnp.full((nx, ny), NO_FOOT, dtype), zs=jnp.zeros((nx, ny), dtype),
                     pos=jnp.asarray(pos0, dtype), yaw=jnp.asarray(yaw0, dtype), slip=jnp.zeros(2, dtype),
                     twist=jnp.asarray(0.0, dtype))
 
 
 def table_lookup(table, N):
-    """λ(N): linear interpolation of `table` at particle counts N, linear extrapolation beyond."""
+    """λ(N): linear interpolation of `table` at particle counts N, linear extrapolation beyond.
+
+    Written with hat functions (a weighted sum over the L entries) rather than a gather: the same
+    piecewise-linear values and gradients, and it fuses into one kernel on CPU.
+    """
     L = table.shape[0]
-    i = jnp.clip(jnp.floor(N), 0, L - 2)
-    frac = N - i
-    i = i.astype(jnp.int32)
-    lo, hi = table[i], table[i + 1]
-    return jnp.maximum(lo + frac * (hi - lo), 0.0)
+    Nc = jnp.clip(N, 0.0, L - 1.0)
+    hats = jnp.maximum(1.0 - jnp.abs(Nc[..., None] - jnp.arange(L, dtype=table.dtype)), 0.0)
+    inside = jnp.sum(hats * table, axis=-1)
+    beyond = jnp.maximum(N - (L - 1.0), 0.0) * (table[-1] - table[-2])
+    return jnp.maximum(inside + beyond, 0.0)
 
 
 def window_size(grid: Grid, shape: Shape, margin_cells: int = 2) -> tuple[int, int]:
@@ -153,13 +161,14 @@ def _deposit(D, mass_line, axis, sign):
     return w * mass_line
 
 
-def _smooth_columns(N, occ, d_xy, zb, cz, press_z, grid: Grid):
+def _smooth_columns(N, zb_prev, d_xy, zb, cz, press_z, grid: Grid):
     """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
     hx, hy, hz = grid.h
     # column coverage weights the forces (continuous in x, y); inside any touched column the
     # occupancy is the vertical volume fraction below the underside (continuous in z)
     cov = jnp.clip(0.5 - d_xy / min(hx, hy), 0.0, 1.0)
     O = (cov > 0)[:, :, None] * jnp.clip(0.5 + (cz[None, None, :] - zb[:, :, None]) / hz, 0.0, 1.0)
+    occ = jnp.clip(0.5 + (cz[None, None, :] - zb_prev[:, :, None]) / hz, 0.0, 1.0)
     f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
     moved = N * f
     Dz = _front(O, 2, -1)                                  # contact cells: free, foot above
@@ -169,17 +178,17 @@ def _smooth_columns(N, occ, d_xy, zb, cz, press_z, grid: Grid):
     press = soil_here * press_z
     free = 1.0 - Ob
     bull = [jnp.sum(free * _behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))]
-    return cov, O, N_new, None, None, None, bull
+    return cov, N_new, None, None, None, bull
 
 
-def _discrete_columns(N, occ, d_xy, zb, cz, press_z, grid: Grid):
+def _discrete_columns(N, zb_prev, d_xy, zb, cz, press_z, grid: Grid):
     """Discrete form on column indices: the foot occupies cells k >= kb of each covered column
     (extruded underside), so pushes, contact cells and front faces are index ranges."""
     nz = N.shape[2]
     k = jnp.arange(nz)
     covered = d_xy < 0
     kb = jnp.where(covered, jnp.sum(cz[None, None, :] <= zb[:, :, None], axis=2), nz)
-    kb_prev = nz - jnp.round(jnp.sum(occ, axis=2)).astype(kb.dtype)
+    kb_prev = jnp.sum(cz[None, None, :] <= zb_prev[:, :, None], axis=2)
     newly = (k >= kb[:, :, None]) & (k < kb_prev[:, :, None])
     moved = jnp.sum(jnp.where(newly, N, 0.0), axis=2)
     kd = jnp.maximum(kb - 1, 0)                            # first free cell beneath (or the bottom)
@@ -188,19 +197,17 @@ def _discrete_columns(N, occ, d_xy, zb, cz, press_z, grid: Grid):
     N_front = jnp.take_along_axis(N_new, kd[:, :, None], axis=2)[:, :, 0]
     front_w = front.astype(N.dtype)
     chi_col = front_w * jnp.clip(N_front, 0.0, 1.0)
-    O = (k >= kb[:, :, None]).astype(N.dtype)
-    # front faces: cells k in [kb(behind), kb(here)) are free here and occupied behind
-    C = jnp.concatenate([jnp.zeros(N.shape[:2] + (1,), N.dtype),
-                         jnp.cumsum(jnp.clip(N_new, 0.0, 1.0) * press_z, axis=2)], axis=2)
+    # front faces: cells k in [kb(behind), kb(here)) are free here and occupied behind; prefix sums
+    # of the face pressure over z as a small triangular matmul, C[..., j] = Σ_{k<j}
+    tri = (jnp.arange(nz)[:, None] < jnp.arange(nz + 1)[None, :]).astype(N.dtype)
+    C = (jnp.clip(N_new, 0.0, 1.0) * press_z) @ tri
     at = lambda idx: jnp.take_along_axis(C, idx[:, :, None], axis=2)[:, :, 0]  # noqa: E731
-    bull = []
-    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1)):
-        pad = [(0, 0), (0, 0)]
-        pad[axis] = (1, 0) if sign > 0 else (0, 1)
-        kb_b = jnp.pad(kb, pad, constant_values=nz)
-        kb_b = jax.lax.slice_in_dim(kb_b, 0 if sign > 0 else 1, kb.shape[axis] + (0 if sign > 0 else 1), axis=axis)
-        bull.append(jnp.sum(at(kb) - at(jnp.minimum(kb_b, kb))))
-    return covered.astype(N.dtype), O, N_new, N_front, front_w, chi_col, bull
+    wx, wy = kb.shape
+    kb_pad = jnp.pad(kb, 1, constant_values=nz)            # no foot beyond the window edge
+    behind = (kb_pad[:-2, 1:-1], kb_pad[2:, 1:-1], kb_pad[1:-1, :-2], kb_pad[1:-1, 2:])   # +x, -x, +y, -y
+    here = at(kb)
+    bull = [jnp.sum(here - at(jnp.minimum(kb_b, kb))) for kb_b in behind]
+    return covered.astype(N.dtype), N_new, N_front, front_w, chi_col, bull
 
 
 def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
@@ -230,7 +237,7 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     ix0 = jnp.clip(jnp.floor((pos[0] - grid.origin[0]) / hx).astype(jnp.int32) - wx // 2, 0, nx - wx)
     iy0 = jnp.clip(jnp.floor((pos[1] - grid.origin[1]) / hy).astype(jnp.int32) - wy // 2, 0, ny - wy)
     N = jax.lax.dynamic_slice(state.N, (ix0, iy0, zero), (wx, wy, nz))
-    occ = jax.lax.dynamic_slice(state.occ, (ix0, iy0, zero), (wx, wy, nz))
+    zb_prev = jax.lax.dynamic_slice(state.zb_prev, (ix0, iy0), (wx, wy))
     zs = jax.lax.dynamic_slice(state.zs, (ix0, iy0), (wx, wy))
 
     cx = grid.origin[0] + (ix0 + jnp.arange(wx) + 0.5) * hx
@@ -243,7 +250,7 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     zb = pos[2] + u                                        # (wx, wy) underside height [m]
     press_z = params.B * jnp.maximum(-cz, 0.0)            # bulldozing pressure B·depth (nz,) [Pa]
     columns = _smooth_columns if smooth else _discrete_columns
-    cov, O, N_new, lam_arg, front_w, chi_col, bull = columns(N, occ, d_xy, zb, cz, press_z, grid)
+    cov, N_new, lam_arg, front_w, chi_col, bull = columns(N, zb_prev, d_xy, zb, cz, press_z, grid)
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)   # plastic surface of the touched columns
     A_xy = hx * hy
     if smooth:
@@ -285,7 +292,7 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
                   sinkage=jnp.maximum(-pos[2], 0.0))
 
     new = PTPState(N=jax.lax.dynamic_update_slice(state.N, N_new, (ix0, iy0, zero)),
-                   occ=jax.lax.dynamic_update_slice(state.occ, O, (ix0, iy0, zero)),
+                   zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, jnp.where(cov > 0, zb, NO_FOOT), (ix0, iy0)),
                    zs=jax.lax.dynamic_update_slice(state.zs, zs_new, (ix0, iy0)),
                    pos=pos, yaw=yaw, slip=slip, twist=twist)
     return new, out
