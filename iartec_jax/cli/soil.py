@@ -39,6 +39,8 @@ def add_parser(sub) -> None:
     r.add_argument("--log", required=True, help="force log CSV whose trajectory is replayed")
     r.add_argument("--out", required=True, help="output predicted force log CSV")
     r.add_argument("--form", choices=("smooth", "discrete"), help="PTP form (default: the fit's)")
+    r.add_argument("--cell", type=float, help="re-quantise the fitted law to this cell size [m] "
+                                              "(default: the fit's, refined for shallow logs)")
     r.add_argument("--plot", metavar="PNG")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_predict)
@@ -101,14 +103,15 @@ def cmd_fit(args) -> dict:
     p = res.params
     import jax.numpy as jnp
 
-    table = np.asarray(fit.soil_table({k: jnp.asarray(v) for k, v in p.items()}, shape, hz, n_levels))
+    table, table_c = (np.asarray(t) for t in fit.soil_table({k: jnp.asarray(v) for k, v in p.items()}, hz, n_levels))
     zref_n = lookup.Z_REF ** p["n"]
     soil = dict(k_c=p["kc_ref"] / zref_n, k_phi=p["kphi_ref"] / zref_n, n=p["n"], c=p["c"],
                 phi=float(np.arctan(p["tan_phi"])), K=p["K"], B=p["B"], k_e=p["k_e"],
                 note="k_c and k_phi are separable only with logs of objects of different widths")
-    lookup.save_fit(args.out, shape=shape, h=(args.cell,) * 3, table=table,
+    lookup.save_fit(args.out, shape=shape, h=(args.cell,) * 3, table=table, table_c=table_c,
                     params=dict(c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"]),
-                    soil=soil, logs=data, errors=res.errors, method=args.method, smooth=True)
+                    soil=soil, logs=data, errors=res.errors, method=args.method, smooth=True,
+                    law=dict(kphi_ref=p["kphi_ref"], kc_ref=p["kc_ref"], n=p["n"]))
     for path, errs in res.errors.items():
         print(f"{path}: " + ", ".join(f"NRMSE {a} {v * 100:.1f}%" for a, v in errs.items()))
     print(f"fit ({args.method}) in {res.seconds:.1f} s: n={p['n']:.3f}, p_ref={p['kphi_ref'] + p['kc_ref'] / shape.width:.0f} Pa "
@@ -119,33 +122,27 @@ def cmd_fit(args) -> dict:
 
 
 def cmd_predict(args) -> dict:
-    import jax.numpy as jnp
-
-    from iartec_jax.soil import fit, logs, lookup, ptp
+    from iartec_jax.soil import fit, logs, lookup
 
     try:
         doc = lookup.load_fit(args.fit)
         log = logs.read_log(args.log)
     except _errors() as e:
         raise CLIError(str(e)) from None
-    smooth = (args.form or doc.get("form", "smooth")) == "smooth"
-    shape, h = doc["shape"], doc["h"]
-    case = fit.prepare(log, shape, h[2], stride=1)
-    table = jnp.asarray(doc["table_pa"], jnp.float32)
-    pr = doc["params"]
-    params = ptp.PTPParams(table=table, c=jnp.asarray(pr["c"]), tan_phi=jnp.asarray(pr["tan_phi"]),
-                           K=jnp.asarray(pr["K"]), B=jnp.asarray(pr["B"]), k_e=jnp.asarray(pr.get("k_e", 1e8)))
-    grid = ptp.grid_for(case.traj, shape, h)
-    case = fit.LogCase(shape, grid, table.shape[0], case.traj, case.dt, case.target, case.weight, 1, log)
-    f = np.asarray(fit.forces(params, case, smooth=smooth))
+    if args.cell is not None and not (1e-3 <= args.cell <= 0.05):
+        raise CLIError("--cell must be within [0.001, 0.05] m")
+    smooth = None if args.form is None else args.form == "smooth"
+    f, info = fit.predict(doc, log, cell=args.cell, smooth=smooth)
     out = {k: log[k] for k in ("t", "x", "y", "z", "yaw")}
     out.update(fx=f[:, 0], fy=f[:, 1], fz=f[:, 2])
     logs.write_log(args.out, out)
     errs = {a: fit.nrmse(f[:, i], log[a]) for i, a in enumerate(fit.AXES)}
     if args.plot:
-        plot_force_log(args.plot, log, out, title=f"prediction by {Path(args.fit).name} ({'smooth' if smooth else 'discrete'})")
-    print(f"predicted {len(log['t'])} rows → {args.out}: NRMSE fz {errs['fz'] * 100:.1f}%, fx {errs['fx'] * 100:.1f}%")
-    return dict(out=args.out, form="smooth" if smooth else "discrete", rows=int(len(log["t"])),
+        plot_force_log(args.plot, log, out, title=f"prediction by {Path(args.fit).name} ({info['form']}, "
+                                                  f"{info['cell'] * 1e3:.1f} mm cells)")
+    print(f"predicted {len(log['t'])} rows ({info['form']}, {info['cell'] * 1e3:.1f} mm cells) → {args.out}: "
+          f"NRMSE fz {errs['fz'] * 100:.1f}%, fx {errs['fx'] * 100:.1f}%")
+    return dict(out=args.out, form=info["form"], cell_m=info["cell"], rows=int(len(log["t"])),
                 nrmse_fz=errs["fz"], nrmse_fx=errs["fx"], nrmse_fy=errs["fy"])
 
 
@@ -180,7 +177,7 @@ def main_demo(args) -> dict:
     summary["fit_s"] = fitted["fit_s"]
     for name in ("S60_steps", "RE24"):
         pr = cmd_predict(ns(fit=str(out / "fit_S60.json"), log=str(out / f"{name}.csv"),
-                            out=str(out / f"{name}_pred.csv"), form=None, plot=str(out / f"{name}_pred.png"),
+                            out=str(out / f"{name}_pred.csv"), form=None, cell=None, plot=str(out / f"{name}_pred.png"),
                             json=False))
         summary[f"{name}_nrmse_fz"] = pr["nrmse_fz"]
         summary[f"{name}_nrmse_fx"] = pr["nrmse_fx"]

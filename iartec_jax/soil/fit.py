@@ -52,12 +52,13 @@ def encode(kphi_ref, kc_ref, n, c, tan_phi, K, B, k_e):
                     dtype=np.float32)
 
 
-def soil_table(p, shape: Shape, hz, n_levels):
-    """λ(N) of decoded params for a shape (Eq 4.27), jnp (n_levels,)."""
-    p_ref = jnp.maximum(p["kphi_ref"] + p["kc_ref"] / shape.width, 1.0)
+def soil_table(p, hz, n_levels):
+    """Tables (λ_φ [Pa], λ_c [Pa·m]) of decoded params (Eq 4.27), each jnp (n_levels,):
+    λ(N, b) = λ_φ(N) + λ_c(N)/b = (k_phi' + k_c'/b) ((N − 1) h_z / Z_REF)^n."""
     N = jnp.arange(n_levels, dtype=jnp.float32)
     z = jnp.maximum(N - 1.0, 0.0) * hz
-    return p_ref * jnp.where(z > 0, (jnp.where(z > 0, z, 1.0) / lookup.Z_REF) ** p["n"], 0.0)
+    shape_fn = jnp.where(z > 0, (jnp.where(z > 0, z, 1.0) / lookup.Z_REF) ** p["n"], 0.0)
+    return p["kphi_ref"] * shape_fn, p["kc_ref"] * shape_fn
 
 
 @dataclass(frozen=True)
@@ -97,8 +98,8 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> Log
 
 
 def model_params(p, case: LogCase, table=None) -> ptp.PTPParams:
-    tab = soil_table(p, case.shape, case.grid.h[2], case.n_levels) if table is None else table
-    return ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"])
+    tab, tab_c = soil_table(p, case.grid.h[2], case.n_levels) if table is None else (table, None)
+    return ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"], table_c=tab_c)
 
 
 def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
@@ -111,8 +112,9 @@ def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
 def _residual(theta, traj, dt, target, weight, shape, grid, n_levels):
     """θ → (weighted residual vector, predicted forces (T, 3)) of one log."""
     p = decode(theta)
-    params = ptp.PTPParams(table=soil_table(p, shape, grid.h[2], n_levels), c=p["c"], tan_phi=p["tan_phi"],
-                           K=p["K"], B=p["B"], k_e=p["k_e"])
+    tab, tab_c = soil_table(p, grid.h[2], n_levels)
+    params = ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"],
+                           table_c=tab_c)
     st = ptp.init_state(grid, pos0=traj[0, :3], yaw0=traj[0, 3])
     _, out = ptp.simulate(params, st, traj, dt, grid=grid, shape=shape, smooth=True)
     return ((out.force - target) * weight).reshape(-1), out.force
@@ -242,3 +244,40 @@ def evaluate(p: dict, cases: list[LogCase], smooth: bool = True) -> dict:
     for c in cases:
         out[c.log.get("path", "log")] = _errors(np.asarray(forces(model_params(pj, c), c, smooth=smooth)), c)
     return out
+
+
+def prediction_cell(doc: dict, log: dict, min_cell: float = 0.002) -> float:
+    """Cell size [m] for predicting `log` with fit `doc`: the fit's own, refined for logs shallower
+    than three fit cells (never below `min_cell`) when the fit carries its pressure law."""
+    h = float(doc["h"][2])
+    if doc.get("law") is None:
+        return h
+    depth = max(0.0, -float(np.min(log["z"])))
+    return float(np.clip(depth / 3.0, min(min_cell, h), h))
+
+
+def predict(doc: dict, log: dict, *, cell: float | None = None, smooth: bool | None = None):
+    """Replay a log's trajectory through a fitted model (a loaded fit file, see lookup.load_fit).
+
+    With the fit's pressure law (`law`) the tables are re-quantised (Eq 4.27) to `cell` [m]
+    (default `prediction_cell`); otherwise the stored tables are used at the fit's density.
+    Returns (forces (T, 3) [N], dict(cell=…, form=…)).
+    """
+    smooth = (doc.get("form", "smooth") == "smooth") if smooth is None else smooth
+    shape = doc["shape"]
+    pr = doc["params"]
+    law = doc.get("law")
+    h = float(doc["h"][2]) if (cell is None and law is None) else float(cell or prediction_cell(doc, log))
+    case = prepare(log, shape, h, stride=1)
+    if law is not None:
+        p = {k: jnp.asarray(v, jnp.float32) for k, v in {**pr, **law}.items()}
+        params = model_params(p, case)
+    else:
+        tab_c = doc.get("table_c_pa_m")
+        params = ptp.PTPParams(table=jnp.asarray(doc["table_pa"], jnp.float32),
+                               c=jnp.asarray(pr["c"]), tan_phi=jnp.asarray(pr["tan_phi"]), K=jnp.asarray(pr["K"]),
+                               B=jnp.asarray(pr["B"]), k_e=jnp.asarray(pr.get("k_e", 1e8)),
+                               table_c=None if tab_c is None else jnp.asarray(tab_c, jnp.float32))
+        case = LogCase(shape, case.grid, int(params.table.shape[0]), case.traj, case.dt, case.target, case.weight,
+                       1, log)
+    return np.asarray(forces(params, case, smooth=smooth)), dict(cell=h, form="smooth" if smooth else "discrete")

@@ -84,16 +84,21 @@ class FitFileError(ValueError):
     """Malformed fit JSON; names the file and field."""
 
 
-def save_fit(path, *, shape: Shape, h, table, params: dict, soil: dict | None, logs: list[dict],
+def save_fit(path, *, shape: Shape, h, table, params: dict, table_c=None, law: dict | None = None, soil: dict | None, logs: list[dict],
              errors: dict, method: str, smooth: bool) -> dict:
-    """Write a fitted PTP model (lookup table + parameters + provenance) atomically as JSON."""
+    """Write a fitted PTP model atomically as JSON: lookup tables λ_φ(N) [Pa] (`table_pa`) and,
+    optionally, λ_c(N) [Pa·m] (`table_c_pa_m`, divided by the contact patch's diameter), parameters
+    and provenance."""
     doc = {
         "format": FORMAT,
         "object": shape.to_dict(),
         "density": {"cell_size_m": [float(v) for v in h], "particles_per_m3": 1.0 / float(np.prod(h))},
         "form": "smooth" if smooth else "discrete",
         "table_pa": [float(v) for v in np.asarray(table)],
+        "table_c_pa_m": None if table_c is None else [float(v) for v in np.asarray(table_c)],
         "params": {k: float(v) for k, v in params.items()},
+        # the fitted pressure law λ(N, b) = (kphi_ref + kc_ref/b)((N − 1)h/Z_REF)^n: re-quantisable
+        "law": None if law is None else {**{k: float(v) for k, v in law.items()}, "z_ref_m": Z_REF},
         "soil": soil,
         "provenance": {
             "logs": [{"path": lg["path"], "sha256": lg["sha256"], "rows": int(len(lg["t"]))} for lg in logs],
@@ -129,10 +134,22 @@ def load_fit(path) -> dict:
     if not (isinstance(table, list) and len(table) >= 2 and all(isinstance(v, (int, float)) and math.isfinite(v)
                                                                  for v in table)):
         raise FitFileError(f"{path}: field 'table_pa' must be a list of ≥2 finite numbers")
+    tc = doc.get("table_c_pa_m")
+    if tc is not None and not (isinstance(tc, list) and len(tc) == len(table)
+                               and all(isinstance(v, (int, float)) and math.isfinite(v) for v in tc)):
+        raise FitFileError(f"{path}: field 'table_c_pa_m' must be null or {len(table)} finite numbers")
     for k in ("c", "tan_phi", "K", "B"):
         v = doc["params"].get(k)
         if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise FitFileError(f"{path}: field 'params.{k}' must be a finite number ≥ 0")
+    law = doc.get("law")
+    if law is not None:
+        for k in ("kphi_ref", "kc_ref", "n"):
+            if not isinstance(law, dict) or not isinstance(law.get(k), (int, float)) or not math.isfinite(law[k]):
+                raise FitFileError(f"{path}: field 'law.{k}' must be a finite number")
+        if abs(float(law.get("z_ref_m", Z_REF)) - Z_REF) > 1e-12:
+            raise FitFileError(f"{path}: field 'law.z_ref_m' must be {Z_REF}")
+        doc["law"] = {k: float(law[k]) for k in ("kphi_ref", "kc_ref", "n")}
     doc["shape"] = shape
     doc["h"] = tuple(float(v) for v in h)
     return doc

@@ -64,7 +64,9 @@ class PTPParams:
     """PTP parameters. table: λ(N) [Pa] at N = 0, 1, …, L−1 (linear between, extrapolated past
     the end); c: cohesion [Pa]; tan_phi: tangent of the friction angle; K: shear modulus [m];
     B: bulldozing coefficient [N/m^3] (pressure per metre of depth); k_e: elastic unloading
-    stiffness of the smooth form [Pa/m]."""
+    stiffness of the smooth form [Pa/m]; table_c (optional): the cohesive part of λ [Pa·m] — with
+    it, λ(N) = table(N) + table_c(N)/b, b the equivalent diameter of the current contact patch
+    (Bekker's k_c/b term; b between two cells and the object's width)."""
 
     table: chex.Array
     c: chex.Array
@@ -72,6 +74,7 @@ class PTPParams:
     K: chex.Array
     B: chex.Array
     k_e: chex.Array
+    table_c: chex.Array | None = None
 
 
 @chex.dataclass(frozen=True)
@@ -112,7 +115,7 @@ def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32) ->
                     twist=jnp.asarray(0.0, dtype))
 
 
-def table_lookup(table, N):
+def table_lookup(table, N, nonneg: bool = True):
     """λ(N): linear interpolation of `table` at particle counts N, linear extrapolation beyond.
 
     Written with hat functions (a weighted sum over the L entries) rather than a gather: the same
@@ -123,7 +126,7 @@ def table_lookup(table, N):
     hats = jnp.maximum(1.0 - jnp.abs(Nc[..., None] - jnp.arange(L, dtype=table.dtype)), 0.0)
     inside = jnp.sum(hats * table, axis=-1)
     beyond = jnp.maximum(N - (L - 1.0), 0.0) * (table[-1] - table[-2])
-    return jnp.maximum(inside + beyond, 0.0)
+    return jnp.maximum(inside + beyond, 0.0) if nonneg else inside + beyond
 
 
 def window_size(grid: Grid, shape: Shape, margin_cells: int = 2) -> tuple[int, int]:
@@ -254,15 +257,23 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)   # plastic surface of the touched columns
     A_xy = hx * hy
     if smooth:
+        gap = jnp.maximum(zb - zs_new, 0.0)
+        chi_col = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
         # relaxation: particles are conserved per column, so the compaction beneath the foot is the
         # depth of the column's plastic surface, N_front − 1 = −zs/hz in the continuous limit; the
         # column unloads elastically (k_e) as the underside rises above that surface
-        lam_y = table_lookup(params.table, 1.0 - zs_new / hz)
-        gap = jnp.maximum(zb - zs_new, 0.0)
-        sigma_col = cov * jnp.maximum(lam_y - params.k_e * gap, 0.0)
-        chi_col = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
+        lam_arg = 1.0 - zs_new / hz
+    if params.table_c is None:
+        lam = table_lookup(params.table, lam_arg)
     else:
-        sigma_col = front_w * table_lookup(params.table, lam_arg)   # λ(N) of the contact cells
+        area = jnp.maximum(A_xy * jnp.sum(chi_col), math.pi * min(hx, hy) ** 2)
+        b = jnp.minimum(2.0 * jnp.sqrt(area / math.pi), max(shape.width, 2.0 * min(hx, hy)))
+        lam = jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b,
+                          0.0)
+    if smooth:
+        sigma_col = cov * jnp.maximum(lam - params.k_e * gap, 0.0)
+    else:
+        sigma_col = front_w * lam                          # λ(N) of the contact cells
     fz_col = A_xy * sigma_col
     n_contact = jnp.sum(chi_col)
     contact = jnp.clip(n_contact, 0.0, 1.0) if smooth else (n_contact > 0.5).astype(jnp.float32)

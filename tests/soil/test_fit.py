@@ -59,6 +59,6 @@ def test_fit_on_reference_predicts_unseen_experiment():
 
 def test_soil_table_quantisation_eq_4_27():
     p = dict(kphi_ref=jnp.asarray(1e4), kc_ref=jnp.asarray(0.0), n=jnp.asarray(1.0))
-    tab = np.asarray(fit.soil_table(p, objects.OBJECTS["S60"], 0.005, 6))
+    tab = np.asarray(fit.soil_table(p, 0.005, 6)[0])
     np.testing.assert_allclose(tab, [0, 0, 1e4 * 0.25, 1e4 * 0.5, 1e4 * 0.75, 1e4], rtol=1e-5)
     assert math.isclose(float(ptp.table_lookup(jnp.asarray(tab), jnp.asarray(7.0))), 1e4 * 1.5, rel_tol=1e-5)
