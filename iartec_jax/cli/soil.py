@@ -29,8 +29,11 @@ def add_parser(sub) -> None:
     f.add_argument("--object", required=True, help="built-in object name or JSON shape spec")
     f.add_argument("--out", required=True, help="output fit JSON")
     f.add_argument("--cell", type=float, default=0.004, help="PTP cell size [m] (default 0.004)")
-    f.add_argument("--method", choices=("lm", "adam"), default="lm")
-    f.add_argument("--iters", type=int, default=30)
+    f.add_argument("--method", choices=("lm", "adam", "table"), default="lm",
+                   help="lm: Levenberg–Marquardt on the soil law (default); adam: optax on the law; "
+                        "table: optax on the table values themselves (starts from an lm fit)")
+    f.add_argument("--iters", type=int, default=30, help="iterations (default 30; table: try 150)")
+    f.add_argument("--plot", metavar="PNG", help="figure of the first log against the fitted model")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fit)
 
@@ -85,6 +88,8 @@ def cmd_experiment(args) -> dict:
 
 
 def cmd_fit(args) -> dict:
+    import jax.numpy as jnp
+
     from iartec_jax.soil import fit, logs, lookup, objects
 
     try:
@@ -94,29 +99,41 @@ def cmd_fit(args) -> dict:
         raise CLIError(str(e)) from None
     if not (1e-3 <= args.cell <= 0.05):
         raise CLIError("--cell must be within [0.001, 0.05] m")
+    if args.iters < 1:
+        raise CLIError("--iters must be ≥ 1")
     prog = Progress("fit", args.iters)
-    res = fit.fit(data, shape, h=args.cell, method=args.method, iters=args.iters,
-                  progress=lambda i, n, c: prog.update(i, f"cost {c:.4g}"))
+    report = lambda i, n, c: prog.update(i, f"cost {c:.4g}")  # noqa: E731
+    if args.method == "table":
+        res, table = fit.fit_table(data, shape, h=args.cell, iters=args.iters, progress=report)
+        table_c = law = None
+    else:
+        res = fit.fit(data, shape, h=args.cell, method=args.method, iters=args.iters, progress=report)
+        n_levels = int(np.ceil(max(-lg["z"].min() for lg in data) / args.cell)) + 12
+        table, table_c = (np.asarray(t) for t in fit.soil_table({k: jnp.asarray(v) for k, v in res.params.items()},
+                                                                args.cell, n_levels))
+        law = dict(kphi_ref=res.params["kphi_ref"], kc_ref=res.params["kc_ref"], n=res.params["n"])
     prog.close()
-    hz = args.cell
-    n_levels = int(np.ceil(max(-lg["z"].min() for lg in data) / hz)) + 12
     p = res.params
-    import jax.numpy as jnp
-
-    table, table_c = (np.asarray(t) for t in fit.soil_table({k: jnp.asarray(v) for k, v in p.items()}, hz, n_levels))
     zref_n = lookup.Z_REF ** p["n"]
-    soil = dict(k_c=p["kc_ref"] / zref_n, k_phi=p["kphi_ref"] / zref_n, n=p["n"], c=p["c"],
-                phi=float(np.arctan(p["tan_phi"])), K=p["K"], B=p["B"], k_e=p["k_e"],
-                note="k_c and k_phi are separable only with logs of objects of different widths")
-    lookup.save_fit(args.out, shape=shape, h=(args.cell,) * 3, table=table, table_c=table_c,
-                    params=dict(c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"]),
-                    soil=soil, logs=data, errors=res.errors, method=args.method, smooth=True,
-                    law=dict(kphi_ref=p["kphi_ref"], kc_ref=p["kc_ref"], n=p["n"]))
+    soil = None if law is None else dict(
+        k_c=p["kc_ref"] / zref_n, k_phi=p["kphi_ref"] / zref_n, n=p["n"], c=p["c"], phi=float(np.arctan(p["tan_phi"])),
+        K=p["K"], B=p["B"], k_e=p["k_e"],
+        note="k_c and k_phi are well separated only by logs of objects of different widths")
+    params = dict(c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"])
+    lookup.save_fit(args.out, shape=shape, h=(args.cell,) * 3, table=table, table_c=table_c, params=params,
+                    soil=soil, logs=data, errors=res.errors, method=args.method, smooth=True, law=law)
+    if args.plot:
+        doc = lookup.load_fit(args.out)
+        f, _ = fit.predict(doc, data[0])
+        plot_force_log(args.plot, data[0], dict(t=data[0]["t"], fx=f[:, 0], fz=f[:, 2]),
+                       title=f"fit ({args.method}) on {Path(args.logs[0]).name}")
     for path, errs in res.errors.items():
         print(f"{path}: " + ", ".join(f"NRMSE {a} {v * 100:.1f}%" for a, v in errs.items()))
-    print(f"fit ({args.method}) in {res.seconds:.1f} s: n={p['n']:.3f}, p_ref={p['kphi_ref'] + p['kc_ref'] / shape.width:.0f} Pa "
-          f"at {lookup.Z_REF * 1e3:.0f} mm, c={p['c']:.0f} Pa, phi={np.degrees(soil['phi']):.1f} deg, "
-          f"K={p['K'] * 1e3:.1f} mm, B={p['B']:.3g} N/m^3, k_e={p['k_e']:.3g} Pa/m → {args.out}")
+    what = (f"table of {len(table)} values" if law is None else
+            f"n={p['n']:.3f}, p_ref={p['kphi_ref'] + p['kc_ref'] / shape.width:.0f} Pa at {lookup.Z_REF * 1e3:.0f} mm")
+    print(f"fit ({args.method}) in {res.seconds:.1f} s: {what}, c={p['c']:.0f} Pa, "
+          f"phi={np.degrees(np.arctan(p['tan_phi'])):.1f} deg, K={p['K'] * 1e3:.1f} mm, B={p['B']:.3g} N/m^3, "
+          f"k_e={p['k_e']:.3g} Pa/m → {args.out}")
     return dict(out=args.out, method=args.method, fit_s=res.seconds, iterations=len(res.history) - 1,
                 nrmse=res.errors, params=p, soil=soil)
 
@@ -173,7 +190,8 @@ def main_demo(args) -> dict:
         cmd_experiment(ns(name=name, soil=args.soil, out=str(out / f"{name}.csv"), noise=0.2, seed=seed,
                           plot=None, json=False))
     fitted = cmd_fit(ns(logs=[str(out / "S60_cycles.csv"), str(out / "S60_drag.csv")], object="S60",
-                        out=str(out / "fit_S60.json"), cell=0.004, method="lm", iters=30, json=False))
+                        out=str(out / "fit_S60.json"), cell=0.004, method="lm", iters=30, json=False,
+                        plot=str(out / "fit_S60.png")))
     summary["fit_s"] = fitted["fit_s"]
     for name in ("S60_steps", "RE24"):
         pr = cmd_predict(ns(fit=str(out / "fit_S60.json"), log=str(out / f"{name}.csv"),

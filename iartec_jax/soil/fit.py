@@ -231,6 +231,66 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     return FitResult(np.asarray(theta), p, errors, history, seconds, method)
 
 
+def _table_from_increments(q):
+    """Monotone λ table from log-increments q (L − 2,): λ_0 = λ_1 = 0, λ_N = Σ_{2..N} e^{q}."""
+    return jnp.concatenate([jnp.zeros(2, q.dtype), jnp.cumsum(jnp.exp(q))])
+
+
+def _table_loss(q, theta, cases_data, statics):
+    table = _table_from_increments(q)
+    p = decode(theta)
+    total = 0.0
+    preds = []
+    for (traj, dt, target, weight), (shape, grid) in zip(cases_data, statics):
+        params = ptp.PTPParams(table=table, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"])
+        st = ptp.init_state(grid, pos0=traj[0, :3], yaw0=traj[0, 3])
+        _, out = ptp.simulate(params, st, traj, dt, grid=grid, shape=shape, smooth=True)
+        total = total + jnp.sum(((out.force - target) * weight) ** 2)
+        preds.append(out.force)
+    return total, preds
+
+
+_table_value_and_grad = jax.jit(jax.value_and_grad(_table_loss, argnums=(0, 1), has_aux=True), static_argnums=(3,))
+
+
+def fit_table(logs: list[dict], shape: Shape, *, h: float = 0.004, iters: int = 150, lr: float = 0.03,
+              start: FitResult | None = None, progress=None):
+    """Fit the lookup-table values themselves (monotone, λ_0 = λ_1 = 0) together with c, tan φ, K, B
+    and k_e, by optax Adam, starting from a soil-law fit (`start`, or one run here). The table has
+    no patch-size term: it belongs to this object. Returns (FitResult, table (L,) [Pa])."""
+    start = start or fit(logs, shape, h=h)
+    cases = [prepare(lg, shape, h) for lg in logs]
+    L = max(c.n_levels for c in cases)
+    p0 = {k: jnp.asarray(v, jnp.float32) for k, v in start.params.items()}
+    tab0, tabc0 = soil_table(p0, h, L)
+    tab0 = np.asarray(tab0 + tabc0 / shape.width)
+    q = jnp.asarray(np.log(np.maximum(np.diff(tab0[1:]), 1e-3 * max(tab0[-1], 1.0))), jnp.float32)
+    theta = jnp.asarray(start.theta, jnp.float32)
+    data = tuple((jnp.asarray(c.traj), jnp.asarray(c.dt), jnp.asarray(c.target), jnp.asarray(c.weight)) for c in cases)
+    statics = tuple((c.shape, c.grid) for c in cases)
+    opt = optax.adam(lr)
+    state = opt.init((q, theta))
+    t0 = time.perf_counter()
+    history, best = [], (np.inf, q, theta)
+    for it in range(iters):
+        (v, _), g = _table_value_and_grad(q, theta, data, statics)
+        v = float(v)
+        history.append(v)
+        if v < best[0]:
+            best = (v, q, theta)
+        g = jax.tree_util.tree_map(jnp.nan_to_num, g)
+        upd, state = opt.update(g, state)
+        q, theta = optax.apply_updates((q, theta), upd)
+        if progress:
+            progress(it + 1, iters, v)
+    _, q, theta = best
+    (_, preds), _ = _table_value_and_grad(q, theta, data, statics)
+    table = np.asarray(_table_from_increments(q))
+    p = {k: float(v) for k, v in decode(theta).items()}
+    errors = {c.log.get("path", "log"): _errors(np.asarray(f), c) for f, c in zip(preds, cases)}
+    return FitResult(np.asarray(theta), p, errors, history, time.perf_counter() - t0, "table"), table
+
+
 def _errors(pred, case: LogCase) -> dict:
     """NRMSE of predicted forces (T, 3) per axis: fz and fx always, fy where it is fitted."""
     return {a: nrmse(pred[:, i], case.target[:, i]) for i, a in enumerate(AXES)

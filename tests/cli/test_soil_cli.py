@@ -60,3 +60,20 @@ def test_help_for_every_command(capsys):
             main(argv)
         assert e.value.code == 0
     assert "usage" in capsys.readouterr().out
+
+
+def test_table_fit_then_predict_with_stored_tables(tmp_path, capsys):
+    log = tmp_path / "re09.csv"
+    assert main(["soil", "experiment", "RE09", "--soil", "clayey_soil", "--out", str(log)]) == 0
+    fitp = tmp_path / "tab.json"
+    assert main(["soil", "fit", str(log), "--object", "C60", "--out", str(fitp), "--method", "table",
+                 "--iters", "3", "--cell", "0.005", "--plot", str(tmp_path / "fit.png")]) == 0
+    doc = json.loads(fitp.read_text())
+    assert doc["law"] is None and doc["provenance"]["method"] == "table"
+    tab = doc["table_pa"]
+    assert tab[0] == tab[1] == 0.0 and all(b >= a for a, b in zip(tab, tab[1:]))
+    capsys.readouterr()
+    assert main(["soil", "predict", str(fitp), "--log", str(log), "--out", str(tmp_path / "p.csv"), "--json"]) == 0
+    s = last_json(capsys)
+    assert s["cell_m"] == 0.005 and s["nrmse_fz"] < 0.10
+    assert (tmp_path / "fit.png").read_bytes()[:4] == b"\x89PNG"
