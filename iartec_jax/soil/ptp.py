@@ -266,7 +266,12 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     if params.table_c is None:
         lam = table_lookup(params.table, lam_arg)
     else:
-        area = jnp.maximum(A_xy * jnp.sum(chi_col), math.pi * min(hx, hy) ** 2)
+        if smooth:   # the loaded patch: columns whose elastic pressure has not yet vanished
+            lam_phi = jnp.maximum(table_lookup(params.table, lam_arg), 1.0)
+            loaded = cov * jnp.clip(10.0 * (1.0 - params.k_e * gap / lam_phi), 0.0, 1.0) * (zs_new < 0)
+        else:
+            loaded = chi_col
+        area = jnp.maximum(A_xy * jnp.sum(loaded), math.pi * min(hx, hy) ** 2)
         b = jnp.minimum(2.0 * jnp.sqrt(area / math.pi), max(shape.width, 2.0 * min(hx, hy)))
         lam = jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b,
                           0.0)
