@@ -12,7 +12,10 @@ import argparse
 import tempfile
 from pathlib import Path
 
+import json
+
 from iartec_jax.cli.main import main as iartec
+from iartec_jax.io import atomic_write_json
 from iartec_jax.soil import soils
 
 
@@ -30,6 +33,12 @@ def main():
                 logs.append(str(log))
             out = Path(a.out) / f"S60F_{name}.json"
             assert iartec(["soil", "fit", *logs, "--object", "S60F", "--out", str(out)]) == 0
+            doc = json.loads(out.read_text())   # record how to regenerate each log, not the temp path
+            for entry, (seed, exp) in zip(doc["provenance"]["logs"], enumerate(("RE20", "RE37"))):
+                entry["path"] = f"iartec soil experiment {exp} --soil {name} --seed {seed} --noise 0.2 --out {exp}.csv"
+            doc["provenance"]["fit_error_nrmse"] = {e["path"]: v for e, v in zip(doc["provenance"]["logs"],
+                                                                                   doc["provenance"]["fit_error_nrmse"].values())}
+            atomic_write_json(out, doc)
             check = Path(tmp) / f"RE45_{name}.csv"
             assert iartec(["soil", "experiment", "RE45", "--soil", name, "--seed", "2", "--out", str(check)]) == 0
             assert iartec(["soil", "predict", str(out), "--log", str(check), "--out", str(Path(tmp) / "p.csv")]) == 0
