@@ -157,7 +157,13 @@ def bench_fit(quick):
         out = f()                       # warm: compiled functions reused (a second fit of the same setup)
         times[name + "_warm"] = time.perf_counter() - t0
         times[name + "_cost"] = float(out.history[-1]) if name == "ours" else float(np.sum(out.fun**2))
-    return dict(log_seconds=float(cols["t"][-1]), fit_s=times["ours_warm"], scipy_fit_s=times["scipy_warm"],
+        if name == "ours":
+            ours_run = out
+    # at equal accuracy: when our (warm) fit first reached scipy's final cost
+    reach = [t for c, t in zip(ours_run.history, ours_run.times) if c <= times["scipy_cost"]]
+    to_scipy_cost = reach[0] if reach else float("inf")
+    return dict(log_seconds=float(cols["t"][-1]), fit_s=times["ours_warm"], fit_s_to_scipy_cost=to_scipy_cost,
+                fit_to_scipy_cost_vs_scipy=to_scipy_cost / times["scipy_warm"], scipy_fit_s=times["scipy_warm"],
                 fit_vs_scipy=times["ours_warm"] / times["scipy_warm"], fit_cold_s=times["ours_cold"],
                 scipy_fit_cold_s=times["scipy_cold"], fit_cold_vs_scipy=times["ours_cold"] / times["scipy_cold"],
                 fit_cost=times["ours_cost"], scipy_cost=times["scipy_cost"])
@@ -180,7 +186,8 @@ def main():
     print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.2f} s warm / {r['fit_cold_s']:.2f} s cold, "
           f"cost {r['fit_cost']:.4g}; scipy least_squares (same jitted model, 2-point) {r['scipy_fit_s']:.2f} s warm / "
           f"{r['scipy_fit_cold_s']:.2f} s cold, cost {r['scipy_cost']:.4g} -> ratio {r['fit_vs_scipy']:.2f} warm, "
-          f"{r['fit_cold_vs_scipy']:.2f} cold")
+          f"{r['fit_cold_vs_scipy']:.2f} cold; ours reaches scipy's final cost after {r['fit_s_to_scipy_cost']:.2f} s "
+          f"(ratio {r['fit_to_scipy_cost_vs_scipy']:.2f})")
     if a.json:
         print(json.dumps(r))
 

@@ -155,6 +155,7 @@ class FitResult:
     history: list          # cost per iteration
     seconds: float
     method: str
+    times: list | None = None  # elapsed seconds at each history entry
 
 
 def initial_theta(cases: list[LogCase]) -> np.ndarray:
@@ -171,8 +172,13 @@ def initial_theta(cases: list[LogCase]) -> np.ndarray:
 
 
 def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, method: str = "lm",
-        iters: int = 30, theta0=None, progress=None, stride: int | None = None) -> FitResult:
-    """Fit the soil parameters to one or several logs jointly (see module docstring)."""
+        iters: int = 30, theta0=None, progress=None, stride: int | None = None, tol: float = 1e-4) -> FitResult:
+    """Fit the soil parameters to one or several logs jointly (see module docstring).
+
+    LM stops after `iters` iterations, when no damped step lowers the cost, or when an accepted step
+    lowers it by less than the fraction `tol`. FitResult.times holds the elapsed seconds at each
+    entry of FitResult.history.
+    """
     shapes = shape if isinstance(shape, list) else [shape] * len(logs)
     cases = [prepare(lg, s, h, stride) for lg, s in zip(logs, shapes)]
     theta = np.asarray(initial_theta(cases) if theta0 is None else theta0, np.float32)
@@ -189,7 +195,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
 
         theta = np.asarray(theta, np.float64)
         cur, outs = evaluate_at(theta)
-        history = [cur]
+        history, times = [cur], [time.perf_counter() - t0]
         mu = 1e-2
         for it in range(iters):
             JtJ = sum(J.T @ J for J, _, _ in outs)
@@ -202,11 +208,12 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
                 if cc < history[-1]:
                     theta, outs, mu, improved = cand, cand_outs, max(mu / 3, 1e-7), True
                     history.append(cc)
+                    times.append(time.perf_counter() - t0)
                     break
                 mu *= 4
             if progress:
                 progress(it + 1, iters, history[-1])
-            if not improved or (len(history) > 2 and history[-2] - history[-1] < 1e-6 * history[-2]):
+            if not improved or (len(history) > 2 and history[-2] - history[-1] < tol * history[-2]):
                 break
         preds = [f for _, _, f in outs]
     elif method == "adam":
@@ -214,12 +221,13 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
         state = opt.init(theta)
         fns = [_residual_fn(c) for c in cases]
         vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th)[0] ** 2) for f in fns)))
-        history = []
+        history, times = [], []
         for it in range(iters):
             v, g = vg(theta)
             upd, state = opt.update(jnp.nan_to_num(g), state)
             theta = optax.apply_updates(theta, upd)
             history.append(float(v))
+            times.append(time.perf_counter() - t0)
             if progress:
                 progress(it + 1, iters, float(v))
         preds = [np.asarray(jax.jit(lambda th, f=f: f(th)[1])(theta)) for f in fns]
@@ -228,7 +236,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     seconds = time.perf_counter() - t0
     p = {k: float(v) for k, v in decode(jnp.asarray(theta, jnp.float32)).items()}
     errors = {c.log.get("path", "log"): _errors(f, c) for f, c in zip(preds, cases)}
-    return FitResult(np.asarray(theta), p, errors, history, seconds, method)
+    return FitResult(np.asarray(theta), p, errors, history, seconds, method, times)
 
 
 def _table_from_increments(q):

@@ -268,7 +268,7 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     else:
         if smooth:   # the loaded patch: columns whose elastic pressure has not yet vanished
             lam_phi = jnp.maximum(table_lookup(params.table, lam_arg), 1.0)
-            loaded = cov * jnp.clip(10.0 * (1.0 - params.k_e * gap / lam_phi), 0.0, 1.0) * (zs_new < 0)
+            loaded = cov * jnp.clip(1.0 - params.k_e * gap / lam_phi, 0.0, 1.0) * (zs_new < 0)
         else:
             loaded = chi_col
         area = jnp.maximum(A_xy * jnp.sum(loaded), math.pi * min(hx, hy) ** 2)
