@@ -97,9 +97,15 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> Log
                    target.astype(np.float32), weight.astype(np.float32), stride, log)
 
 
-def model_params(p, case: LogCase, table=None) -> ptp.PTPParams:
-    tab, tab_c = soil_table(p, case.grid.h[2], case.n_levels) if table is None else (table, None)
+def ptp_params(p, hz, n_levels) -> ptp.PTPParams:
+    """PTPParams of decoded soil parameters, tables quantised to cell height `hz` [m] (Eq 4.27)."""
+    tab, tab_c = soil_table(p, hz, n_levels)
     return ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"], table_c=tab_c)
+
+
+def model_params(p, case: LogCase) -> ptp.PTPParams:
+    """PTPParams of decoded soil parameters for a prepared log."""
+    return ptp_params(p, case.grid.h[2], case.n_levels)
 
 
 def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
@@ -111,10 +117,7 @@ def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
 
 def _residual(theta, traj, dt, target, weight, shape, grid, n_levels):
     """θ → (weighted residual vector, predicted forces (T, 3)) of one log."""
-    p = decode(theta)
-    tab, tab_c = soil_table(p, grid.h[2], n_levels)
-    params = ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"],
-                           table_c=tab_c)
+    params = ptp_params(decode(theta), grid.h[2], n_levels)
     st = ptp.init_state(grid, pos0=traj[0, :3], yaw0=traj[0, 3])
     _, out = ptp.simulate(params, st, traj, dt, grid=grid, shape=shape, smooth=True)
     return ((out.force - target) * weight).reshape(-1), out.force

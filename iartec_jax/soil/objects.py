@@ -159,14 +159,5 @@ def underside(shape: Shape, x, y):
 
     numpy; +inf outside the footprint.
     """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if shape.kind in ("sphere", "capsule"):
-        r = shape.dims[0]
-        rr = x * x + y * y
-        return np.where(rr <= r * r, r - np.sqrt(np.maximum(r * r - rr, 0.0)), np.inf)
-    if shape.kind == "cylinder":
-        r = shape.dims[0]
-        return np.where(x * x + y * y <= r * r, 0.0, np.inf)
-    hx, hy = shape.dims[0] / 2, shape.dims[1] / 2
-    return np.where((np.abs(x) <= hx) & (np.abs(y) <= hy), 0.0, np.inf)
+    d_xy, u = footprint(shape, np.asarray(x, dtype=float), np.asarray(y, dtype=float), xp=np)
+    return np.where(d_xy <= 0, u, np.inf)
