@@ -3,7 +3,7 @@
 Normal force: Bekker pressure integrated over the spherical cap at sinkage z, each ring at its
 local sinkage δ(r) = z − (R − √(R² − r²)); with u = R − √(R² − r²), r dr = (R − u) du, so
 
-    F_n = 2π k ∫_0^z (z − u)^n (R − u) du = 2π k [R z^(n+1)/(n+1) − z^(n+2)/((n+1)(n+2))],
+    F_n = 2π k ∫_0^min(z,R) (z − u)^n (R − u) du  (= 2π k [R z^(n+1)/(n+1) − z^(n+2)/((n+1)(n+2))] for z ≤ R),
 
 k = k_c/b + k_phi, b = 2a the contact diameter, a = √(2Rz − z²); plus a damping term −d ż while
 penetrating (no tension). Tangential force: Janosi–Hanamoto on the contact patch,
@@ -27,13 +27,22 @@ class PenaltyState:
 
 
 def sphere_normal_force(z, R, soil: BekkerSoil):
-    """Bekker normal force [N] on a sphere of radius R [m] at sinkage z [m] (closed form, Eq 4.15–4.16)."""
-    zc = jnp.clip(z, 0.0, R)
+    """Bekker normal force [N] on a spherical foot of radius R [m] at sinkage z [m] (Eq 4.15–4.16).
+
+    The foot is its lower surface extruded upward (a sphere on a shaft of the same radius), so past
+    z = R every ring keeps sinking: with w = z − u and w_lo = max(z − R, 0),
+    F = 2π k [(R − z)(z^(n+1) − w_lo^(n+1))/(n+1) + (z^(n+2) − w_lo^(n+2))/(n+2)],
+    which is the cap formula for z ≤ R.
+    """
+    z = jnp.maximum(z, 0.0)
+    zc = jnp.minimum(z, R)
     a = jnp.sqrt(jnp.maximum(2 * R * zc - zc * zc, 0.0))
     b = jnp.maximum(2 * a, 1e-6)
     k = soil.k_c / b + soil.k_phi
     n = soil.n
-    return 2 * jnp.pi * k * (R * _safe_pow(zc, n + 1) / (n + 1) - _safe_pow(zc, n + 2) / ((n + 1) * (n + 2)))
+    w_lo = jnp.maximum(z - R, 0.0)
+    return 2 * jnp.pi * k * ((R - z) * (_safe_pow(z, n + 1) - _safe_pow(w_lo, n + 1)) / (n + 1)
+                             + (_safe_pow(z, n + 2) - _safe_pow(w_lo, n + 2)) / (n + 2))
 
 
 def penalty_step(soil: BekkerSoil, state: PenaltyState, pos, dt, *, R: float, damping: float = 0.0):

@@ -130,3 +130,14 @@ def test_penalty_sphere_matches_numeric_cap_integral(x64):
     st0 = penalty.PenaltyState(slip=jnp.zeros(2), pos=jnp.array([0.0, 0.0, -z]))
     st1, f = penalty.penalty_step(soil, st0, jnp.array([0.01, 0.0, -z]), 0.01, R=R)
     assert float(f[0]) < 0 and float(f[2]) == pytest.approx(ref, rel=1e-6)
+
+
+def test_penalty_force_past_the_sphere_radius_vs_quad(x64):
+    soil = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), soils.get_soil("dry_sand"))
+    R = 0.03
+    for z in (0.02, 0.03, 0.045):
+        a = math.sqrt(2 * R * min(z, R) - min(z, R) ** 2)
+        k = float(soil.k_c) / (2 * a) + float(soil.k_phi)
+        ref = scipy.integrate.quad(lambda r: k * max(z - (R - math.sqrt(R * R - r * r)), 0) ** float(soil.n)
+                                   * 2 * math.pi * r, 0, R, limit=200)[0]
+        assert float(penalty.sphere_normal_force(z, R, soil)) == pytest.approx(ref, rel=1e-5), z

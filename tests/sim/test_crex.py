@@ -1,0 +1,73 @@
+"""The CREX-like MJCF: loads in MuJoCo C, matches Table 3.1, MJX agrees with C under applied forces."""
+import jax
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from iartec_jax.sim import crex
+
+
+@pytest.fixture(scope="module")
+def model():
+    return crex.load_model()
+
+
+def test_model_matches_table_3_1(model):
+    assert model.nu == 26                                   # 6 legs × 4 joints + 2-DoF head
+    assert sum(1 for i in range(model.nu) if model.actuator(i).name.split("_")[0] in crex.LEG_NAMES) == 24
+    assert float(np.sum(model.body_mass)) == pytest.approx(27.0, rel=0.05)
+    assert model.opt.iterations == 1
+    assert np.all(model.geom_contype == 0) and np.all(model.geom_conaffinity == 0)
+    lims = model.actuator_forcerange[:24]
+    assert np.allclose(lims, [-28.0, 28.0])
+    # six passive spring joints
+    springs = [model.joint(f"{n}_spring") for n in crex.LEG_NAMES]
+    assert all(float(j.stiffness[0]) > 0 for j in springs)
+
+
+def test_each_foot_is_a_body_centred_on_its_contact_sphere(model):
+    for b in crex.foot_body_ids(model):
+        assert np.allclose(model.body_ipos[b], 0.0)
+        geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == b]
+        assert len(geoms) == 1 and model.geom_type[geoms[0]] == mujoco.mjtGeom.mjGEOM_SPHERE
+        assert np.allclose(model.geom_pos[geoms[0]], 0.0)
+
+
+def test_foot_wrench_equals_force_at_contact_point(model):
+    d = mujoco.MjData(model)
+    mujoco.mj_forward(model, d)
+    b = int(crex.foot_body_ids(model)[2])
+    com = d.xipos[b].copy()
+    contact = com - np.array([0.0, 0.0, 0.03])
+    F = np.array([12.0, -3.0, 80.0])
+    w = crex.foot_wrench(F, contact, com)
+    q1, q2 = np.zeros(model.nv), np.zeros(model.nv)
+    mujoco.mj_applyFT(model, d, w[:3], w[3:], com, b, q1)
+    mujoco.mj_applyFT(model, d, F, np.zeros(3), contact, b, q2)
+    np.testing.assert_allclose(q1, q2, atol=1e-10)
+
+
+def test_mjx_matches_mujoco_c_with_applied_foot_forces(model, x64):
+    rng = np.random.default_rng(0)
+    d = mujoco.MjData(model)
+    d.ctrl[:] = rng.uniform(-0.3, 0.3, model.nu)
+    feet = crex.foot_body_ids(model)
+    xfrc = np.zeros((model.nbody, 6))
+    xfrc[feet, :3] = rng.normal(size=(6, 3)) * [5, 5, 40]
+    d.xfrc_applied[:] = xfrc
+    mx = mjx.put_model(model)
+    dx = mjx.put_data(model, d)
+    step = jax.jit(mjx.step)
+    for _ in range(100):
+        mujoco.mj_step(model, d)
+        dx = step(mx, dx)
+    assert np.max(np.abs(np.asarray(dx.qpos) - d.qpos)) <= 1e-5
+    assert np.max(np.abs(np.asarray(dx.qvel) - d.qvel)) <= 1e-4
+
+
+def test_no_constraints(model):
+    d = mujoco.MjData(model)
+    d.qpos[7:] = np.random.default_rng(1).uniform(-3, 3, model.nq - 7)
+    mujoco.mj_forward(model, d)
+    assert d.nefc == 0 and not np.any(model.jnt_limited)

@@ -1,0 +1,37 @@
+"""The hexapod stands on soil forces alone: upright, finite, deeper in dry sand than on stiff ground."""
+import jax
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from iartec_jax.sim import crex, rollout
+from iartec_jax.soil import soils
+
+
+@pytest.fixture(scope="module")
+def stand_runs():
+    m = crex.load_model()
+    d = mujoco.MjData(m)
+    d.qpos[:] = crex.stand_qpos(m, clearance=0.005)
+    mujoco.mj_forward(m, d)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    ctrl = crex.stand_ctrl(m)
+    run = jax.jit(lambda dx, soil: rollout.penalty_rollout(mx, dx, soil, ctrl, 1000, feet=tuple(crex.foot_body_ids(m))))
+    sand = soils.get_soil("dry_sand")
+    stiff = sand.replace(k_phi=sand.k_phi * 200.0)           # tile-like: very stiff soil
+    return {name: run(dx, s) for name, s in (("sand", sand), ("stiff", stiff))}
+
+
+def test_stands_upright_without_nan(stand_runs):
+    for name, (d, log) in stand_runs.items():
+        assert np.all(np.isfinite(np.asarray(log.body_z))), name
+        assert float(np.min(log.up_z[-100:])) > 0.99, name          # within ~8 deg of upright
+        total = np.asarray(log.foot_force[-200:, :, 2]).sum(axis=1).mean()
+        assert total == pytest.approx(27.0 * 9.81, rel=0.1), name   # feet carry the weight at rest
+
+
+def test_sinks_deeper_in_sand_than_on_stiff_ground(stand_runs):
+    sand = float(np.mean(stand_runs["sand"][1].sinkage[-200:]))
+    stiff = float(np.mean(stand_runs["stiff"][1].sinkage[-200:]))
+    assert sand > 2.0 * stiff and 0.002 < sand < 0.05
