@@ -40,7 +40,7 @@ class CrexGeometry:
     spring_k: float = 4000.0                  # N/m
     spring_d: float = 60.0                    # N·s/m
     torque_limit: float = 28.0                # N·m
-    kp: float = 150.0                         # servo gain N·m/rad
+    kp: float = 600.0                         # servo gain N·m/rad
     joint_damping: float = 3.0                # N·m·s/rad (gearbox and motor; integrated implicitly)
     armature: float = 0.02                    # kg·m² reflected motor inertia
     timestep: float = 0.002                   # s
