@@ -42,9 +42,13 @@ class GaitParams:
     touchdown_time: chex.Array
 
 
-def gait_params(name: str = "tripod", cycle=1.0, lift=0.05, body_height=0.23, reach=0.41, body_shift=0.0,
+def gait_params(name: str = "tripod", cycle=1.0, lift=0.05, body_height=0.23, reach=0.30, body_shift=0.0,
                 lift_time=0.25, touchdown_time=0.25, duty=None):
-    """GaitParams of a named gait (tripod, ripple, wave); `duty` overrides the gait's stance fraction."""
+    """GaitParams of a named gait (tripod, ripple, wave); `duty` overrides the gait's stance fraction.
+
+    The default reach (0.30 m from the hip, a 0.81 m wide stance) is narrower than CREX's 1 m normal
+    posture: with 28 N·m servos a 27 kg robot on three legs saturates the femur at the wider stance.
+    """
     if name not in GAITS:
         raise ValueError(f"unknown gait '{name}' (known: {', '.join(GAITS)})")
     off, duty0 = GAITS[name]

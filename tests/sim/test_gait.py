@@ -47,12 +47,12 @@ def test_stance_feet_move_against_the_body_motion():
     assert np.all(np.asarray(a)[stance, 2] == np.asarray(a)[stance, 2].min())   # stance feet on the ground plane
 
 
-def test_walks_forward_on_stiff_ground(model):
+def test_walks_forward_on_stiff_ground_with_the_default_gait(model):
     d = mujoco.MjData(model)
     d.qpos[:] = crex.stand_qpos(model, clearance=0.005)
     mujoco.mj_forward(model, d)
     mx, dx = mjx.put_model(model), mjx.put_data(model, d)
-    p = gait.gait_params("wave")
+    p = gait.gait_params()                                   # the default: tripod
     idx = gait.actuator_index(model)
     cmd = jnp.array([0.1, 0.0, 0.0])
 
