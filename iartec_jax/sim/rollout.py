@@ -59,3 +59,66 @@ def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps
 
     (d, _), log = jax.lax.scan(body, (dx, s0), None, length=n_steps)
     return d, log
+
+
+class PTPLog(NamedTuple):
+    """Per-step log of a PTP-coupled rollout: body position (T, 3) [m], body up-axis z (T,), foot
+    sinkage (T, 6) [m], foot forces (T, 6, 3) [N]."""
+
+    body_pos: jax.Array
+    up_z: jax.Array
+    sinkage: jax.Array
+    foot_force: jax.Array
+
+
+def ptp_feet_step(params, bed, feet_state, low, yaw, dt, *, grid, shape, smooth):
+    """Advance one shared soil bed under six feet, one foot after another (each updates its own
+    window of the same N / zb_prev / zs arrays). Returns (bed, feet_state, forces (6, 3))."""
+    from iartec_jax.soil import ptp
+
+    N, zb_prev, zs = bed
+    forces = []
+    new_feet = []
+    for i in range(low.shape[0]):
+        fs = jax.tree_util.tree_map(lambda v: v[i], feet_state)
+        st = ptp.PTPState(N=N, zb_prev=zb_prev, zs=zs, pos=fs[0], yaw=fs[1], slip=fs[2], twist=fs[3])
+        st, out = ptp.ptp_step(params, st, low[i], yaw[i], dt, grid=grid, shape=shape, smooth=smooth)
+        N, zb_prev, zs = st.N, st.zb_prev, st.zs
+        new_feet.append((st.pos, st.yaw, st.slip, st.twist))
+        forces.append(out.force)
+    feet_state = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new_feet)
+    return (N, zb_prev, zs), feet_state, jnp.stack(forces)
+
+
+def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *, feet, shape,
+                radius: float = 0.03, smooth: bool = False):
+    """Run `n_steps` MJX steps with the feet on one shared PTP soil bed (soil.ptp), the soil state
+    carried through the scan; deformation persists across steps and feet.
+
+    Args: params: PTPParams; grid: the bed's ptp.Grid (it must cover the walk); ctrl: (nu,) or a
+    function of time; feet: foot body ids; shape: the foot's soil.objects.Shape.
+    Returns (final mjx.Data, final bed (N, zb_prev, zs), PTPLog).
+    """
+    from iartec_jax.soil import ptp
+
+    feet = jnp.asarray(feet)
+    dt = mx.opt.timestep
+    ctrl_at = ctrl if callable(ctrl) else (lambda t, c=jnp.asarray(ctrl, dx.qpos.dtype): c)
+    st0 = ptp.init_state(grid)
+    bed0 = (st0.N, st0.zb_prev, st0.zs)
+    low0 = dx.xpos[feet] - jnp.array([0.0, 0.0, radius])
+    f0 = (low0, jnp.zeros(6), jnp.zeros((6, 2)), jnp.zeros(6))
+
+    def body(carry, _):
+        d, bed, fs = carry
+        low = d.xpos[feet] - jnp.array([0.0, 0.0, radius])
+        bed, fs, f = ptp_feet_step(params, bed, fs, low.astype(jnp.float32), jnp.zeros(6), dt,
+                                   grid=grid, shape=shape, smooth=smooth)
+        f = f.astype(d.qpos.dtype)
+        w = foot_wrench(f, low, d.xipos[feet], xp=jnp)
+        d = d.replace(xfrc_applied=d.xfrc_applied.at[feet].set(w), ctrl=ctrl_at(d.time).astype(d.qpos.dtype))
+        d = mjx.step(mx, d)
+        return (d, bed, fs), PTPLog(d.qpos[:3], d.xmat[1, 2, 2], jnp.maximum(-low[:, 2], 0.0), f)
+
+    (d, bed, _), log = jax.lax.scan(body, (dx, bed0, f0), None, length=n_steps)
+    return d, bed, log

@@ -1,0 +1,51 @@
+"""The hexapod stands on the PTP soil (shipped fits): weight carried, upright, deeper in dry sand than
+in LETE sand, particles conserved, the footprints stay in the bed."""
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from iartec_jax.sim import crex, rollout
+from iartec_jax.soil import fit, lookup, objects, ptp
+
+FITS = Path(__file__).resolve().parents[2] / "fits"
+GRID = ptp.make_grid((-0.6, 0.6), (-0.7, 0.7), 0.08, 0.01)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    m = crex.load_model()
+    d = mujoco.MjData(m)
+    d.qpos[:] = crex.stand_qpos(m, clearance=0.003)
+    mujoco.mj_forward(m, d)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    run = jax.jit(lambda params: rollout.ptp_rollout(mx, dx, params, GRID, crex.stand_ctrl(m), 1000,
+                                                     feet=tuple(crex.foot_body_ids(m)),
+                                                     shape=objects.OBJECTS["S60F"]))
+    out = {}
+    for soil in ("dry_sand", "lete_sand"):
+        doc = lookup.load_fit(FITS / f"S60F_{soil}.json")
+        p = {k: jnp.asarray(v) for k, v in {**doc["params"], **doc["law"]}.items()}
+        out[soil] = run(fit.ptp_params(p, GRID.h[2], 16))
+    return out
+
+
+def test_stands_on_ptp_soil(runs):
+    for soil, (d, bed, log) in runs.items():
+        assert np.all(np.isfinite(np.asarray(log.body_pos))), soil
+        assert float(np.min(log.up_z)) > 0.99, soil
+        weight = 27.0 * 9.81
+        assert np.asarray(log.foot_force[-200:, :, 2]).sum(axis=1).mean() == pytest.approx(weight, rel=0.05), soil
+        assert float(jnp.sum(bed[0])) == pytest.approx(float(jnp.sum(ptp.init_state(GRID).N)), rel=1e-6), soil
+
+
+def test_deeper_in_sand_and_footprints_persist(runs):
+    sand = float(np.mean(runs["dry_sand"][2].sinkage[-100:]))
+    lete = float(np.mean(runs["lete_sand"][2].sinkage[-100:]))
+    assert sand > 2.0 * lete > 0.0
+    zs = np.asarray(runs["dry_sand"][1][2])        # plastic surface: six footprints pressed in
+    assert (zs < -0.02).sum() >= 6 and zs.max() == 0.0
