@@ -42,7 +42,7 @@ class GaitParams:
     touchdown_time: chex.Array
 
 
-def gait_params(name: str = "tripod", cycle=1.0, lift=0.05, body_height=0.23, reach=0.30, body_shift=0.0,
+def gait_params(name: str = "tripod", cycle=1.0, lift=0.09, body_height=0.23, reach=0.30, body_shift=0.0,
                 lift_time=0.25, touchdown_time=0.25, duty=None):
     """GaitParams of a named gait (tripod, ripple, wave); `duty` overrides the gait's stance fraction.
 

@@ -49,3 +49,31 @@ def test_deeper_in_sand_and_footprints_persist(runs):
     assert sand > 2.0 * lete > 0.0
     zs = np.asarray(runs["dry_sand"][1][2])        # plastic surface: six footprints pressed in
     assert (zs < -0.02).sum() >= 6 and zs.max() == 0.0
+
+
+def test_walks_on_ptp_soil_with_the_default_gait():
+    from iartec_jax.sim import gait
+
+    m = crex.load_model()
+    d = mujoco.MjData(m)
+    d.qpos[:] = crex.stand_qpos(m, clearance=0.003)
+    mujoco.mj_forward(m, d)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    grid = ptp.make_grid((-0.6, 1.0), (-0.7, 0.7), 0.08, 0.01)
+    p, idx, cmd = gait.gait_params(), gait.actuator_index(m), jnp.array([0.1, 0.0, 0.0])
+
+    def ctrl(t):
+        return gait.ctrl_vector(gait.leg_ik(gait.foot_targets(p, t, cmd * jnp.clip(t, 0.0, 1.0))), idx)
+
+    run = jax.jit(lambda params: rollout.ptp_rollout(mx, dx, params, grid, ctrl, 2500, feet=tuple(crex.foot_body_ids(m)),
+                                                     shape=objects.OBJECTS["S60F"]))
+    res = {}
+    for soil in ("lete_sand", "dry_sand"):
+        doc = lookup.load_fit(FITS / f"S60F_{soil}.json")
+        prm = fit.ptp_params({k: jnp.asarray(v) for k, v in {**doc["params"], **doc["law"]}.items()}, grid.h[2], 16)
+        _, _, log = run(prm)
+        x = np.asarray(log.body_pos)
+        res[soil] = ((x[-1, 0] - x[-1500, 0]) / 3.0, float(np.mean(log.sinkage[-500:])), float(np.min(log.up_z)))
+    assert res["lete_sand"][0] >= 0.05 and res["dry_sand"][0] > 0.03
+    assert res["dry_sand"][1] > 2.0 * res["lete_sand"][1]
+    assert min(r[2] for r in res.values()) > 0.98
