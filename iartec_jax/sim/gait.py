@@ -115,3 +115,15 @@ def ctrl_vector(angles, actuator_index):
 def actuator_index(model) -> np.ndarray:
     """(6, 4) actuator ids of the leg servos in LEG_NAMES × JOINTS order."""
     return np.array([[model.actuator(f"{leg}_{j}").id for j in JOINTS] for leg in LEG_NAMES])
+
+
+def command_ctrl(p: GaitParams, command, act_index, ramp_time: float = 1.0, g: CrexGeometry = CrexGeometry()):
+    """Control function t → (nu,) servo targets walking with `command` (3,) (v_x, v_y, ω), the
+    command ramped up over `ramp_time` [s] from standing."""
+    command = jnp.asarray(command, jnp.float32)
+
+    def ctrl(t):
+        scale = jnp.clip(t / ramp_time, 0.0, 1.0) if ramp_time > 0 else 1.0
+        return ctrl_vector(leg_ik(foot_targets(p, t, command * scale, g), g), act_index)
+
+    return ctrl

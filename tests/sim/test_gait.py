@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from mujoco import mjx
 
+from tests.sim.helpers import standing_mjx
 from iartec_jax.sim import crex, gait, rollout
 from iartec_jax.soil import soils
 
@@ -48,16 +48,12 @@ def test_stance_feet_move_against_the_body_motion():
 
 
 def test_walks_forward_on_stiff_ground_with_the_default_gait(model):
-    d = mujoco.MjData(model)
-    d.qpos[:] = crex.stand_qpos(model, clearance=0.005)
-    mujoco.mj_forward(model, d)
-    mx, dx = mjx.put_model(model), mjx.put_data(model, d)
+    model, mx, dx = standing_mjx(0.005)
     p = gait.gait_params()                                   # the default: tripod
     idx = gait.actuator_index(model)
     cmd = jnp.array([0.1, 0.0, 0.0])
 
-    def ctrl(t):
-        return gait.ctrl_vector(gait.leg_ik(gait.foot_targets(p, t, cmd * jnp.clip(t, 0.0, 1.0))), idx)
+    ctrl = gait.command_ctrl(p, cmd, idx)
 
     soil = soils.get_soil("dry_sand")
     soil = soil.replace(k_phi=soil.k_phi * 200.0)

@@ -4,11 +4,10 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
+from tests.sim.helpers import standing_mjx
 from iartec_jax.sim import crex, rollout
 from iartec_jax.soil import fit, lookup, objects, ptp
 
@@ -18,11 +17,7 @@ GRID = ptp.make_grid((-0.6, 0.6), (-0.7, 0.7), 0.08, 0.01)
 
 @pytest.fixture(scope="module")
 def runs():
-    m = crex.load_model()
-    d = mujoco.MjData(m)
-    d.qpos[:] = crex.stand_qpos(m, clearance=0.003)
-    mujoco.mj_forward(m, d)
-    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    m, mx, dx = standing_mjx(0.003)
     run = jax.jit(lambda params: rollout.ptp_rollout(mx, dx, params, GRID, crex.stand_ctrl(m), 1000,
                                                      feet=tuple(crex.foot_body_ids(m)),
                                                      shape=objects.OBJECTS["S60F"]))
@@ -54,16 +49,11 @@ def test_deeper_in_sand_and_footprints_persist(runs):
 def test_walks_on_ptp_soil_with_the_default_gait():
     from iartec_jax.sim import gait
 
-    m = crex.load_model()
-    d = mujoco.MjData(m)
-    d.qpos[:] = crex.stand_qpos(m, clearance=0.003)
-    mujoco.mj_forward(m, d)
-    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    m, mx, dx = standing_mjx(0.003)
     grid = ptp.make_grid((-0.6, 1.0), (-0.7, 0.7), 0.08, 0.01)
     p, idx, cmd = gait.gait_params(), gait.actuator_index(m), jnp.array([0.1, 0.0, 0.0])
 
-    def ctrl(t):
-        return gait.ctrl_vector(gait.leg_ik(gait.foot_targets(p, t, cmd * jnp.clip(t, 0.0, 1.0))), idx)
+    ctrl = gait.command_ctrl(p, cmd, idx)
 
     run = jax.jit(lambda params: rollout.ptp_rollout(mx, dx, params, grid, ctrl, 2500, feet=tuple(crex.foot_body_ids(m)),
                                                      shape=objects.OBJECTS["S60F"]))

@@ -1,20 +1,15 @@
 """100 random walks (commands and built-in soils drawn at random), vmapped: no NaN, no fall."""
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
-from mujoco import mjx
 
+from tests.sim.helpers import standing_mjx
 from iartec_jax.sim import crex, gait, rollout
 from iartec_jax.soil import soils
 
 
 def test_hundred_random_walks_stay_upright():
-    m = crex.load_model()
-    d = mujoco.MjData(m)
-    d.qpos[:] = crex.stand_qpos(m, clearance=0.005)
-    mujoco.mj_forward(m, d)
-    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    m, mx, dx = standing_mjx(0.005)
     p, idx, feet = gait.gait_params(), gait.actuator_index(m), tuple(crex.foot_body_ids(m))
     table = [soils.get_soil(n) for n in soils.SOILS]
     stacked = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *table)
@@ -27,8 +22,7 @@ def test_hundred_random_walks_stay_upright():
     def one(cmd, k):
         soil = jax.tree_util.tree_map(lambda v: v[k], stacked)
 
-        def ctrl(t):
-            return gait.ctrl_vector(gait.leg_ik(gait.foot_targets(p, t, cmd * jnp.clip(t, 0.0, 1.0))), idx)
+        ctrl = gait.command_ctrl(p, cmd, idx)
 
         _, log = rollout.penalty_rollout(mx, dx, soil, ctrl, 1000, feet=feet)
         return jnp.min(log.up_z), jnp.min(log.body_z), jnp.all(jnp.isfinite(log.body_z))

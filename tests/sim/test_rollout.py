@@ -1,21 +1,16 @@
 """The hexapod stands on soil forces alone: upright, finite, deeper in dry sand than on stiff ground."""
 import jax
-import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
+from tests.sim.helpers import standing_mjx
 from iartec_jax.sim import crex, rollout
 from iartec_jax.soil import soils
 
 
 @pytest.fixture(scope="module")
 def stand_runs():
-    m = crex.load_model()
-    d = mujoco.MjData(m)
-    d.qpos[:] = crex.stand_qpos(m, clearance=0.005)
-    mujoco.mj_forward(m, d)
-    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    m, mx, dx = standing_mjx(0.005)
     ctrl = crex.stand_ctrl(m)
     run = jax.jit(lambda dx, soil: rollout.penalty_rollout(mx, dx, soil, ctrl, 1000, feet=tuple(crex.foot_body_ids(m))))
     sand = soils.get_soil("dry_sand")
