@@ -6,13 +6,20 @@ follows with the terrain world. Units: m, s, N, rad.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
+import numpy as np
 from mujoco import mjx
 
-from iartec_jax.sim.crex import foot_wrench
+from iartec_jax.sim.crex import (JOINTS, LEG_NAMES, CrexGeometry, foot_body_ids, foot_wrench, load_model,
+                                 stand_ctrl, stand_qpos)
+from iartec_jax.sim.gait import GaitParams, actuator_index, ctrl_vector, foot_targets, gait_params, leg_ik
+from iartec_jax.sim.sensors import T_AMB, measure
+from iartec_jax.sim.world import World, cell_of, ground, soil_at
 from iartec_jax.soil.bekker import BekkerSoil
 from iartec_jax.soil.penalty import PenaltyState, penalty_step
 
@@ -122,3 +129,269 @@ def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *
 
     (d, bed, _), log = jax.lax.scan(body, (dx, bed0, f0), None, length=n_steps)
     return d, bed, log
+
+
+# ----------------------------------------------------------------------------------------------
+# The rollout API: a robot in a terrain world, a command, a seed → final state and the log.
+
+@chex.dataclass(frozen=True)
+class SimParams:
+    """Differentiable parameters of a walk besides the world's soils: gait (GaitParams) and the
+    sensor-noise scale `noise` () (1 = nominal sensor noise, 0 = noiseless)."""
+
+    gait: GaitParams
+    noise: chex.Array
+
+
+def sim_params(gait_name: str = "tripod", noise: float = 1.0, **gait_kw) -> SimParams:
+    """SimParams of a named gait (see gait.gait_params for the keywords)."""
+    return SimParams(gait=gait_params(gait_name, **gait_kw), noise=jnp.asarray(noise, jnp.float32))
+
+
+BELLY_R = 0.04    # radius of the four belly contact spheres [m]
+
+
+class SimState(NamedTuple):
+    """Final state of a walk: MJX data, contact states of the 6 feet and 4 belly points (PenaltyState
+    with fields (10, …), and the class each stands in, −1 in the air), winding
+    temperatures (24,) [°C]."""
+
+    d: mjx.Data
+    contact: PenaltyState
+    temp: jax.Array
+
+
+class WalkLog(NamedTuple):
+    """Per-sample log (S = n_steps / substeps samples at the sensor rate):
+    t (S,) [s]; channels (S, 215) (sensors.channel_names); body_pos (S, 3) [m]; up_z (S,) body up-axis
+    z component; sinkage (S, 6) [m] below the local ground; contact (S, 6) 0/1; foot_force (S, 6, 3)
+    [N]; cls (S,) terrain class under the body; cell (S, 2) map cell (ix, iy) under the body;
+    energy (S,) positive mechanical work of the joints since the last sample [J]."""
+
+    t: jax.Array
+    channels: jax.Array
+    body_pos: jax.Array
+    up_z: jax.Array
+    sinkage: jax.Array
+    contact: jax.Array
+    foot_force: jax.Array
+    cls: jax.Array
+    cell: jax.Array
+    energy: jax.Array
+
+
+@dataclass(frozen=True, eq=False)
+class Sim:
+    """The static part of a simulation: the MuJoCo/MJX model, the standing start, index arrays,
+    sensor rate. Build with make_sim; hashable by identity (so jitted rollouts are cached per Sim)."""
+
+    model: object
+    mx: object
+    dx0: object
+    feet: tuple
+    idx: dict
+    act_index: np.ndarray
+    substeps: int
+    radius: float
+    ramp_time: float
+    geometry: CrexGeometry
+    mass: float
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def rate(self) -> float:
+        return 1.0 / (self.dt * self.substeps)
+
+
+def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_time: float = 1.0,
+             clearance: float = 0.005) -> Sim:
+    """A Sim of the CREX-like hexapod logging at `rate` [Hz] (a divisor of the 500 Hz physics rate)."""
+    import mujoco
+
+    model = load_model(geometry)
+    sub = 1.0 / (rate * model.opt.timestep)
+    if not (rate > 0 and abs(sub - round(sub)) < 1e-6 and round(sub) >= 1):
+        raise ValueError(f"rate {rate!r} Hz must divide the physics rate {1 / model.opt.timestep:g} Hz")
+    d = mujoco.MjData(model)
+    d.qpos[:] = stand_qpos(model, clearance=clearance, g=geometry)
+    d.ctrl[:] = stand_ctrl(model)
+    mujoco.mj_forward(model, d)
+    jn = [model.joint(f"{leg}_{j}").id for leg in LEG_NAMES for j in JOINTS]
+    idx = dict(jq=jnp.asarray(model.jnt_qposadr[jn]), jv=jnp.asarray(model.jnt_dofadr[jn]),
+               act=jnp.asarray(actuator_index(model).reshape(-1)),
+               sq=jnp.asarray([model.jnt_qposadr[model.joint(f"{leg}_spring").id] for leg in LEG_NAMES]),
+               feet=jnp.asarray(foot_body_ids(model)),
+               hips=jnp.asarray([model.body(f"{leg}_coxa").id for leg in LEG_NAMES]),
+               leg_mass=jnp.asarray([model.body_subtreemass[model.body(f"{leg}_coxa").id] for leg in LEG_NAMES],
+                                    jnp.float32))
+    return Sim(model=model, mx=mjx.put_model(model), dx0=mjx.put_data(model, d), feet=tuple(foot_body_ids(model)),
+               idx=idx, act_index=actuator_index(model), substeps=int(round(sub)), radius=geometry.foot_radius,
+               ramp_time=ramp_time, geometry=geometry, mass=float(model.body_subtreemass[1]))
+
+
+def _start(sim: Sim, world: World, start, dtype):
+    """Standing data at start (x, y, yaw), lifted so no foot starts below the local ground."""
+    x, y, yaw = start[0], start[1], start[2]
+    d = sim.dx0
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    rot = jnp.array([[c, -s], [s, c]])
+    feet0 = d.xpos[jnp.asarray(sim.feet), :2] - d.qpos[:2]
+    h, _ = ground(world, feet0 @ rot.T + jnp.array([x, y]))
+    qpos = d.qpos.at[0].set(x).at[1].set(y).at[2].add(jnp.max(h)).at[3:7].set(
+        jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
+    d = jax.tree_util.tree_map(lambda v: v.astype(dtype) if jnp.issubdtype(v.dtype, jnp.floating) else v,
+                               d.replace(qpos=qpos))
+    return mjx.forward(sim.mx, d)
+
+
+def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: int, start=(0.0, 0.0, 0.0)):
+    """Walk `n_steps` physics steps (dt = sim.dt) in `world`.
+
+    Args: params: SimParams; world: World; command: (3,) (v_x [m/s], v_y [m/s], ω [rad/s]) in the
+    body frame, or (S, 3) one per log sample; key: PRNG key (sensor noise); n_steps: a multiple of
+    sim.substeps (static); start: (x, y, yaw) [m, m, rad].
+    Returns (SimState, WalkLog). Pure: jit with n_steps static, vmap over any of params, world,
+    command, key (see rollout_batch).
+    """
+    if n_steps <= 0 or n_steps % sim.substeps:
+        raise ValueError(f"n_steps={n_steps} must be a positive multiple of {sim.substeps} (the sensor period)")
+    S, K = n_steps // sim.substeps, sim.substeps
+    dtype = world.soil.k_phi.dtype
+    command = jnp.asarray(command, dtype)
+    cmd = jnp.broadcast_to(command, (S, 3)) if command.ndim == 1 else command
+    if cmd.shape != (S, 3):
+        raise ValueError(f"command must be (3,) or ({S}, 3), got {command.shape}")
+    mx, feet, R, dt = sim.mx, jnp.asarray(sim.feet), sim.radius, sim.dt
+    d0 = _start(sim, world, jnp.asarray(start, dtype), dtype)
+    # contact points: the six feet, and four belly spheres under the body box's corners (the body
+    # rests on its belly where the feet sink deep, as in snow, instead of passing through the ground)
+    bx, by, bz = (v / 2 for v in sim.geometry.body_size)
+    corners = jnp.array([[sx * (bx - 0.05), sy * (by - 0.04), -bz / 2 + BELLY_R] for sx in (1, -1) for sy in (1, -1)],
+                        dtype)
+    radii = jnp.asarray([R] * 6 + [BELLY_R] * 4, dtype)
+    ez = jnp.stack([jnp.zeros(10), jnp.zeros(10), radii], 1)
+    contact_step = jax.vmap(lambda soil, st, p, damp, r: penalty_step(soil, st, p, dt, R=r, damping=damp))
+
+    def foot_velocity(d):
+        """World linear velocity (6, 3) [m/s] of the foot centres (cvel is about the tree's COM)."""
+        cv = d.cvel[feet]
+        return cv[:, 3:] + jnp.cross(cv[:, :3], d.xpos[feet] - d.subtree_com[1])
+
+    def points(d):
+        """Lowest points (10, 3) of the foot and belly spheres [m]."""
+        belly = d.xpos[1] + corners @ d.xmat[1].T
+        return jnp.concatenate([d.xpos[feet], belly]) - ez
+
+    def foot_contact(d, cs, held):
+        # a foot keeps the soil it touched down on until it leaves the ground (a foot sunk into sand
+        # that slides over a class edge stays in its footprint instead of meeting tile at depth)
+        low = points(d)
+        h, cls_now = ground(world, low[:, :2])
+        cls = jnp.where(held >= 0, held, cls_now)
+        soil, damp = soil_at(world, cls)
+        rel = low - jnp.stack([jnp.zeros(10), jnp.zeros(10), h], 1).astype(dtype)
+        cs, f = contact_step(soil, cs, rel, damp, radii)
+        sink = jnp.maximum(-rel[:, 2], 0.0)
+        w_feet = foot_wrench(f[:6], low[:6], d.xipos[feet], xp=jnp)
+        w_body = jnp.sum(foot_wrench(f[6:], low[6:], d.xipos[1], xp=jnp), 0)
+        xfrc = d.xfrc_applied.at[feet].set(w_feet).at[1].set(w_body)
+        return cs, xfrc, f[:6], low[:6], sink[:6], jnp.where(sink > 0, cls, -1)
+
+    def physics(carry, _, c):
+        d, (cs, held), e = carry
+        cs, xfrc, f, low, sink, held = foot_contact(d, cs, held)
+        scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
+        target = leg_ik(foot_targets(params.gait, d.time, c * scale, sim.geometry), sim.geometry)
+        ctrl = ctrl_vector(target, sim.act_index).astype(dtype)
+        d = d.replace(xfrc_applied=xfrc, ctrl=ctrl)
+        d = mjx.step(mx, d)
+        pw = jnp.abs(d.actuator_force[sim.idx["act"]] * d.qvel[sim.idx["jv"]])
+        return (d, (cs, held), e + jnp.sum(pw) * dt), (f, low, sink)
+
+    def sample(carry, inp):
+        d, cs, temp = carry
+        c, k = inp
+        v_feet, v_body = foot_velocity(d), d.qvel[:3]
+        (d, cs, e), (f, low, sink) = jax.lax.scan(
+            lambda cr, x: physics(cr, x, c), (d, cs, jnp.zeros((), dtype)), None, length=K)
+        f, low, sink = f[-1], low[-1], sink[-1]
+        # accelerometers read the mean acceleration over the sample period (anti-aliased)
+        acc = (foot_velocity(d) - v_feet) / (K * dt)
+        body_acc = (d.qvel[:3] - v_body) / (K * dt)
+        ch, temp, _ = measure(sim.idx, d, temp, f, low, acc, body_acc, K * dt, k, params.noise)
+        body = d.qpos[:3]
+        _, cls = ground(world, body[:2])
+        out = WalkLog(t=d.time, channels=ch, body_pos=body, up_z=d.xmat[1, 2, 2], sinkage=sink,
+                      contact=(sink > 0).astype(dtype), foot_force=f, cls=cls, cell=cell_of(world, body[:2]), energy=e)
+        return (d, cs, temp), out
+
+    cs0 = (PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), jnp.full(10, -1, jnp.int32))
+    temp0 = jnp.full(24, T_AMB, dtype)
+    keys = jax.random.split(key, S)
+    (d, cs, temp), log = jax.lax.scan(sample, (d0, cs0, temp0), (cmd, keys))
+    return SimState(d, cs, temp), log
+
+
+def metrics(sim: Sim, log: WalkLog, start=None) -> dict:
+    """Walk metrics (jnp scalars, differentiable): distance_m (planar, from the start to the last
+    sample), speed_m_s (over the log's duration), forward_m (along the start heading), mean_sinkage_m
+    (over feet in contact), cost_of_transport (joint positive mechanical work / (m g distance))."""
+    p0 = sim.dx0.qpos[:2] if start is None else jnp.asarray(start)[:2]
+    yaw0 = 0.0 if start is None else jnp.asarray(start)[2]
+    disp = log.body_pos[-1, :2] - p0
+    dist = jnp.sqrt(jnp.sum(disp**2) + 1e-12)
+    duration = log.t[-1]
+    sink = jnp.sum(log.sinkage * log.contact) / jnp.maximum(jnp.sum(log.contact), 1.0)
+    return dict(distance_m=dist, speed_m_s=dist / duration,
+                forward_m=disp[0] * jnp.cos(yaw0) + disp[1] * jnp.sin(yaw0), mean_sinkage_m=sink,
+                cost_of_transport=jnp.sum(log.energy) / (sim.mass * 9.81 * jnp.maximum(dist, 1e-3)))
+
+
+_JITTED: dict = {}
+
+
+def batched_rollout(sim: Sim, n_steps: int):
+    """jit(vmap(rollout)) over a leading batch axis of params, world, command, key and start;
+    cached per (Sim, n_steps) so repeated calls share one compilation."""
+    k = (id(sim), n_steps)
+    if k not in _JITTED:
+        fn = jax.vmap(lambda p, w, c, key, s: rollout(sim, p, w, c, key, n_steps, s))
+        _JITTED[k] = (sim, jax.jit(fn))
+    return _JITTED[k][1]
+
+
+def rollout_batch(sim: Sim, params, worlds, commands, keys, n_steps: int, starts=None, devices=None):
+    """Run a batch of walks, the batch sharded over `devices` (default jax.devices()).
+
+    Every argument carries a leading batch axis B (use `stack` to build one from lists); B is padded
+    to a multiple of the device count and the padding dropped from the result. The same call runs on
+    one CPU, many accelerators, or several hosts' devices (a 1-D `batch` mesh, jax.sharding).
+    Returns (SimState, WalkLog) with leading axis B.
+    """
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devices = list(jax.devices() if devices is None else devices)
+    B = int(jax.tree_util.tree_leaves(keys)[0].shape[0])
+    if starts is None:
+        starts = jnp.zeros((B, 3), jnp.float32)
+    args = (params, worlds, commands, keys, starts)
+    for name, a in zip(("params", "worlds", "commands", "keys", "starts"), args):
+        sizes = {int(v.shape[0]) if v.ndim else -1 for v in jax.tree_util.tree_leaves(a)}
+        if sizes != {B}:
+            raise ValueError(f"rollout_batch: every leaf of {name} needs a leading batch axis of {B}, got {sorted(sizes)}")
+    pad = (-B) % len(devices)
+    if pad:
+        args = jax.tree_util.tree_map(lambda v: jnp.concatenate([v, jnp.repeat(v[-1:], pad, 0)]), args)
+    if len(devices) > 1:
+        sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
+        args = jax.device_put(args, sharding)
+    out = batched_rollout(sim, n_steps)(*args)
+    return jax.tree_util.tree_map(lambda v: v[:B], out) if pad else out
+
+
+def stack(items):
+    """Stack a list of pytrees (params, worlds of one shape, …) into one with a leading batch axis."""
+    return jax.tree_util.tree_map(lambda *v: jnp.stack(v), *items)

@@ -36,7 +36,8 @@ def sphere_normal_force(z, R, soil: BekkerSoil):
     """
     z = jnp.maximum(z, 0.0)
     zc = jnp.minimum(z, R)
-    a = jnp.sqrt(jnp.maximum(2 * R * zc - zc * zc, 0.0))
+    q = 2 * R * zc - zc * zc
+    a = jnp.where(q > 1e-14, jnp.sqrt(jnp.where(q > 1e-14, q, 1.0)), 0.0)   # finite gradient at z = 0
     b = jnp.maximum(2 * a, 1e-6)
     k = soil.k_c / b + soil.k_phi
     n = soil.n

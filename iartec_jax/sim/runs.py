@@ -1,0 +1,157 @@
+"""Walk runs as a user starts them: one walk or a batch of walks on named terrains, to CSV logs.
+
+The orchestration behind `iartec sim walk` and `iartec sim batch` (the CLI only parses and prints):
+size a world to the walk, turn seconds into physics steps, run the jitted (batched) rollout, turn
+class indices into labels, write one CSV per walk (atomically) and an index. Units: m, s, rad.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from iartec_jax.io import atomic_write_text
+from iartec_jax.sim import rollout, sensors, world
+
+
+@dataclass
+class WalkResult:
+    """One walk: its labels and metrics (floats) and the numpy log."""
+
+    terrain: str
+    command: tuple
+    gait: str
+    seed: int
+    metrics: dict
+    log: object
+    names: tuple
+
+
+def n_steps_for(sim: rollout.Sim, seconds: float) -> int:
+    """Physics steps of a walk of `seconds` [s], rounded up to whole sensor samples."""
+    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"seconds must be a positive number, got {seconds!r}")
+    return int(math.ceil(seconds / (sim.dt * sim.substeps) - 1e-9)) * sim.substeps
+
+
+def world_for(terrain: str | None, seconds: float, speed: float, world_file=None, seed: int = 0):
+    """The world of a walk: the world file, or a square of one terrain centred on the start, big
+    enough for `seconds` at `speed` [m/s] in any direction (at least 6 m)."""
+    if world_file is not None:
+        return world.load_world(world_file, seed=seed)
+    side = max(6.0, 3.0 + 2.2 * abs(speed) * seconds)
+    n = int(math.ceil(side / 0.5))
+    return world.make_world([terrain], np.zeros((n, n), int), 0.5, origin=(-n * 0.25, -n * 0.25), seed=seed)
+
+
+def metrics_of(sim, log, start=None) -> dict:
+    return {k: float(v) for k, v in rollout.metrics(sim, log, start).items()}
+
+
+def walk(sim: rollout.Sim, terrain: str | None, seconds: float, *, gait: str = "tripod", command=(0.1, 0.0, 0.0),
+         seed: int = 0, noise: float = 1.0, world_file=None) -> WalkResult:
+    """One walk (jitted); returns a WalkResult (log as numpy)."""
+    n_steps = n_steps_for(sim, seconds)
+    w, names = world_for(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed)
+    params = rollout.sim_params(gait, noise=noise)
+    run = jax.jit(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps))
+    _, log = run(params, w, jnp.asarray(command, jnp.float32), jax.random.PRNGKey(seed))
+    m = metrics_of(sim, log)
+    log = jax.tree_util.tree_map(np.asarray, log)
+    label = terrain if world_file is None else Path(world_file).stem
+    return WalkResult(label, tuple(float(c) for c in command), gait, seed, m, log, names)
+
+
+def write_walk(path, res: WalkResult) -> None:
+    """The walk's CSV log (sensors.write_csv) with per-sample terrain labels and map cells."""
+    labels = [res.names[int(c)] for c in res.log.cls]
+    sensors.write_csv(path, res.log.t, res.log.channels, labels, res.log.cell)
+
+
+def batch_plan(n: int, terrains, seed: int = 0, gaits=("tripod",), speed=(0.05, 0.12), lateral=0.03, turn=0.2):
+    """Walk specs of a batch: terrains in turn (balanced classes), commands and gaits drawn at random.
+    Returns a list of dicts (terrain, gait, command, seed)."""
+    if n < 1:
+        raise ValueError(f"n must be at least 1, got {n}")
+    for t in terrains:
+        world.terrain_spec(t, "terrains")
+    rng = np.random.default_rng(seed)
+    plan = []
+    for i in range(n):
+        cmd = (rng.uniform(*speed), rng.uniform(-lateral, lateral), rng.uniform(-turn, turn))
+        plan.append(dict(terrain=terrains[i % len(terrains)], gait=gaits[rng.integers(len(gaits))],
+                         command=tuple(float(c) for c in cmd), seed=seed * 100003 + i))
+    return plan
+
+
+INDEX_FIELDS = ("file", "terrain", "gait", "v_x", "v_y", "omega", "seed", "distance_m", "speed_m_s",
+                "mean_sinkage_m", "cost_of_transport")
+
+
+def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 16, noise: float = 1.0,
+              progress=None) -> list[dict]:
+    """Run the walks of `plan` in vmapped chunks (sharded over the devices) and write
+    out_dir/<terrain>/walk_NNNN.csv (a classifier dataset folder) and out_dir/index.csv.
+    Returns the index rows."""
+    out = Path(out_dir)
+    n_steps = n_steps_for(sim, seconds)
+    vmax = max(np.hypot(p["command"][0], p["command"][1]) for p in plan)
+    side = max(6.0, 3.0 + 2.2 * vmax * seconds)
+    cells = int(math.ceil(side / 0.5))
+    names = tuple(sorted({p["terrain"] for p in plan}))
+    rows = []
+    for lo in range(0, len(plan), chunk):
+        part = plan[lo: lo + chunk]
+        ws = [world.make_world(list(names), np.full((cells, cells), names.index(p["terrain"])), 0.5,
+                               origin=(-cells * 0.25, -cells * 0.25), seed=p["seed"])[0] for p in part]
+        params = rollout.stack([rollout.sim_params(p["gait"], noise=noise) for p in part])
+        cmds = jnp.asarray([p["command"] for p in part], jnp.float32)
+        keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in part])
+        _, log = rollout.rollout_batch(sim, params, rollout.stack(ws), cmds, keys, n_steps)
+        for j, p in enumerate(part):
+            lg = jax.tree_util.tree_map(lambda v: v[j], log)
+            m = metrics_of(sim, lg)
+            lg = jax.tree_util.tree_map(np.asarray, lg)
+            i = lo + j
+            rel = f"{p['terrain']}/walk_{i:04d}.csv"
+            (out / p["terrain"]).mkdir(parents=True, exist_ok=True)
+            write_walk(out / rel, WalkResult(p["terrain"], p["command"], p["gait"], p["seed"], m, lg, names))
+            rows.append(dict(file=rel, terrain=p["terrain"], gait=p["gait"], v_x=p["command"][0], v_y=p["command"][1],
+                             omega=p["command"][2], seed=p["seed"], **m))
+        if progress:
+            progress(min(lo + chunk, len(plan)))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=INDEX_FIELDS, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write_text(out / "index.csv", buf.getvalue())
+    return rows
+
+
+def plot_walk(path, res: WalkResult) -> None:
+    """Trajectory, body height and foot sinkage of one walk as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from iartec_jax.io import atomic_savefig
+
+    lg = res.log
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    ax[0].plot(lg.body_pos[:, 0], lg.body_pos[:, 1], "k")
+    ax[0].set(xlabel="x [m]", ylabel="y [m]", title=f"trajectory on {res.terrain}", aspect="equal")
+    ax[1].plot(lg.t, lg.body_pos[:, 2], "k")
+    ax[1].set(xlabel="t [s]", ylabel="body height [m]")
+    ax[2].plot(lg.t, lg.sinkage * 1e3, lw=0.7)
+    ax[2].set(xlabel="t [s]", ylabel="foot sinkage [mm]", title=f"mean {res.metrics['mean_sinkage_m'] * 1e3:.1f} mm")
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+    plt.close(fig)

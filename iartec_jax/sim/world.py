@@ -1,0 +1,251 @@
+"""Terrain world: a 2-D grid of terrain classes, each a soil plus a roughness heightfield.
+
+A world is a grid of cells (row index = y, column = x, cell (0, 0) with its corner at `origin`),
+each holding a terrain class; a class is a Bekker–Wong soil (the feet meet it through soil.penalty,
+or through the PTP bed, see sim.rollout) with a contact damping, and a random roughness of given
+amplitude (standard deviation) and correlation length. Rigid floor (tile) is a very stiff soil.
+The heightfield is sampled on its own finer grid and read by bilinear interpolation; the class under
+a point is the cell it falls in (points outside the map take the nearest edge cell).
+
+`World` is a pytree (jit/vmap-able; its soils are differentiable leaves); class names stay outside
+it, in the `names` tuple returned with it. Units: m, Pa, N·s/m.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from iartec_jax.soil import soils
+from iartec_jax.soil.bekker import BekkerSoil
+
+_DEG = math.pi / 180.0
+
+#: built-in terrain classes: soil (a built-in soil name or SI fields), damping [N·s/m], roughness
+#: (height standard deviation [m]) and its correlation length [m], and where the values come from.
+TERRAINS: dict[str, dict] = {
+    "tile": dict(soil=dict(k_c=0.0, k_phi=1e8, n=1.0, c=0.0, phi=35 * _DEG, K=1e-3, gamma=2e4, k_e=1e10),
+                 damping=80.0, roughness=0.0, correlation=0.1,
+                 source="rigid floor as a very stiff soil (~3 mm under a 60 mm foot at a third of the "
+                        "robot's weight); friction of rubber on tile; project choice"),
+    "grass": dict(soil=dict(k_c=5.0e3, k_phi=1.2e6, n=0.7, c=4.0e3, phi=30 * _DEG, K=0.03, gamma=15e3, k_e=1e8),
+                  damping=80.0, roughness=0.008, correlation=0.15,
+                  source="no published Bekker set for turf: sandy loam (Wong Table 2.3) with root "
+                         "cohesion and a compliant shear modulus; project choice"),
+    "gravel": dict(soil=dict(k_c=0.0, k_phi=2.0e7, n=1.0, c=0.0, phi=40 * _DEG, K=0.008, gamma=17e3, k_e=1e9),
+                   damping=80.0, roughness=0.012, correlation=0.04,
+                   source="stiff cohesionless granular layer with a high friction angle and short-wavelength "
+                          "roughness; project choice, not a measurement"),
+    "sand": dict(soil="dry_sand", damping=80.0, roughness=0.004, correlation=0.3,
+                 source="dry sand of the built-in soil table (Wong Table 2.3, LLL)"),
+}
+for _name in soils.SOILS:           # every published soil of the soil table is a (deformable) terrain
+    TERRAINS.setdefault(_name, dict(soil=_name, damping=80.0, roughness=0.003, correlation=0.3,
+                                    source=soils.SOILS[_name]["source"]))
+
+
+class WorldError(ValueError):
+    """An unknown terrain or a malformed world file (the message names the file and field)."""
+
+
+@chex.dataclass(frozen=True)
+class World:
+    """classes (H, W) int32 class per cell; origin (2,) [m] corner of cell (0, 0); cell () [m];
+    soil: BekkerSoil with fields (C,); damping (C,) [N·s/m]; height (Hh, Wh) [m] heightfield on a
+    grid of spacing height_cell () [m] from origin."""
+
+    classes: chex.Array
+    origin: chex.Array
+    cell: chex.Array
+    soil: BekkerSoil
+    damping: chex.Array
+    height: chex.Array
+    height_cell: chex.Array
+
+
+def _is_fit(path: str) -> bool:
+    p = Path(path)
+    if p.suffix.lower() != ".json" or not p.is_file():
+        return False
+    try:
+        return json.loads(p.read_text()).get("format", "").startswith("iartec-ptp-fit/")
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def soil_from_fit(path) -> BekkerSoil:
+    """The Bekker soil of a fit file from `iartec soil fit` (fits/*.json): its fitted law
+    p = (k_c/b + k_phi) z^n, c, φ, K, k_e; unit weight γ (not fitted) is the dry-sand value."""
+    from iartec_jax.soil.lookup import load_fit
+
+    doc = load_fit(path)
+    fields = {k: doc["soil"][k] for k in ("k_c", "k_phi", "n", "c", "phi", "K", "k_e")}
+    return soils.soil_from_dict({**fields, "gamma": soils.SOILS["dry_sand"]["gamma"]}, where=f"{path}: field 'soil'")
+
+
+def terrain_spec(entry, where: str = "terrain") -> dict:
+    """A terrain class from a built-in name or a dict {name, soil, damping, roughness, correlation,
+    like (a built-in terrain whose values fill the rest)}; soil is a built-in soil name, a soil JSON
+    file, a fit file of `iartec soil fit` (fits/*.json), or SI fields. Returns the resolved dict with
+    a BekkerSoil under 'bekker'."""
+    if isinstance(entry, str):
+        if entry not in TERRAINS:
+            raise WorldError(f"{where}: unknown terrain '{entry}' (built-in: {', '.join(TERRAINS)})")
+        spec = dict(TERRAINS[entry], name=entry)
+    elif isinstance(entry, dict):
+        base = TERRAINS.get(entry.get("like", ""), {})
+        spec = {**base, **entry}
+        if "name" not in spec or not isinstance(spec["name"], str):
+            raise WorldError(f"{where}: a terrain object needs a string field 'name'")
+        if "soil" not in spec:
+            raise WorldError(f"{where}: terrain '{spec['name']}' needs a field 'soil' (name, file or fields)")
+    else:
+        raise WorldError(f"{where}: expected a terrain name or object, got {type(entry).__name__}")
+    s = spec["soil"]
+    try:
+        if isinstance(s, str) and _is_fit(s):
+            spec["bekker"] = soil_from_fit(s)
+        else:
+            spec["bekker"] = soils.get_soil(s) if isinstance(s, str) else soils.soil_from_dict(s, where=f"{where}.soil")
+    except (soils.SoilError, ValueError) as e:
+        raise WorldError(f"{where}: {e}") from None
+    for f, lo in (("damping", 0.0), ("roughness", 0.0), ("correlation", 1e-3)):
+        v = spec.get(f, {"damping": 80.0, "roughness": 0.0, "correlation": 0.1}[f])
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < lo:
+            raise WorldError(f"{where}: field '{f}' must be a number >= {lo}, got {v!r}")
+        spec[f] = float(v)
+    return spec
+
+
+def _blur(a, h, sigma):
+    """Separable Gaussian blur of a 2-D array (edges extended), width sigma [m] on spacing h [m]."""
+    s = max(sigma / h, 1e-6)
+    r = int(math.ceil(3 * s))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / s) ** 2)
+    k /= k.sum()
+    a = np.apply_along_axis(lambda v: np.convolve(np.pad(v, r, mode="edge"), k, "valid"), 0, a)
+    return np.apply_along_axis(lambda v: np.convolve(np.pad(v, r, mode="edge"), k, "valid"), 1, a)
+
+
+def _rough_field(shape, h, corr, rng):
+    """Gaussian random field (shape) of unit standard deviation and correlation length corr [m] on
+    a grid of spacing h [m] (white noise smoothed by a separable Gaussian filter)."""
+    noise = rng.standard_normal(shape)
+    s = max(corr / h, 1e-6)
+    r = int(math.ceil(3 * s))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / s) ** 2)
+    k /= k.sum()
+    f = np.apply_along_axis(lambda v: np.convolve(np.pad(v, r, mode="wrap"), k, "valid"), 0, noise)
+    f = np.apply_along_axis(lambda v: np.convolve(np.pad(v, r, mode="wrap"), k, "valid"), 1, f)
+    return f / max(f.std(), 1e-12)
+
+
+def make_world(terrains, class_map, cell: float = 0.5, origin=None, *, height_cell: float = 0.02,
+               seed: int = 0, where: str = "world"):
+    """Build a World.
+
+    Args: terrains: list of terrain names or objects (see terrain_spec), one per class index;
+    class_map (H, W) ints indexing `terrains` (row = y, column = x); cell: cell size [m]; origin:
+    (x, y) of the map's corner [m] (default: the map centred on x = 0 in y, starting 2 m behind x = 0);
+    height_cell: heightfield spacing [m]; seed: roughness seed.
+    Returns (World, names): names[i] is the name of class i.
+    """
+    specs = [terrain_spec(t, f"{where}.terrains[{i}]") for i, t in enumerate(terrains)]
+    if not specs:
+        raise WorldError(f"{where}: no terrains")
+    cm = np.asarray(class_map)
+    if cm.ndim != 2 or cm.size == 0 or not np.issubdtype(cm.dtype, np.integer):
+        raise WorldError(f"{where}: the class map must be a non-empty 2-D grid of integers, got shape {cm.shape}")
+    if cm.min() < 0 or cm.max() >= len(specs):
+        raise WorldError(f"{where}: class map indices must lie in [0, {len(specs) - 1}]")
+    if not (isinstance(cell, (int, float)) and math.isfinite(cell) and cell > 0):
+        raise WorldError(f"{where}: cell must be a positive number of metres, got {cell!r}")
+    H, W = cm.shape
+    if origin is None:
+        origin = (-2.0, -H * cell / 2)
+    ox, oy = (float(v) for v in origin)
+    nx, ny = int(math.ceil(W * cell / height_cell)) + 1, int(math.ceil(H * cell / height_cell)) + 1
+    rng = np.random.default_rng(seed)
+    yy, xx = np.meshgrid(np.arange(ny) * height_cell, np.arange(nx) * height_cell, indexing="ij")
+    cls_at = cm[np.clip((yy / cell).astype(int), 0, H - 1), np.clip((xx / cell).astype(int), 0, W - 1)]
+    # unit random field per class, scaled by the class's roughness; the amplitude map is blurred over
+    # 5 cm (or the correlation length) so class edges carry no height steps
+    amp = np.array([s["roughness"] for s in specs])[cls_at]
+    amp = _blur(amp, height_cell, max(0.05, max(s["correlation"] for s in specs if s["roughness"] > 0)
+                                      if any(s["roughness"] > 0 for s in specs) else 0.05))
+    height = np.zeros((ny, nx))
+    for i, s in enumerate(specs):
+        if s["roughness"] > 0:
+            near = _blur((cls_at == i).astype(float), height_cell, 0.05)
+            if near.max() > 0:
+                height += near * amp * _rough_field((ny, nx), height_cell, s["correlation"], rng)
+    stacked = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *[s["bekker"] for s in specs])
+    f32 = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
+    world = World(classes=jnp.asarray(cm, jnp.int32), origin=f32([ox, oy]), cell=f32(cell), soil=stacked,
+                  damping=f32([s["damping"] for s in specs]), height=f32(height), height_cell=f32(height_cell))
+    return world, tuple(s["name"] for s in specs)
+
+
+def uniform_world(terrain, length: float = 8.0, width: float = 4.0, cell: float = 0.5, seed: int = 0):
+    """A world of one terrain, `length` [m] along x starting 2 m behind x = 0, `width` [m] across."""
+    H, W = max(int(math.ceil(width / cell)), 1), max(int(math.ceil(length / cell)), 1)
+    return make_world([terrain], np.zeros((H, W), int), cell, seed=seed)
+
+
+def load_world(path, seed: int | None = None):
+    """A world from JSON: {"terrains": [...], "map": [[class index, ...], ...] (rows = y),
+    "cell": m, optional "origin": [x, y], "height_cell": m, "seed": int}."""
+    p = Path(path)
+    try:
+        d = json.loads(p.read_text())
+    except OSError as e:
+        raise WorldError(f"{p}: cannot read world file ({e.strerror})") from None
+    except json.JSONDecodeError as e:
+        raise WorldError(f"{p}: line {e.lineno}: invalid JSON ({e.msg})") from None
+    if not isinstance(d, dict):
+        raise WorldError(f"{p}: expected a JSON object with fields terrains, map, cell")
+    for f in ("terrains", "map", "cell"):
+        if f not in d:
+            raise WorldError(f"{p}: missing field '{f}'")
+    if not isinstance(d["terrains"], list):
+        raise WorldError(f"{p}: field 'terrains' must be a list")
+    rows = d["map"]
+    if (not isinstance(rows, list) or not rows or not all(isinstance(r, list) for r in rows)
+            or len({len(r) for r in rows}) != 1
+            or not all(isinstance(v, int) and not isinstance(v, bool) for r in rows for v in r)):
+        raise WorldError(f"{p}: field 'map' must be a non-empty list of equal-length rows of integers")
+    return make_world(d["terrains"], np.asarray(rows, int), d["cell"], d.get("origin"),
+                      height_cell=float(d.get("height_cell", 0.02)),
+                      seed=int(d.get("seed", 0) if seed is None else seed), where=str(p))
+
+
+def ground(world: World, xy):
+    """Ground height [m] (bilinear in the heightfield) and class index under points xy (..., 2) [m]."""
+    u = (xy - world.origin) / world.height_cell
+    ny, nx = world.height.shape
+    u = jnp.stack([jnp.clip(u[..., 0], 0.0, nx - 1.001), jnp.clip(u[..., 1], 0.0, ny - 1.001)], -1)
+    i0 = jnp.floor(u).astype(jnp.int32)
+    f = u - i0
+    hh = world.height
+    x0, y0 = i0[..., 0], i0[..., 1]
+    h = ((1 - f[..., 0]) * (1 - f[..., 1]) * hh[y0, x0] + f[..., 0] * (1 - f[..., 1]) * hh[y0, x0 + 1]
+         + (1 - f[..., 0]) * f[..., 1] * hh[y0 + 1, x0] + f[..., 0] * f[..., 1] * hh[y0 + 1, x0 + 1])
+    c = cell_of(world, xy)
+    return h, world.classes[c[..., 1], c[..., 0]]
+
+
+def cell_of(world: World, xy):
+    """Map cell (ix, iy) (..., 2) int32 containing points xy (..., 2) [m], clipped to the map."""
+    H, W = world.classes.shape
+    c = jnp.floor((xy - world.origin) / world.cell).astype(jnp.int32)
+    return jnp.stack([jnp.clip(c[..., 0], 0, W - 1), jnp.clip(c[..., 1], 0, H - 1)], -1)
+
+
+def soil_at(world: World, cls):
+    """The class's BekkerSoil and damping (fields indexed by the int array cls)."""
+    return jax.tree_util.tree_map(lambda v: v[cls], world.soil), world.damping[cls]
