@@ -24,6 +24,8 @@ def add_parser(sub) -> None:
     w.add_argument("--rate", type=float, default=100.0, help="log rate [Hz], a divisor of 500 (default 100)")
     w.add_argument("--noise", type=float, default=1.0, help="sensor-noise scale (0: noiseless; default 1)")
     w.add_argument("--seed", type=int, default=0, help="seed of sensor noise and roughness")
+    w.add_argument("--contact", choices=("penalty", "ptp"), default="penalty",
+                   help="foot–soil model: Bekker penalty per foot (default) or the shared PTP particle bed")
     w.add_argument("--out", required=True, help="output CSV log")
     w.add_argument("--plot", metavar="PNG", help="trajectory / body height / sinkage figure")
     w.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
@@ -38,6 +40,7 @@ def add_parser(sub) -> None:
     b.add_argument("--noise", type=float, default=1.0, help="sensor-noise scale (default 1)")
     b.add_argument("--chunk", type=int, default=16, help="walks per vmapped call (default 16)")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--contact", choices=("penalty", "ptp"), default="penalty", help="foot–soil model (default penalty)")
     b.add_argument("--out", required=True, help="output folder (a classifier dataset: one sub-folder per terrain)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_batch)
@@ -47,11 +50,11 @@ def add_parser(sub) -> None:
     t.set_defaults(func=cmd_terrains)
 
 
-def _sim(rate: float):
+def _rate(rate: float):
     from iartec_jax.sim import rollout
 
     try:
-        return rollout.make_sim(rate=rate)
+        rollout.make_sim(rate=rate)
     except ValueError as e:
         raise CLIError(f"--rate: {e}") from None
 
@@ -79,11 +82,11 @@ def cmd_walk(args) -> dict:
             world.load_world(args.world)           # validate before the (long) run
     except world.WorldError as e:
         raise CLIError(str(e)) from None
-    sim = _sim(args.rate)
+    _rate(args.rate)
     print(f"walking {args.seconds:g} s on {args.terrain or args.world} (compiling the rollout first)…", file=sys.stderr)
     t0 = time.perf_counter()
-    res = runs.walk(sim, args.terrain, args.seconds, gait=args.gait, command=(args.speed, args.lateral, args.turn),
-                    seed=args.seed, noise=args.noise, world_file=args.world)
+    res = runs.walk(args.rate, args.terrain, args.seconds, gait=args.gait, command=(args.speed, args.lateral, args.turn),
+                    seed=args.seed, noise=args.noise, world_file=args.world, contact=args.contact)
     wall = time.perf_counter() - t0
     runs.write_walk(out, res)
     if args.plot:
@@ -92,7 +95,7 @@ def cmd_walk(args) -> dict:
     print(f"{res.terrain}: distance {m['distance_m']:.3f} m, speed {m['speed_m_s']:.3f} m/s, mean sinkage "
           f"{m['mean_sinkage_m'] * 1e3:.1f} mm, cost of transport {m['cost_of_transport']:.2f} → {out} "
           f"({len(res.log.t)} samples × {res.log.channels.shape[1]} channels, {wall:.1f} s)")
-    return dict(terrain=res.terrain, seconds=float(res.log.t[-1]), samples=len(res.log.t),
+    return dict(terrain=res.terrain, contact=args.contact, seconds=float(res.log.t[-1]), samples=len(res.log.t),
                 channels=int(res.log.channels.shape[1]), out=str(out), wall_s=wall,
                 **{k: m[k] for k in ("distance_m", "speed_m_s", "mean_sinkage_m", "cost_of_transport")})
 
@@ -118,7 +121,8 @@ def cmd_batch(args) -> dict:
         plan = runs.batch_plan(args.n, terrains, args.seed, tuple(gaits))
     except world.WorldError as e:
         raise CLIError(str(e)) from None
-    sim = _sim(args.rate)
+    _rate(args.rate)
+    sim = runs.batch_sim(args.rate, args.contact, plan, args.seconds)
     prog = Progress("walks", len(plan))
     prog.update(0, "(compiling)")
     t0 = time.perf_counter()

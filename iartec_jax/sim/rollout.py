@@ -180,6 +180,42 @@ class WalkLog(NamedTuple):
     energy: jax.Array
 
 
+def ptp_class_params(soil: BekkerSoil, hz: float, n_levels: int):
+    """Stacked PTPParams (fields (C, …)) of the world's class soils: λ tables of the Bekker law
+    quantised to cell height hz (Eq 4.27), c, tan φ, K, k_e, and a Rankine bulldozing coefficient
+    B = γ tan²(45° + φ/2) [Pa/m]. Differentiable in the soil parameters."""
+    from iartec_jax.soil import fit, lookup
+
+    def one(s):
+        zr = lookup.Z_REF ** s.n
+        p = dict(kphi_ref=s.k_phi * zr, kc_ref=s.k_c * zr, n=s.n, c=s.c, tan_phi=jnp.tan(s.phi), K=s.K,
+                 B=s.gamma * jnp.tan(jnp.pi / 4 + s.phi / 2) ** 2, k_e=s.k_e)
+        return fit.ptp_params(p, hz, n_levels)
+
+    return jax.vmap(one)(soil)
+
+
+def _ptp_feet(class_params, cls, bed, feet_state, rel, dt, *, grid, shape, smooth):
+    """The six feet, one after another, on the shared bed, each with the PTP parameters of its class.
+    Returns (bed, feet_state, forces (6, 3) [N], sinkage (6,) [m])."""
+    from iartec_jax.soil import ptp
+
+    N, zb_prev, zs = bed
+    forces, sinks, new = [], [], []
+    for i in range(6):
+        prm = jax.tree_util.tree_map(lambda v: v[cls[i]], class_params)
+        fs = jax.tree_util.tree_map(lambda v: v[i], feet_state)
+        st = ptp.PTPState(N=N, zb_prev=zb_prev, zs=zs, pos=fs[0], yaw=fs[1], slip=fs[2], twist=fs[3])
+        st, out = ptp.ptp_step(prm, st, rel[i].astype(jnp.float32), jnp.float32(0.0), dt, grid=grid, shape=shape,
+                               smooth=smooth)
+        N, zb_prev, zs = st.N, st.zb_prev, st.zs
+        new.append((st.pos, st.yaw, st.slip, st.twist))
+        forces.append(out.force)
+        sinks.append(jnp.maximum(-rel[i, 2], 0.0))
+    feet_state = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new)
+    return (N, zb_prev, zs), feet_state, jnp.stack(forces), jnp.stack(sinks)
+
+
 @dataclass(frozen=True, eq=False)
 class Sim:
     """The static part of a simulation: the MuJoCo/MJX model, the standing start, index arrays,
@@ -196,6 +232,10 @@ class Sim:
     ramp_time: float
     geometry: CrexGeometry
     mass: float
+    contact: str = "penalty"
+    ptp_grid: object = None
+    ptp_levels: int = 16
+    ptp_smooth: bool = False
 
     @property
     def dt(self) -> float:
@@ -207,9 +247,24 @@ class Sim:
 
 
 def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_time: float = 1.0,
-             clearance: float = 0.005) -> Sim:
-    """A Sim of the CREX-like hexapod logging at `rate` [Hz] (a divisor of the 500 Hz physics rate)."""
+             clearance: float = 0.005, contact: str = "penalty", ptp_grid=None, ptp_levels: int = 16,
+             ptp_smooth: bool = False) -> Sim:
+    """A Sim of the CREX-like hexapod logging at `rate` [Hz] (a divisor of the 500 Hz physics rate).
+
+    contact: "penalty" (the spherical-foot Bekker model per foot, soil.penalty) or "ptp" (the six
+    feet on one shared PTP particle bed, soil.ptp: deformation persists, footprints stay);
+    ptp_grid: the bed's ptp.Grid (static; default 1 cm cells over x ∈ [−1, 3] m, y ∈ [−1, 1] m,
+    8 cm deep), which must cover the walk; ptp_levels: λ(N) table length; ptp_smooth: the smooth
+    (differentiable) PTP form instead of the discrete one.
+    """
     import mujoco
+
+    from iartec_jax.soil import ptp
+
+    if contact not in ("penalty", "ptp"):
+        raise ValueError(f"contact must be 'penalty' or 'ptp', got {contact!r}")
+    if contact == "ptp" and ptp_grid is None:
+        ptp_grid = ptp.make_grid((-1.0, 3.0), (-1.0, 1.0), 0.08, 0.01)
 
     model = load_model(geometry)
     sub = 1.0 / (rate * model.opt.timestep)
@@ -229,7 +284,8 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
                                     jnp.float32))
     return Sim(model=model, mx=mjx.put_model(model), dx0=mjx.put_data(model, d), feet=tuple(foot_body_ids(model)),
                idx=idx, act_index=actuator_index(model), substeps=int(round(sub)), radius=geometry.foot_radius,
-               ramp_time=ramp_time, geometry=geometry, mass=float(model.body_subtreemass[1]))
+               ramp_time=ramp_time, geometry=geometry, mass=float(model.body_subtreemass[1]), contact=contact,
+               ptp_grid=ptp_grid if contact == "ptp" else None, ptp_levels=ptp_levels, ptp_smooth=ptp_smooth)
 
 
 def _start(sim: Sim, world: World, start, dtype):
@@ -285,20 +341,35 @@ def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: in
         belly = d.xpos[1] + corners @ d.xmat[1].T
         return jnp.concatenate([d.xpos[feet], belly]) - ez
 
+    use_ptp = sim.contact == "ptp"
+    if use_ptp:
+        from iartec_jax.soil import objects, ptp
+
+        foot_shape = objects.OBJECTS["S60F"]
+        class_ptp = ptp_class_params(world.soil, sim.ptp_grid.h[2], sim.ptp_levels)
+
     def foot_contact(d, cs, held):
         # a foot keeps the soil it touched down on until it leaves the ground (a foot sunk into sand
         # that slides over a class edge stays in its footprint instead of meeting tile at depth)
+        pen, bed = cs
         low = points(d)
         h, cls_now = ground(world, low[:, :2])
         cls = jnp.where(held >= 0, held, cls_now)
         soil, damp = soil_at(world, cls)
         rel = low - jnp.stack([jnp.zeros(10), jnp.zeros(10), h], 1).astype(dtype)
-        cs, f = contact_step(soil, cs, rel, damp, radii)
+        pen, f = contact_step(soil, pen, rel, damp, radii)
         sink = jnp.maximum(-rel[:, 2], 0.0)
+        if use_ptp:   # the feet on the shared particle bed (the belly keeps the penalty model)
+            beds, feet_st = bed
+            beds, feet_st, f_ptp, sink_ptp = _ptp_feet(class_ptp, cls[:6], beds, feet_st, rel[:6], dt,
+                                                       grid=sim.ptp_grid, shape=foot_shape, smooth=sim.ptp_smooth)
+            f = f.at[:6].set(f_ptp.astype(dtype))
+            sink = sink.at[:6].set(sink_ptp.astype(dtype))
+            bed = (beds, feet_st)
         w_feet = foot_wrench(f[:6], low[:6], d.xipos[feet], xp=jnp)
         w_body = jnp.sum(foot_wrench(f[6:], low[6:], d.xipos[1], xp=jnp), 0)
         xfrc = d.xfrc_applied.at[feet].set(w_feet).at[1].set(w_body)
-        return cs, xfrc, f[:6], low[:6], sink[:6], jnp.where(sink > 0, cls, -1)
+        return (pen, bed), xfrc, f[:6], low[:6], sink[:6], jnp.where(sink > 0, cls, -1)
 
     def physics(carry, _, c):
         d, (cs, held), e = carry
@@ -328,7 +399,13 @@ def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: in
                       contact=(sink > 0).astype(dtype), foot_force=f, cls=cls, cell=cell_of(world, body[:2]), energy=e)
         return (d, cs, temp), out
 
-    cs0 = (PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), jnp.full(10, -1, jnp.int32))
+    bed0 = None
+    if use_ptp:
+        st = ptp.init_state(sim.ptp_grid, dtype=jnp.float32)
+        low6 = points(d0)[:6]
+        bed0 = ((st.N, st.zb_prev, st.zs), (low6.astype(jnp.float32), jnp.zeros(6, jnp.float32),
+                                            jnp.zeros((6, 2), jnp.float32), jnp.zeros(6, jnp.float32)))
+    cs0 = ((PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), bed0), jnp.full(10, -1, jnp.int32))
     temp0 = jnp.full(24, T_AMB, dtype)
     keys = jax.random.split(key, S)
     (d, cs, temp), log = jax.lax.scan(sample, (d0, cs0, temp0), (cmd, keys))

@@ -50,15 +50,30 @@ def world_for(terrain: str | None, seconds: float, speed: float, world_file=None
     return world.make_world([terrain], np.zeros((n, n), int), 0.5, origin=(-n * 0.25, -n * 0.25), seed=seed)
 
 
+def sim_for(rate: float, contact: str, w: world.World | None = None) -> rollout.Sim:
+    """The Sim of a run: penalty contact, or a PTP bed (1 cm cells, 12 cm deep) covering world `w`."""
+    if contact == "penalty":
+        return rollout.make_sim(rate=rate)
+    from iartec_jax.soil import ptp
+
+    H, W = w.classes.shape
+    ox, oy = (float(v) for v in w.origin)
+    c = float(w.cell)
+    return rollout.make_sim(rate=rate, contact=contact,
+                            ptp_grid=ptp.make_grid((ox, ox + W * c), (oy, oy + H * c), 0.12, 0.01))
+
+
 def metrics_of(sim, log, start=None) -> dict:
     return {k: float(v) for k, v in rollout.metrics(sim, log, start).items()}
 
 
-def walk(sim: rollout.Sim, terrain: str | None, seconds: float, *, gait: str = "tripod", command=(0.1, 0.0, 0.0),
-         seed: int = 0, noise: float = 1.0, world_file=None) -> WalkResult:
-    """One walk (jitted); returns a WalkResult (log as numpy)."""
-    n_steps = n_steps_for(sim, seconds)
+def walk(rate: float, terrain: str | None, seconds: float, *, gait: str = "tripod", command=(0.1, 0.0, 0.0),
+         seed: int = 0, noise: float = 1.0, world_file=None, contact: str = "penalty") -> WalkResult:
+    """One walk (jitted) logged at `rate` [Hz] with `contact` "penalty" or "ptp"; returns a
+    WalkResult (log as numpy)."""
     w, names = world_for(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed)
+    sim = sim_for(rate, contact, w)
+    n_steps = n_steps_for(sim, seconds)
     params = rollout.sim_params(gait, noise=noise)
     run = jax.jit(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps))
     _, log = run(params, w, jnp.asarray(command, jnp.float32), jax.random.PRNGKey(seed))
@@ -66,6 +81,20 @@ def walk(sim: rollout.Sim, terrain: str | None, seconds: float, *, gait: str = "
     log = jax.tree_util.tree_map(np.asarray, log)
     label = terrain if world_file is None else Path(world_file).stem
     return WalkResult(label, tuple(float(c) for c in command), gait, seed, m, log, names)
+
+
+def batch_sim(rate: float, contact: str, plan, seconds: float) -> rollout.Sim:
+    """The Sim shared by the walks of a batch (its PTP bed covers the batch's world square)."""
+    if contact == "penalty":
+        return rollout.make_sim(rate=rate)
+    cells = _batch_cells(plan, seconds)
+    w, _ = world.make_world(["tile"], np.zeros((cells, cells), int), 0.5, origin=(-cells * 0.25, -cells * 0.25))
+    return sim_for(rate, contact, w)
+
+
+def _batch_cells(plan, seconds):
+    vmax = max(np.hypot(p["command"][0], p["command"][1]) for p in plan)
+    return int(math.ceil(max(6.0, 3.0 + 2.2 * vmax * seconds) / 0.5))
 
 
 def write_walk(path, res: WalkResult) -> None:
@@ -101,9 +130,7 @@ def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 1
     Returns the index rows."""
     out = Path(out_dir)
     n_steps = n_steps_for(sim, seconds)
-    vmax = max(np.hypot(p["command"][0], p["command"][1]) for p in plan)
-    side = max(6.0, 3.0 + 2.2 * vmax * seconds)
-    cells = int(math.ceil(side / 0.5))
+    cells = _batch_cells(plan, seconds)
     names = tuple(sorted({p["terrain"] for p in plan}))
     rows = []
     for lo in range(0, len(plan), chunk):
