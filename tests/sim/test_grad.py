@@ -1,5 +1,5 @@
 """Gradients of walk objectives (distance, cost of transport, mean sinkage) with respect to soil and
-gait parameters over 1.2 s of walking, float64, against central finite differences."""
+gait parameters over 1.6 s of walking, float64, against central finite differences."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,7 +7,7 @@ import numpy as np
 from tests.conftest import enable_x64
 from iartec_jax.sim import rollout, world
 
-N_STEPS = 600                                    # 1.2 s at 500 Hz (walking from 0.5 s on)
+N_STEPS = 800                                    # 1.6 s at 500 Hz: a 0.5 s ramp, then 1.1 s at full speed
 OBJECTIVES = ("forward_m", "cost_of_transport", "mean_sinkage_m")
 PARAMS = ("gait.lift", "gait.cycle", "gait.body_height", "soil.k_phi", "soil.phi")
 
@@ -37,10 +37,10 @@ def test_walk_gradients_match_finite_differences():
         assert np.all(np.isfinite(jac))
         for i, name in enumerate(PARAMS):
             fd = {}
-            for eps in (1e-5, 1e-6):
+            for eps in (1e-6, 1e-7):
                 e = jnp.zeros(5).at[i].set(eps * th0[i])
                 fd[eps] = np.asarray((f(th0 + e) - f(th0 - e)) / (2 * eps * th0[i]))
-            # the two step sizes agree: the objectives are smooth here, so AD must match them
-            np.testing.assert_allclose(fd[1e-5], fd[1e-6], rtol=1e-3, err_msg=name)
-            np.testing.assert_allclose(jac[:, i], fd[1e-6], rtol=1e-3, atol=1e-9, err_msg=name)
+            # the two step sizes agree (no contact event inside ±eps): AD must match them
+            np.testing.assert_allclose(fd[1e-6], fd[1e-7], rtol=1e-4, err_msg=name)
+            np.testing.assert_allclose(jac[:, i], fd[1e-7], rtol=1e-3, atol=1e-9, err_msg=name)
         assert abs(jac[0, 0]) > 0.1 and abs(jac[2, 3]) > 1e-3     # lift moves the robot, k_phi its sinkage
