@@ -95,6 +95,16 @@ def _binary_targets(y, n_classes, multi_class):
     return Y, mask, pairs
 
 
+def _machines(y, n_classes, C, multi_class, class_weight, seed):
+    """Per binary machine: labels ±1 (M, n), per-sample C (M, n) (0 outside a pair), PRNG keys (M,)."""
+    if n_classes == 2 and multi_class == "ovr":
+        Y, mask = jnp.where(y == 1, 1.0, -1.0)[None], jnp.ones((1, y.shape[0]))
+    else:
+        Y, mask, _ = _binary_targets(y, n_classes, multi_class)
+    cw = jnp.ones(n_classes) if class_weight is None else jnp.asarray(class_weight, jnp.float32)
+    return Y, C * mask * cw[y][None, :], jax.random.split(jax.random.PRNGKey(seed), Y.shape[0])
+
+
 def fit_linear(X, y, n_classes: int, C=1.0, *, multi_class: str = "ovr", class_weight=None, n_epochs: int = 200,
                tol: float = 1e-3, seed: int = 0) -> LinearModel:
     """Linear L1-SVMs on X (n, D) [features], labels y (n,) ints in [0, n_classes).
@@ -106,13 +116,7 @@ def fit_linear(X, y, n_classes: int, C=1.0, *, multi_class: str = "ovr", class_w
     y = jnp.asarray(y, jnp.int32)
     Xb = jnp.concatenate([X, jnp.ones((X.shape[0], 1), X.dtype)], 1)      # bias as a feature
     diag = jnp.sum(Xb * Xb, 1)
-    if n_classes == 2 and multi_class == "ovr":
-        Y, mask = jnp.where(y == 1, 1.0, -1.0)[None], jnp.ones((1, X.shape[0]))
-    else:
-        Y, mask, _ = _binary_targets(y, n_classes, multi_class)
-    cw = jnp.ones(n_classes) if class_weight is None else jnp.asarray(class_weight, jnp.float32)
-    Cs = C * mask * cw[y][None, :]
-    keys = jax.random.split(jax.random.PRNGKey(seed), Y.shape[0])
+    Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed)
 
     def one(yy, Ci, key):
         Z = Xb * yy[:, None]
@@ -153,13 +157,7 @@ def fit_kernel(X, y, n_classes: int, C=1.0, *, kernel: str = "rbf", gamma=1.0, d
     y = jnp.asarray(y, jnp.int32)
     K = kernel_matrix(X, X, kernel, gamma, degree, coef0) + bias_k
     diag = jnp.diag(K)
-    if n_classes == 2 and multi_class == "ovr":
-        Y, mask = jnp.where(y == 1, 1.0, -1.0)[None], jnp.ones((1, X.shape[0]))
-    else:
-        Y, mask, _ = _binary_targets(y, n_classes, multi_class)
-    cw = jnp.ones(n_classes) if class_weight is None else jnp.asarray(class_weight, jnp.float32)
-    Cs = C * mask * cw[y][None, :]
-    keys = jax.random.split(jax.random.PRNGKey(seed), Y.shape[0])
+    Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed)
 
     def one(yy, Ci, key):
         # state: Qα = y ∘ (K (α∘y)); keep v = K (α∘y)

@@ -78,18 +78,20 @@ class PTPLog(NamedTuple):
     foot_force: jax.Array
 
 
-def ptp_feet_step(params, bed, feet_state, low, yaw, dt, *, grid, shape, smooth):
+def ptp_feet_step(params, bed, feet_state, low, yaw, dt, *, grid, shape, smooth, cls=None):
     """Advance one shared soil bed under six feet, one foot after another (each updates its own
-    window of the same N / zb_prev / zs arrays). Returns (bed, feet_state, forces (6, 3))."""
+    window of the same N / zb_prev / zs arrays). With `cls` (6,) ints, `params` holds one set per
+    class (leading axis) and foot i uses class cls[i]. Returns (bed, feet_state, forces (6, 3))."""
     from iartec_jax.soil import ptp
 
     N, zb_prev, zs = bed
     forces = []
     new_feet = []
     for i in range(low.shape[0]):
+        prm = params if cls is None else jax.tree_util.tree_map(lambda v: v[cls[i]], params)
         fs = jax.tree_util.tree_map(lambda v: v[i], feet_state)
         st = ptp.PTPState(N=N, zb_prev=zb_prev, zs=zs, pos=fs[0], yaw=fs[1], slip=fs[2], twist=fs[3])
-        st, out = ptp.ptp_step(params, st, low[i], yaw[i], dt, grid=grid, shape=shape, smooth=smooth)
+        st, out = ptp.ptp_step(prm, st, low[i], yaw[i], dt, grid=grid, shape=shape, smooth=smooth)
         N, zb_prev, zs = st.N, st.zb_prev, st.zs
         new_feet.append((st.pos, st.yaw, st.slip, st.twist))
         forces.append(out.force)
@@ -193,27 +195,6 @@ def ptp_class_params(soil: BekkerSoil, hz: float, n_levels: int):
         return fit.ptp_params(p, hz, n_levels)
 
     return jax.vmap(one)(soil)
-
-
-def _ptp_feet(class_params, cls, bed, feet_state, rel, dt, *, grid, shape, smooth):
-    """The six feet, one after another, on the shared bed, each with the PTP parameters of its class.
-    Returns (bed, feet_state, forces (6, 3) [N], sinkage (6,) [m])."""
-    from iartec_jax.soil import ptp
-
-    N, zb_prev, zs = bed
-    forces, sinks, new = [], [], []
-    for i in range(6):
-        prm = jax.tree_util.tree_map(lambda v: v[cls[i]], class_params)
-        fs = jax.tree_util.tree_map(lambda v: v[i], feet_state)
-        st = ptp.PTPState(N=N, zb_prev=zb_prev, zs=zs, pos=fs[0], yaw=fs[1], slip=fs[2], twist=fs[3])
-        st, out = ptp.ptp_step(prm, st, rel[i].astype(jnp.float32), jnp.float32(0.0), dt, grid=grid, shape=shape,
-                               smooth=smooth)
-        N, zb_prev, zs = st.N, st.zb_prev, st.zs
-        new.append((st.pos, st.yaw, st.slip, st.twist))
-        forces.append(out.force)
-        sinks.append(jnp.maximum(-rel[i, 2], 0.0))
-    feet_state = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new)
-    return (N, zb_prev, zs), feet_state, jnp.stack(forces), jnp.stack(sinks)
 
 
 @dataclass(frozen=True, eq=False)
@@ -361,10 +342,10 @@ def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: in
         sink = jnp.maximum(-rel[:, 2], 0.0)
         if use_ptp:   # the feet on the shared particle bed (the belly keeps the penalty model)
             beds, feet_st = bed
-            beds, feet_st, f_ptp, sink_ptp = _ptp_feet(class_ptp, cls[:6], beds, feet_st, rel[:6], dt,
-                                                       grid=sim.ptp_grid, shape=foot_shape, smooth=sim.ptp_smooth)
+            beds, feet_st, f_ptp = ptp_feet_step(class_ptp, beds, feet_st, rel[:6].astype(jnp.float32),
+                                                 jnp.zeros(6, jnp.float32), dt, grid=sim.ptp_grid, shape=foot_shape,
+                                                 smooth=sim.ptp_smooth, cls=cls[:6])
             f = f.at[:6].set(f_ptp.astype(dtype))
-            sink = sink.at[:6].set(sink_ptp.astype(dtype))
             bed = (beds, feet_st)
         w_feet = foot_wrench(f[:6], low[:6], d.xipos[feet], xp=jnp)
         w_body = jnp.sum(foot_wrench(f[6:], low[6:], d.xipos[1], xp=jnp), 0)
