@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from tests.sim.helpers import standing_mjx
-from iartec_jax.sim import crex, gait, rollout
+from iartec_jax.sim import blocks, crex, gait
 from iartec_jax.soil import soils
 
 
@@ -57,7 +57,7 @@ def test_walks_forward_on_stiff_ground_with_the_default_gait(model):
 
     soil = soils.get_soil("dry_sand")
     soil = soil.replace(k_phi=soil.k_phi * 200.0)
-    _, log = jax.jit(lambda dx: rollout.penalty_rollout(mx, dx, soil, ctrl, 2500,
+    _, log = jax.jit(lambda dx: blocks.penalty_rollout(mx, dx, soil, ctrl, 2500,
                                                         feet=tuple(crex.foot_body_ids(model))))(dx)
     xy = np.asarray(log.body_xy)
     speed = (xy[-1, 0] - xy[-1500, 0]) / 3.0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.sim.helpers import standing_mjx
-from iartec_jax.sim import crex, rollout
+from iartec_jax.sim import blocks, crex
 from iartec_jax.soil import fit, lookup, objects, ptp
 
 FITS = Path(__file__).resolve().parents[2] / "fits"
@@ -18,7 +18,7 @@ GRID = ptp.make_grid((-0.6, 0.6), (-0.7, 0.7), 0.08, 0.01)
 @pytest.fixture(scope="module")
 def runs():
     m, mx, dx = standing_mjx(0.003)
-    run = jax.jit(lambda params: rollout.ptp_rollout(mx, dx, params, GRID, crex.stand_ctrl(m), 1000,
+    run = jax.jit(lambda params: blocks.ptp_rollout(mx, dx, params, GRID, crex.stand_ctrl(m), 1000,
                                                      feet=tuple(crex.foot_body_ids(m)),
                                                      shape=objects.OBJECTS["S60F"]))
     out = {}
@@ -55,7 +55,7 @@ def test_walks_on_ptp_soil_with_the_default_gait():
 
     ctrl = gait.command_ctrl(p, cmd, idx)
 
-    run = jax.jit(lambda params: rollout.ptp_rollout(mx, dx, params, grid, ctrl, 2500, feet=tuple(crex.foot_body_ids(m)),
+    run = jax.jit(lambda params: blocks.ptp_rollout(mx, dx, params, grid, ctrl, 2500, feet=tuple(crex.foot_body_ids(m)),
                                                      shape=objects.OBJECTS["S60F"]))
     res = {}
     for soil in ("lete_sand", "dry_sand"):

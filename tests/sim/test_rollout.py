@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tests.sim.helpers import standing_mjx
-from iartec_jax.sim import crex, rollout
+from iartec_jax.sim import blocks, crex
 from iartec_jax.soil import soils
 
 
@@ -12,7 +12,7 @@ from iartec_jax.soil import soils
 def stand_runs():
     m, mx, dx = standing_mjx(0.005)
     ctrl = crex.stand_ctrl(m)
-    run = jax.jit(lambda dx, soil: rollout.penalty_rollout(mx, dx, soil, ctrl, 1000, feet=tuple(crex.foot_body_ids(m))))
+    run = jax.jit(lambda dx, soil: blocks.penalty_rollout(mx, dx, soil, ctrl, 1000, feet=tuple(crex.foot_body_ids(m))))
     sand = soils.get_soil("dry_sand")
     stiff = sand.replace(k_phi=sand.k_phi * 200.0)           # tile-like: very stiff soil
     return {name: run(dx, s) for name, s in (("sand", sand), ("stiff", stiff))}

@@ -1,0 +1,127 @@
+"""Building blocks of the soil-coupled MJX rollouts: a fixed control (or a function of time) and
+one soil, with the feet meeting the ground only through soil forces applied to the foot bodies,
+the soil state carried through the scan. `penalty_rollout`: the spherical-foot Bekker model per foot
+(soil.penalty, Eq 4.15–4.20); `ptp_rollout`: the six feet on one shared PTP particle bed (soil.ptp).
+The walk API on terrain worlds (sim.rollout.rollout) uses `ptp_feet_step` for its PTP contact.
+Units: m, s, N, rad.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from iartec_jax.sim.crex import foot_wrench
+from iartec_jax.soil.bekker import BekkerSoil
+from iartec_jax.soil.penalty import PenaltyState, penalty_step
+
+
+class StandLog(NamedTuple):
+    """Per-step log: body height [m] (T,), body position x, y [m] (T, 2), body up-axis z component
+    (T,), foot sinkage [m] (T, 6),
+    foot forces [N] (T, 6, 3)."""
+
+    body_z: jax.Array
+    body_xy: jax.Array
+    up_z: jax.Array
+    sinkage: jax.Array
+    foot_force: jax.Array
+
+
+def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps: int, *, feet,
+                    radius: float = 0.03, damping: float = 80.0):
+    """Run `n_steps` MJX steps, foot forces from the penalty soil model.
+
+    Args: mx, dx: MJX model and data; soil: BekkerSoil; ctrl: servo targets (nu,), or a function of
+    the simulation time t [s] returning them (a gait, see sim.gait); feet: (6,) foot body ids
+    (static); radius: foot sphere radius [m]; damping: normal contact damping [N·s/m] (applied forces
+    are explicit: keep damping·dt/m_foot well below 1).
+    Returns (final mjx.Data, StandLog).
+    """
+    feet = jnp.asarray(feet)
+    dt = mx.opt.timestep
+    ctrl_at = ctrl if callable(ctrl) else (lambda t, c=jnp.asarray(ctrl, dx.qpos.dtype): c)
+    low0 = dx.xpos[feet] - jnp.array([0.0, 0.0, radius])
+    s0 = PenaltyState(slip=jnp.zeros((6, 2), dx.qpos.dtype), pos=low0)
+    step_feet = jax.vmap(lambda st, p: penalty_step(soil, st, p, dt, R=radius, damping=damping))
+
+    def body(carry, _):
+        d, s = carry
+        com = d.xipos[feet]
+        low = d.xpos[feet] - jnp.array([0.0, 0.0, radius])   # the spheres' lowest points
+        s, f = step_feet(s, low)
+        w = foot_wrench(f, low, com, xp=jnp)
+        d = d.replace(xfrc_applied=d.xfrc_applied.at[feet].set(w), ctrl=ctrl_at(d.time).astype(d.qpos.dtype))
+        d = mjx.step(mx, d)
+        up = d.xmat[1, 2, 2]
+        return (d, s), StandLog(d.qpos[2], d.qpos[:2], up, jnp.maximum(-low[:, 2], 0.0), f)
+
+    (d, _), log = jax.lax.scan(body, (dx, s0), None, length=n_steps)
+    return d, log
+
+
+class PTPLog(NamedTuple):
+    """Per-step log of a PTP-coupled rollout: body position (T, 3) [m], body up-axis z (T,), foot
+    sinkage (T, 6) [m], foot forces (T, 6, 3) [N]."""
+
+    body_pos: jax.Array
+    up_z: jax.Array
+    sinkage: jax.Array
+    foot_force: jax.Array
+
+
+def ptp_feet_step(params, bed, feet_state, low, yaw, dt, *, grid, shape, smooth, cls=None):
+    """Advance one shared soil bed under six feet, one foot after another (each updates its own
+    window of the same N / zb_prev / zs arrays). With `cls` (6,) ints, `params` holds one set per
+    class (leading axis) and foot i uses class cls[i]. Returns (bed, feet_state, forces (6, 3))."""
+    from iartec_jax.soil import ptp
+
+    N, zb_prev, zs = bed
+    forces = []
+    new_feet = []
+    for i in range(low.shape[0]):
+        prm = params if cls is None else jax.tree_util.tree_map(lambda v: v[cls[i]], params)
+        fs = jax.tree_util.tree_map(lambda v: v[i], feet_state)
+        st = ptp.PTPState(N=N, zb_prev=zb_prev, zs=zs, pos=fs[0], yaw=fs[1], slip=fs[2], twist=fs[3])
+        st, out = ptp.ptp_step(prm, st, low[i], yaw[i], dt, grid=grid, shape=shape, smooth=smooth)
+        N, zb_prev, zs = st.N, st.zb_prev, st.zs
+        new_feet.append((st.pos, st.yaw, st.slip, st.twist))
+        forces.append(out.force)
+    feet_state = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new_feet)
+    return (N, zb_prev, zs), feet_state, jnp.stack(forces)
+
+
+def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *, feet, shape,
+                radius: float = 0.03, smooth: bool = False):
+    """Run `n_steps` MJX steps with the feet on one shared PTP soil bed (soil.ptp), the soil state
+    carried through the scan; deformation persists across steps and feet.
+
+    Args: params: PTPParams; grid: the bed's ptp.Grid (it must cover the walk); ctrl: (nu,) or a
+    function of time; feet: foot body ids; shape: the foot's soil.objects.Shape.
+    Returns (final mjx.Data, final bed (N, zb_prev, zs), PTPLog).
+    """
+    from iartec_jax.soil import ptp
+
+    feet = jnp.asarray(feet)
+    dt = mx.opt.timestep
+    ctrl_at = ctrl if callable(ctrl) else (lambda t, c=jnp.asarray(ctrl, dx.qpos.dtype): c)
+    st0 = ptp.init_state(grid)
+    bed0 = (st0.N, st0.zb_prev, st0.zs)
+    low0 = dx.xpos[feet] - jnp.array([0.0, 0.0, radius])
+    f0 = (low0, jnp.zeros(6), jnp.zeros((6, 2)), jnp.zeros(6))
+
+    def body(carry, _):
+        d, bed, fs = carry
+        low = d.xpos[feet] - jnp.array([0.0, 0.0, radius])
+        bed, fs, f = ptp_feet_step(params, bed, fs, low.astype(jnp.float32), jnp.zeros(6), dt,
+                                   grid=grid, shape=shape, smooth=smooth)
+        f = f.astype(d.qpos.dtype)
+        w = foot_wrench(f, low, d.xipos[feet], xp=jnp)
+        d = d.replace(xfrc_applied=d.xfrc_applied.at[feet].set(w), ctrl=ctrl_at(d.time).astype(d.qpos.dtype))
+        d = mjx.step(mx, d)
+        return (d, bed, fs), PTPLog(d.qpos[:3], d.xmat[1, 2, 2], jnp.maximum(-low[:, 2], 0.0), f)
+
+    (d, bed, _), log = jax.lax.scan(body, (dx, bed0, f0), None, length=n_steps)
+    return d, bed, log
