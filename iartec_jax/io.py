@@ -1,4 +1,5 @@
-"""Atomic file output shared by every subsystem: write to a temporary file, then rename."""
+"""File input and output shared by every subsystem: JSON reading with file/line errors, and atomic
+output (write to a temporary file, then rename)."""
 from __future__ import annotations
 
 import json
@@ -53,3 +54,17 @@ def atomic_savefig(fig, path, **kw) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def read_json(path, error: type[Exception], what: str = "file"):
+    """The parsed JSON of `path`; unreadable or invalid files raise `error` naming the file (and
+    the line of a syntax error)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise error(f"{p}: cannot read {what} ({e.strerror})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{p}: line {e.lineno}: invalid JSON ({e.msg})") from None

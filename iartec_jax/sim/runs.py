@@ -45,9 +45,19 @@ def world_for(terrain: str | None, seconds: float, speed: float, world_file=None
     enough for `seconds` at `speed` [m/s] in any direction (at least 6 m)."""
     if world_file is not None:
         return world.load_world(world_file, seed=seed)
-    side = max(6.0, 3.0 + 2.2 * abs(speed) * seconds)
-    n = int(math.ceil(side / 0.5))
-    return world.make_world([terrain], np.zeros((n, n), int), 0.5, origin=(-n * 0.25, -n * 0.25), seed=seed)
+    return square_world([terrain], 0, _cells(speed, seconds), seed)
+
+
+def _cells(speed: float, seconds: float) -> int:
+    """0.5 m cells per side of a square world for `seconds` at `speed` [m/s] (at least 6 m)."""
+    return int(math.ceil(max(6.0, 3.0 + 2.2 * abs(speed) * seconds) / 0.5))
+
+
+def square_world(terrains, index: int, cells: int, seed: int = 0):
+    """A square world of `cells` × `cells` 0.5 m cells of terrain `terrains[index]`, centred on the
+    origin (class indices cover all `terrains`, so such worlds stack)."""
+    return world.make_world(list(terrains), np.full((cells, cells), index), 0.5,
+                            origin=(-cells * 0.25, -cells * 0.25), seed=seed)
 
 
 def sim_for(rate: float, contact: str, w: world.World | None = None) -> rollout.Sim:
@@ -87,14 +97,11 @@ def batch_sim(rate: float, contact: str, plan, seconds: float) -> rollout.Sim:
     """The Sim shared by the walks of a batch (its PTP bed covers the batch's world square)."""
     if contact == "penalty":
         return rollout.make_sim(rate=rate)
-    cells = _batch_cells(plan, seconds)
-    w, _ = world.make_world(["tile"], np.zeros((cells, cells), int), 0.5, origin=(-cells * 0.25, -cells * 0.25))
-    return sim_for(rate, contact, w)
+    return sim_for(rate, contact, square_world(["tile"], 0, _batch_cells(plan, seconds))[0])
 
 
 def _batch_cells(plan, seconds):
-    vmax = max(np.hypot(p["command"][0], p["command"][1]) for p in plan)
-    return int(math.ceil(max(6.0, 3.0 + 2.2 * vmax * seconds) / 0.5))
+    return _cells(max(np.hypot(p["command"][0], p["command"][1]) for p in plan), seconds)
 
 
 def write_walk(path, res: WalkResult) -> None:
@@ -135,8 +142,7 @@ def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 1
     rows = []
     for lo in range(0, len(plan), chunk):
         part = plan[lo: lo + chunk]
-        ws = [world.make_world(list(names), np.full((cells, cells), names.index(p["terrain"])), 0.5,
-                               origin=(-cells * 0.25, -cells * 0.25), seed=p["seed"])[0] for p in part]
+        ws = [square_world(names, names.index(p["terrain"]), cells, p["seed"])[0] for p in part]
         params = rollout.stack([rollout.sim_params(p["gait"], noise=noise) for p in part])
         cmds = jnp.asarray([p["command"] for p in part], jnp.float32)
         keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in part])

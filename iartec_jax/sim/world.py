@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax.io import read_json
 from iartec_jax.soil import soils
 from iartec_jax.soil.bekker import BekkerSoil
 
@@ -201,12 +202,7 @@ def load_world(path, seed: int | None = None):
     """A world from JSON: {"terrains": [...], "map": [[class index, ...], ...] (rows = y),
     "cell": m, optional "origin": [x, y], "height_cell": m, "seed": int}."""
     p = Path(path)
-    try:
-        d = json.loads(p.read_text())
-    except OSError as e:
-        raise WorldError(f"{p}: cannot read world file ({e.strerror})") from None
-    except json.JSONDecodeError as e:
-        raise WorldError(f"{p}: line {e.lineno}: invalid JSON ({e.msg})") from None
+    d = read_json(p, WorldError, "world file")
     if not isinstance(d, dict):
         raise WorldError(f"{p}: expected a JSON object with fields terrains, map, cell")
     for f in ("terrains", "map", "cell"):

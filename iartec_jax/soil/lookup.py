@@ -9,14 +9,13 @@ Units: m, Pa, N.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import scipy.optimize
 
-from iartec_jax.io import atomic_write_json
+from iartec_jax.io import atomic_write_json, read_json
 from iartec_jax.soil.objects import Shape, shape_from_dict, underside
 
 FORMAT = "iartec-ptp-fit/1"
@@ -115,12 +114,7 @@ def save_fit(path, *, shape: Shape, h, table, params: dict, table_c=None, law: d
 def load_fit(path) -> dict:
     """Read and validate a fit file; returns the document with `shape` (Shape) and `h` (tuple) added."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except OSError as e:
-        raise FitFileError(f"{path}: cannot read ({e.strerror})") from None
-    except json.JSONDecodeError as e:
-        raise FitFileError(f"{path}: line {e.lineno}: invalid JSON ({e.msg})") from None
+    doc = read_json(path, FitFileError, "fit file")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise FitFileError(f"{path}: field 'format' must be '{FORMAT}'")
     for key in ("object", "density", "table_pa", "params"):

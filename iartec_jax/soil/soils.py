@@ -9,12 +9,12 @@ values are typical magnitudes chosen by this project, not measurements.
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import jax.numpy as jnp
 
+from iartec_jax.io import read_json
 from iartec_jax.soil.bekker import BekkerSoil
 
 _DEG = math.pi / 180.0
@@ -92,14 +92,7 @@ def get_soil(name_or_path: str) -> BekkerSoil:
         return soil_from_dict(SOILS[name_or_path], where=f"soil '{name_or_path}'")
     p = Path(name_or_path)
     if p.suffix.lower() == ".json" or p.exists():
-        try:
-            text = p.read_text()
-        except OSError as e:
-            raise SoilError(f"{p}: cannot read soil file ({e.strerror})") from None
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise SoilError(f"{p}: line {e.lineno}: invalid JSON ({e.msg})") from None
+        d = read_json(p, SoilError, "soil file")
         if not isinstance(d, dict):
             raise SoilError(f"{p}: expected a JSON object with soil fields")
         return soil_from_dict(d, where=str(p))
