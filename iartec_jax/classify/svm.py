@@ -13,6 +13,7 @@ inputs; `LinearSVM` and `KernelSVM` wrap them as scikit-learn estimators (Pipeli
 """
 from __future__ import annotations
 
+import functools
 import itertools
 from typing import NamedTuple
 
@@ -20,6 +21,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
+
+from iartec_jax.classify import dual
 
 
 class LinearModel(NamedTuple):
@@ -44,43 +47,6 @@ class KernelModel(NamedTuple):
     bias_k: float
 
 
-def _dual_cd(Q_col, diag, y, C, n_epochs, tol, key):
-    """Dual coordinate descent for min ½αᵀQα − Σα, 0 ≤ α ≤ C (C (n,) per sample; 0 masks a sample).
-
-    Q_col = (grad, update, state0): grad(i, state) = (Qα)_i and update(i, δ, state) applies α_i += δ
-    to the state that represents Qα (w for the linear machine, Kα for kernels); diag (n,) = Q_ii.
-    Epochs visit the samples in a random order until the largest projected gradient is below tol or
-    n_epochs is reached. Returns α (n,)."""
-    grad_i, update, state0 = Q_col
-    n = y.shape[0]
-
-    def epoch(carry):
-        alpha, state, k, _, ep = carry
-        k, sub = jax.random.split(k)
-        order = jax.random.permutation(sub, n)
-
-        def step(j, c):
-            alpha, state, viol = c
-            i = order[j]
-            g = grad_i(i, state) - 1.0
-            a = alpha[i]
-            pg = jnp.where(a <= 0, jnp.minimum(g, 0.0), jnp.where(a >= C[i], jnp.maximum(g, 0.0), g))
-            new = jnp.clip(a - g / jnp.maximum(diag[i], 1e-12), 0.0, C[i])
-            delta = jnp.where(C[i] > 0, new - a, 0.0)
-            return alpha.at[i].add(delta), update(i, delta, state), jnp.maximum(viol, jnp.abs(pg) * (C[i] > 0))
-
-        alpha, state, viol = jax.lax.fori_loop(0, n, step, (alpha, state, jnp.zeros((), alpha.dtype)))
-        return alpha, state, k, viol, ep + 1
-
-    def cond(carry):
-        _, _, _, viol, ep = carry
-        return (ep < n_epochs) & (viol > tol)
-
-    alpha0 = jnp.zeros(n, diag.dtype)
-    alpha, *_ = jax.lax.while_loop(cond, epoch, (alpha0, state0, key, jnp.asarray(jnp.inf, diag.dtype), 0))
-    return alpha
-
-
 def _binary_targets(y, n_classes, multi_class):
     """Per machine: labels ±1 (M, n), sample mask (M, n), pairs (M, 2)."""
     if multi_class == "ovr":
@@ -95,37 +61,50 @@ def _binary_targets(y, n_classes, multi_class):
     return Y, mask, pairs
 
 
-def _machines(y, n_classes, C, multi_class, class_weight, seed):
-    """Per binary machine: labels ±1 (M, n), per-sample C (M, n) (0 outside a pair), PRNG keys (M,)."""
+def _machines(y, n_classes, C, multi_class, class_weight, seed, sample_weight=None):
+    """Per binary machine: labels ±1 (M, n), per-sample C (M, n) (0 outside a pair or where the
+    sample weight is 0), PRNG keys (M,)."""
     if n_classes == 2 and multi_class == "ovr":
         Y, mask = jnp.where(y == 1, 1.0, -1.0)[None], jnp.ones((1, y.shape[0]))
     else:
         Y, mask, _ = _binary_targets(y, n_classes, multi_class)
     cw = jnp.ones(n_classes) if class_weight is None else jnp.asarray(class_weight, jnp.float32)
-    return Y, C * mask * cw[y][None, :], jax.random.split(jax.random.PRNGKey(seed), Y.shape[0])
+    sw = 1.0 if sample_weight is None else jnp.asarray(sample_weight, jnp.float32)[None, :]
+    return Y, C * mask * cw[y][None, :] * sw, jax.random.split(jax.random.PRNGKey(seed), Y.shape[0])
 
 
+@functools.partial(jax.jit, static_argnames=("n_classes", "multi_class", "n_epochs", "tol", "solver"))
 def fit_linear(X, y, n_classes: int, C=1.0, *, multi_class: str = "ovr", class_weight=None, n_epochs: int = 200,
-               tol: float = 1e-3, seed: int = 0) -> LinearModel:
+               tol: float = 1e-3, seed: int = 0, solver: str = "pg", sample_weight=None) -> LinearModel:
     """Linear L1-SVMs on X (n, D) [features], labels y (n,) ints in [0, n_classes).
 
-    class_weight: None or (n_classes,) multipliers of C per class (e.g. balanced).
+    class_weight: None or (n_classes,) multipliers of C per class (e.g. balanced); sample_weight:
+    None or (n,) multipliers of C per sample (0 drops a sample: used to pad to a compiled size).
+    solver: "cd" (dual coordinate descent, n_epochs epochs) or "pg" (accelerated projected
+    gradient, 50·n_epochs iterations); see `dual`.
     Returns LinearModel with M = n_classes machines (ovr; M = 1 when n_classes = 2) or one per pair (ovo).
     """
     X = jnp.asarray(X, jnp.float32)
     y = jnp.asarray(y, jnp.int32)
     Xb = jnp.concatenate([X, jnp.ones((X.shape[0], 1), X.dtype)], 1)      # bias as a feature
-    diag = jnp.sum(Xb * Xb, 1)
-    Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed)
+    Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed, sample_weight)
+    if solver == "pg":
+        A, _ = dual.projected_gradient(lambda A: Y * (((Y * A) @ Xb) @ Xb.T), Cs, 50 * n_epochs, tol)
+        W = (Y * A) @ Xb
+    elif solver == "cd":
+        diag = jnp.sum(Xb * Xb, 1)
 
-    def one(yy, Ci, key):
-        Z = Xb * yy[:, None]
-        grad = lambda i, w: jnp.dot(Z[i], w)                        # noqa: E731  (Qα)_i = z_i·w
-        update = lambda i, d, w: w + d * Z[i]                       # noqa: E731
-        alpha = _dual_cd((grad, update, jnp.zeros(Xb.shape[1], X.dtype)), diag, yy, Ci, n_epochs, tol, key)
-        return Z.T @ alpha
+        def one(yy, Ci, key):
+            Z = Xb * yy[:, None]
+            grad = lambda i, w: jnp.dot(Z[i], w)                    # noqa: E731  (Qα)_i = z_i·w
+            update = lambda i, d, w: w + d * Z[i]                   # noqa: E731
+            alpha, _ = dual.coordinate_descent(grad, update, jnp.zeros(Xb.shape[1], X.dtype), diag, Ci,
+                                               n_epochs, tol, key)
+            return Z.T @ alpha
 
-    W = jax.vmap(one)(Y, Cs, keys)
+        W = jax.vmap(one)(Y, Cs, keys)
+    else:
+        raise ValueError(f"solver must be 'cd' or 'pg', got {solver!r}")
     return LinearModel(w=W[:, :-1], b=W[:, -1])
 
 
@@ -149,26 +128,43 @@ def kernel_matrix(A, B, kernel: str = "rbf", gamma=1.0, degree: int = 3, coef0=0
     raise ValueError(f"unknown kernel {kernel!r} (linear, rbf, poly, sigmoid)")
 
 
+@functools.partial(jax.jit, static_argnames=("n_classes", "kernel", "degree", "multi_class", "n_epochs", "tol",
+                                             "bias_k", "solver"))
 def fit_kernel(X, y, n_classes: int, C=1.0, *, kernel: str = "rbf", gamma=1.0, degree: int = 3, coef0=0.0,
                multi_class: str = "ovo", class_weight=None, n_epochs: int = 200, tol: float = 1e-3,
-               seed: int = 0, bias_k: float = 1.0) -> KernelModel:
-    """Kernel L1-SVMs (dual coordinate descent on the kernel matrix, bias through K + bias_k)."""
+               seed: int = 0, bias_k: float = 1.0, solver: str = "pg", sample_weight=None) -> KernelModel:
+    """Kernel L1-SVMs on the kernel matrix K + bias_k (the bias through the constant).
+
+    solver: "pg" (accelerated projected gradient, all machines in one product with K per
+    iteration, 50·n_epochs iterations at most) or "cd" (coordinate descent, n_epochs epochs)."""
     X = jnp.asarray(X, jnp.float32)
     y = jnp.asarray(y, jnp.int32)
     K = kernel_matrix(X, X, kernel, gamma, degree, coef0) + bias_k
-    diag = jnp.diag(K)
-    Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed)
+    Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed, sample_weight)
+    if solver == "pg":
+        A, _ = dual.projected_gradient(lambda A: Y * ((Y * A) @ K), Cs, 50 * n_epochs, tol)
+        coef = A * Y
+    elif solver == "cd":
+        diag = jnp.diag(K)
 
-    def one(yy, Ci, key):
-        # state: Qα = y ∘ (K (α∘y)); keep v = K (α∘y)
-        grad = lambda i, v: yy[i] * v[i]                             # noqa: E731
-        update = lambda i, d, v: v + d * yy[i] * K[:, i]             # noqa: E731
-        alpha = _dual_cd((grad, update, jnp.zeros(X.shape[0], X.dtype)), diag, yy, Ci, n_epochs, tol, key)
-        return alpha * yy
+        def one(yy, Ci, key):
+            # state: Qα = y ∘ (K (α∘y)); keep v = K (α∘y)
+            grad = lambda i, v: yy[i] * v[i]                         # noqa: E731
+            update = lambda i, d, v: v + d * yy[i] * K[:, i]         # noqa: E731
+            alpha, _ = dual.coordinate_descent(grad, update, jnp.zeros(X.shape[0], X.dtype), diag, Ci,
+                                               n_epochs, tol, key)
+            return alpha * yy
 
-    coef = jax.vmap(one)(Y, Cs, keys)
+        coef = jax.vmap(one)(Y, Cs, keys)
+    else:
+        raise ValueError(f"solver must be 'cd' or 'pg', got {solver!r}")
     return KernelModel(X=X, coef=coef, b=bias_k * coef.sum(1), gamma=jnp.asarray(gamma, jnp.float32),
                        coef0=jnp.asarray(coef0, jnp.float32), degree=degree, kernel=kernel, bias_k=bias_k)
+
+
+jax.tree_util.register_pytree_node(
+    KernelModel, lambda m: ((m.X, m.coef, m.b, m.gamma, m.coef0), (m.degree, m.kernel, m.bias_k)),
+    lambda aux, ch: KernelModel(*ch, *aux))
 
 
 def decision_kernel(model: KernelModel, X):
@@ -190,10 +186,16 @@ def vote(dec, n_classes: int, multi_class: str):
     return jnp.argmax(votes + 1e-3 * conf / (1.0 + conf.max(1, keepdims=True)), 1)
 
 
+def _bucket(n: int) -> int:
+    """Sizes compiled for: multiples of 256 up to 2048, then of 1024."""
+    step = 256 if n <= 2048 else 1024
+    return -(-n // step) * step
+
+
 class _Base(ClassifierMixin, BaseEstimator):
     """scikit-learn estimator plumbing shared by LinearSVM and KernelSVM."""
 
-    def _encode(self, X, y):
+    def _encode(self, X, y, sample_weight=None):
         X = np.asarray(X, np.float32)
         if X.ndim != 2:
             raise ValueError(f"X must be 2-D (samples, features), got shape {X.shape}")
@@ -207,7 +209,14 @@ class _Base(ClassifierMixin, BaseEstimator):
         if self.class_weight == "balanced":
             counts = np.bincount(yi, minlength=len(self.classes_))
             cw = len(yi) / (len(self.classes_) * counts)
-        return X, yi, cw
+        sw = np.ones(len(yi), np.float32) if sample_weight is None else np.asarray(sample_weight, np.float32)
+        if sw.shape != yi.shape or not np.all(np.isfinite(sw)) or np.any(sw < 0):
+            raise ValueError("sample_weight must be (n,) finite and ≥ 0")
+        n = len(yi)
+        nb = _bucket(n)                                     # pad to a compiled size; padded samples weigh 0
+        X = np.concatenate([X, np.zeros((nb - n, X.shape[1]), X.dtype)])
+        yi = np.concatenate([yi, np.zeros(nb - n, yi.dtype)])
+        return X, yi, cw, np.concatenate([sw, np.zeros(nb - n, np.float32)]), n
 
     def predict(self, X):
         dec = np.asarray(self._decision(np.asarray(X, np.float32)))
@@ -224,14 +233,16 @@ class _Base(ClassifierMixin, BaseEstimator):
 class LinearSVM(_Base):
     """Linear L1 soft-margin SVM (Eq 5.5–5.6), one-vs-rest or one-vs-one, fitted in JAX."""
 
-    def __init__(self, C=1.0, multi_class="ovr", class_weight=None, max_epochs=200, tol=1e-3, random_state=0):
+    def __init__(self, C=1.0, multi_class="ovr", class_weight=None, max_epochs=200, tol=1e-3, random_state=0,
+                 solver="pg"):
         self.C, self.multi_class, self.class_weight = C, multi_class, class_weight
-        self.max_epochs, self.tol, self.random_state = max_epochs, tol, random_state
+        self.max_epochs, self.tol, self.random_state, self.solver = max_epochs, tol, random_state, solver
 
-    def fit(self, X, y):
-        X, yi, cw = self._encode(X, y)
+    def fit(self, X, y, sample_weight=None):
+        X, yi, cw, sw, _ = self._encode(X, y, sample_weight)
         self.model_ = fit_linear(X, yi, len(self.classes_), float(self.C), multi_class=self.multi_class,
-                                 class_weight=cw, n_epochs=self.max_epochs, tol=self.tol, seed=self.random_state)
+                                 class_weight=cw, n_epochs=self.max_epochs, tol=self.tol, seed=self.random_state,
+                                 solver=self.solver, sample_weight=sw)
         self.coef_, self.intercept_ = np.asarray(self.model_.w), np.asarray(self.model_.b)
         return self
 
@@ -243,22 +254,25 @@ class KernelSVM(_Base):
     """Kernel L1 soft-margin SVM (rbf, poly, sigmoid, linear; Table 5.1), fitted in JAX."""
 
     def __init__(self, C=1.0, kernel="rbf", gamma="scale", degree=3, coef0=0.0, multi_class="ovo",
-                 class_weight=None, max_epochs=200, tol=1e-3, random_state=0):
+                 class_weight=None, max_epochs=200, tol=1e-3, random_state=0, solver="pg"):
         self.C, self.kernel, self.gamma, self.degree, self.coef0 = C, kernel, gamma, degree, coef0
         self.multi_class, self.class_weight = multi_class, class_weight
-        self.max_epochs, self.tol, self.random_state = max_epochs, tol, random_state
+        self.max_epochs, self.tol, self.random_state, self.solver = max_epochs, tol, random_state, solver
 
-    def fit(self, X, y):
-        X, yi, cw = self._encode(X, y)
+    def fit(self, X, y, sample_weight=None):
+        X, yi, cw, sw, n = self._encode(X, y, sample_weight)
         g = self.gamma
         if g == "scale":
-            g = 1.0 / (X.shape[1] * max(float(X.var()), 1e-12))
+            g = 1.0 / (X.shape[1] * max(float(X[:n].var()), 1e-12))
         elif g == "auto":
             g = 1.0 / X.shape[1]
         self.gamma_ = float(g)
         self.model_ = fit_kernel(X, yi, len(self.classes_), float(self.C), kernel=self.kernel, gamma=self.gamma_,
                                  degree=int(self.degree), coef0=float(self.coef0), multi_class=self.multi_class,
-                                 class_weight=cw, n_epochs=self.max_epochs, tol=self.tol, seed=self.random_state)
+                                 class_weight=cw, n_epochs=self.max_epochs, tol=self.tol, seed=self.random_state,
+                                 solver=self.solver, sample_weight=sw)
+        keep = np.asarray(jnp.any(self.model_.coef != 0, 0))                # support vectors only
+        self.model_ = self.model_._replace(X=self.model_.X[keep], coef=self.model_.coef[:, keep])
         return self
 
     def _decision(self, X):

@@ -1,0 +1,120 @@
+"""Solvers of the SVM dual, a box-constrained quadratic programme (thesis Eq 5.4 in the dual):
+
+    min_α  ½ αᵀ Q α − Σ α_i    subject to 0 ≤ α_i ≤ C_i,      Q = diag(y) K diag(y)
+
+(the bias is folded into K as a constant, so there is no equality constraint). C_i = 0 removes a
+sample (used to pad one-vs-one problems to one size). Two solvers, both pure JAX and batched over
+machines by `vmap` or by matrix products:
+
+- `coordinate_descent`: exact one-variable updates in a random order per epoch (liblinear's dual
+  method); few epochs, but each update is sequential.
+- `projected_gradient`: accelerated projected gradient (FISTA) with adaptive restart; every
+  iteration is one product with Q for all machines at once (BLAS-friendly), so it is the fast
+  choice for kernel matrices.
+
+Coordinate descent stops when the largest violation of the optimality conditions (projected
+gradient) is below `tol`; projected gradient when the relative duality gap is below `tol`; both
+after their iteration budget at the latest. They return the iterate and that measure.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def violation(alpha, grad, C):
+    """Largest |projected gradient| (…,) of α (…, n) with gradient `grad` and bounds C (…, n)."""
+    pg = jnp.where(alpha <= 0, jnp.minimum(grad, 0.0), jnp.where(alpha >= C, jnp.maximum(grad, 0.0), grad))
+    return jnp.max(jnp.abs(pg) * (C > 0), -1)
+
+
+def coordinate_descent(grad_i, update, state0, diag, C, n_epochs: int, tol: float, key):
+    """One machine by dual coordinate descent.
+
+    grad_i(i, state) = (Qα)_i, update(i, δ, state) applies α_i += δ to the state that represents
+    Qα (w for a linear machine); diag (n,) = Q_ii; C (n,). Returns (α (n,), violation)."""
+    n = diag.shape[0]
+
+    def epoch(carry):
+        alpha, state, k, _, ep = carry
+        k, sub = jax.random.split(k)
+        order = jax.random.permutation(sub, n)
+
+        def step(j, c):
+            alpha, state, viol = c
+            i = order[j]
+            g = grad_i(i, state) - 1.0
+            a = alpha[i]
+            pg = jnp.where(a <= 0, jnp.minimum(g, 0.0), jnp.where(a >= C[i], jnp.maximum(g, 0.0), g))
+            new = jnp.clip(a - g / jnp.maximum(diag[i], 1e-12), 0.0, C[i])
+            delta = jnp.where(C[i] > 0, new - a, 0.0)
+            return alpha.at[i].add(delta), update(i, delta, state), jnp.maximum(viol, jnp.abs(pg) * (C[i] > 0))
+
+        alpha, state, viol = jax.lax.fori_loop(0, n, step, (alpha, state, jnp.zeros((), alpha.dtype)))
+        return alpha, state, k, viol, ep + 1
+
+    def cond(carry):
+        return (carry[4] < n_epochs) & (carry[3] > tol)
+
+    alpha0 = jnp.zeros(n, diag.dtype)
+    alpha, _, _, viol, _ = jax.lax.while_loop(cond, epoch, (alpha0, state0, key, jnp.asarray(jnp.inf, diag.dtype), 0))
+    return alpha, viol
+
+
+def duality_gap(alpha, Qa, C):
+    """Relative duality gap (…,) (P − D) / max(|P|, 1) of α with Qα = Qa: the primal objective
+    P = ½αᵀQα + Σ C_i max(0, 1 − (Qα)_i) (the margins y_i f(x_i) are (Qα)_i) minus the dual
+    D = Σα_i − ½αᵀQα. Zero at the optimum; an upper bound on both objectives' suboptimality."""
+    quad = jnp.sum(alpha * Qa, -1)
+    P = 0.5 * quad + jnp.sum(C * jnp.maximum(0.0, 1.0 - Qa), -1)
+    D = jnp.sum(alpha, -1) - 0.5 * quad
+    return (P - D) / jnp.maximum(jnp.abs(P), 1.0)
+
+
+def lipschitz(matvec, shape, dtype, n_iter: int = 30, key=None):
+    """Upper estimate (M,) of the largest eigenvalue of each machine's Q by power iteration;
+    matvec(V (M, n)) = (Q_m v_m)_m."""
+    key = jax.random.PRNGKey(0) if key is None else key
+    v = jax.random.uniform(key, shape, dtype, 0.5, 1.5)
+
+    def body(_, v):
+        u = matvec(v)
+        return u / jnp.maximum(jnp.linalg.norm(u, axis=-1, keepdims=True), 1e-30)
+
+    v = jax.lax.fori_loop(0, n_iter, body, v / jnp.linalg.norm(v, axis=-1, keepdims=True))
+    return 1.05 * jnp.sum(v * matvec(v), -1) + 1e-12
+
+
+def projected_gradient(matvec, C, n_iter: int, tol: float, check_every: int = 10):
+    """All machines at once by FISTA with gradient-based adaptive restart.
+
+    matvec(A (M, n)) = (Q_m α_m)_m for every machine m; C (M, n) bounds (0 masks a sample).
+    Stops when every machine's relative duality gap is below tol (checked every `check_every`
+    iterations) or after n_iter. Returns (α (M, n), relative duality gap (M,)). Each iteration costs one `matvec`; Qα is carried along
+    (Q y is a linear combination of the last two products), so no extra product is needed."""
+    M, n = C.shape
+    L = lipschitz(matvec, (M, n), C.dtype)[:, None]
+    a0 = jnp.zeros_like(C)
+
+    def cond(c):
+        return (c[6] < n_iter) & (jnp.max(c[5]) > tol)
+
+    def step(_, c):
+        a, Qa, a_prev, Qa_prev, t = c
+        beta = ((t - 1.0) / (t + 2.0))[:, None]                  # momentum, restarted per machine
+        yv = a + beta * (a - a_prev)
+        gy = Qa + beta * (Qa - Qa_prev) - 1.0                      # ∇f(y) = Qy − 1, Qy by linearity
+        a_new = jnp.clip(yv - gy / L, 0.0, C)
+        restart = jnp.sum(gy * (a_new - a), -1) > 0               # O'Donoghue–Candès gradient test
+        return a_new, matvec(a_new), a, Qa, jnp.where(restart, 0.0, t + 1.0)
+
+    def body(c):
+        *state, _, it = c
+        state = jax.lax.fori_loop(0, check_every, step, tuple(state))
+        return (*state, duality_gap(state[0], state[1], C), it + check_every)
+
+    init = (a0, jnp.zeros_like(C), a0, jnp.zeros_like(C), jnp.zeros((M,), C.dtype),
+            jnp.full((M,), jnp.inf, C.dtype), 0)
+    a, Qa, *_ = jax.lax.while_loop(cond, body, init)         # n_iter rounded up to check_every
+    return a, duality_gap(a, Qa, C)
+

@@ -1,0 +1,126 @@
+"""Trained node-chain models on disk: arrays in `MODEL.npz`, everything else (spec, classes,
+channels, rate [Hz], hyper-parameters, format tag) in `MODEL.json`. No pickle: both files are
+plain data, loadable without running code. Both are written atomically (npz first, JSON last, so a
+JSON file always describes a complete npz)."""
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+from iartec_jax.classify import chain, nodes, svm
+from iartec_jax.io import atomic_write_json, read_json
+
+FORMAT = "iartec-proprio-model/1"
+
+
+class ModelError(ValueError):
+    """A missing or malformed model file (the message names the file and field)."""
+
+
+def paths(path) -> tuple[Path, Path]:
+    """(MODEL.npz, MODEL.json) for a model path given with or without either suffix."""
+    p = Path(path)
+    if p.suffix in (".npz", ".json"):
+        p = p.with_suffix("")
+    return p.with_name(p.name + ".npz"), p.with_name(p.name + ".json")
+
+
+def _write_npz(path: Path, arrays: dict) -> None:
+    import os
+    import tempfile
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Path]:
+    """Write the model; `extra` (e.g. the cross-validation summary) goes into the JSON."""
+    npz, js = paths(path)
+    est = model.estimator
+    arrays = {}
+    if model.norm is not None:
+        arrays["norm_mean"], arrays["norm_scale"] = np.asarray(model.norm.mean), np.asarray(model.norm.scale)
+    if isinstance(est, svm.LinearSVM):
+        kind = "linear"
+        arrays["w"], arrays["b"] = np.asarray(est.model_.w), np.asarray(est.model_.b)
+        hyper = dict(multi_class=est.multi_class)
+    else:
+        kind = "kernel"
+        m = est.model_
+        arrays.update(X=np.asarray(m.X), coef=np.asarray(m.coef), b=np.asarray(m.b))
+        hyper = dict(multi_class=est.multi_class, kernel=m.kernel, gamma=float(m.gamma), degree=int(m.degree),
+                     coef0=float(m.coef0), bias_k=float(m.bias_k))
+    meta = dict(format=FORMAT, estimator=kind, hyper=hyper, classes=list(model.classes), channels=list(model.channels),
+                rate=model.rate, params=model.params, spec=model.spec, search=model.search,
+                feature_names=list(model.feature_names), arrays=sorted(arrays), **(extra or {}))
+    json.dumps(meta)                                  # fail before writing anything
+    _write_npz(npz, arrays)
+    atomic_write_json(js, meta)
+    return npz, js
+
+
+def load(path) -> chain.Model:
+    """Read a model written by `save` (either file's path, or the common stem)."""
+    npz, js = paths(path)
+    meta = read_json(js, ModelError, "model metadata")
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ModelError(f"{js}: not a proprioceptive model (format {meta.get('format') if isinstance(meta, dict) else None!r}, "
+                         f"expected {FORMAT!r})")
+    for k in ("estimator", "hyper", "classes", "channels", "rate", "spec", "params", "arrays"):
+        if k not in meta:
+            raise ModelError(f"{js}: field '{k}' missing")
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            arr = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as e:
+        raise ModelError(f"{npz}: cannot read model arrays ({e})") from None
+    missing = [k for k in meta["arrays"] if k not in arr]
+    if missing:
+        raise ModelError(f"{npz}: array(s) {', '.join(missing)} missing (listed in {js.name})")
+    classes = np.asarray(meta["classes"])
+    h = meta["hyper"]
+    if meta["estimator"] == "linear":
+        est = svm.LinearSVM(C=meta["params"].get("C", 1.0), multi_class=h["multi_class"])
+        est.model_ = svm.LinearModel(jnp.asarray(arr["w"]), jnp.asarray(arr["b"]))
+        est.coef_, est.intercept_ = arr["w"], arr["b"]
+    elif meta["estimator"] == "kernel":
+        est = svm.KernelSVM(C=meta["params"].get("C", 1.0), kernel=h["kernel"], gamma=h["gamma"], degree=h["degree"],
+                            coef0=h["coef0"], multi_class=h["multi_class"])
+        est.gamma_ = h["gamma"]
+        est.model_ = svm.KernelModel(jnp.asarray(arr["X"]), jnp.asarray(arr["coef"]), jnp.asarray(arr["b"]),
+                                     jnp.asarray(h["gamma"], jnp.float32), jnp.asarray(h["coef0"], jnp.float32),
+                                     int(h["degree"]), h["kernel"], float(h["bias_k"]))
+    else:
+        raise ModelError(f"{js}: unknown estimator {meta['estimator']!r}")
+    est.classes_ = np.arange(len(classes))
+    n_feat = len(meta.get("feature_names") or []) or None
+    est.n_features_in_ = n_feat
+    norm = nodes.Normalization(jnp.asarray(arr["norm_mean"]), jnp.asarray(arr["norm_scale"])) if "norm_mean" in arr else None
+    from iartec_jax.classify.spec import SpecError, parse_spec
+    try:
+        spec = parse_spec(_as_doc(meta["spec"]), f"{js}: spec")
+    except SpecError as e:
+        raise ModelError(str(e)) from None
+    return chain.Model(spec, list(meta["classes"]), list(meta["channels"]), float(meta["rate"]), norm, est,
+                       dict(meta["params"]), list(meta.get("search", [])), list(meta.get("feature_names", [])))
+
+
+def _as_doc(spec: dict) -> dict:
+    """A parsed spec back in the YAML document form (for re-validation)."""
+    return dict(source=spec["source"], node_chain=[dict(node=n, parameters=p) for n, p in spec["nodes"].items()
+                                                   if p is not None])

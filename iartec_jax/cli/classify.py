@@ -1,0 +1,234 @@
+"""`iartec classify proprio …`: the proprioceptive terrain classifier (parse, call, print, plot)."""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from iartec_jax.cli.common import CLIError, Progress
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("classify", help="terrain classifiers: proprioceptive (node chain + SVM)")
+    s = p.add_subparsers(dest="classify_cmd", required=True, metavar="{proprio}")
+    pr = s.add_parser("proprio", help="classify terrain from proprioceptive time series (dataset: DATA/<class>/*.csv)")
+    c = pr.add_subparsers(dest="proprio_cmd", required=True, metavar="{cv,train,eval,select,spec}")
+
+    def common(q, data=True):
+        if data:
+            q.add_argument("data", metavar="DATA", help="dataset folder: one sub-folder per class, CSV runs inside")
+        q.add_argument("--spec", help="node-chain YAML (default: the built-in chain; see `… proprio spec`)")
+        q.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
+
+    cv = c.add_parser("cv", help="run-grouped cross-validation: metrics, confusion-matrix PNG")
+    common(cv)
+    cv.add_argument("--out", default="iartec-proprio-cv", help="folder for metrics.json and confusion.png")
+    cv.set_defaults(func=cmd_cv)
+
+    tr = c.add_parser("train", help="train on all runs (grid search inside) → MODEL.npz + MODEL.json")
+    common(tr)
+    tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json are written)")
+    tr.set_defaults(func=cmd_train)
+
+    ev = c.add_parser("eval", help="evaluate a trained model on a dataset (same layout)")
+    ev.add_argument("model", metavar="MODEL", help="model written by `train` (.npz, .json or their stem)")
+    ev.add_argument("data", metavar="DATA", help="dataset folder")
+    ev.add_argument("--confusion", metavar="PNG", help="write the confusion matrix figure")
+    ev.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
+    ev.set_defaults(func=cmd_eval)
+
+    se = c.add_parser("select", help="backward sensor elimination and window-length curve (Fig 8.31: PNG + CSV)")
+    common(se)
+    se.add_argument("--group", default="prefix",
+                    help="sensor groups: prefix (name without its last _part; default), channel, or a regex with one group")
+    se.add_argument("--method", default="auto", choices=("auto", "wrapper", "rfe"),
+                    help="elimination rule (auto: wrapper up to 12 groups, else SVM-RFE)")
+    se.add_argument("--windows", default="0.5,1.0,1.7,2.5,3.5",
+                    help="window lengths [s] for the window curve (comma-separated; empty: skip)")
+    se.add_argument("--tolerance", type=float, default=0.01, help="accuracy tolerance of the selected set (default 0.01)")
+    se.add_argument("--out", default="iartec-proprio-select", help="output folder")
+    se.set_defaults(func=cmd_select)
+
+    sp = c.add_parser("spec", help="print the built-in node-chain spec (YAML) to start your own from")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_spec)
+
+
+def _spec(args):
+    from iartec_jax.classify.spec import SpecError, load_spec
+
+    try:
+        return load_spec(getattr(args, "spec", None))
+    except SpecError as e:
+        raise CLIError(str(e)) from None
+
+
+def _load(data, spec, **kw):
+    from iartec_jax.classify import chain, datasets
+
+    src = spec["source"]
+    try:
+        runs, classes = datasets.load_dataset(data, min_seconds=src["min_seconds"], too_short=src["too_short"],
+                                              channels=src["channels"])
+        prog = Progress("features", len(runs))
+        d = chain.extract(spec, runs, kw.pop("classes", classes), progress=lambda i, n: prog.update(i), **kw)
+        prog.close()
+        return d
+    except (datasets.DatasetError, ValueError) as e:
+        raise CLIError(str(e)) from None
+
+
+def _summary(m, extra=None) -> dict:
+    keys = ("accuracy", "balanced_accuracy", "weighted_accuracy", "window_accuracy", "recall", "tnr", "precision",
+            "confusion", "classes", "n_windows", "n_runs")
+    return {k: m[k] for k in keys if k in m} | (extra or {})
+
+
+def cmd_cv(args) -> dict:
+    from iartec_jax.classify import chain, report
+    from iartec_jax.io import atomic_write_json
+
+    spec = _spec(args)
+    data = _load(args.data, spec)
+    if len(data.classes) < 2:
+        raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
+    prog = Progress("folds", spec["nodes"]["CrossValidationSplitter"]["splits"])
+    try:
+        m = chain.cross_validate(spec, data, progress=lambda i, n: prog.update(i))
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    prog.close()
+    out = Path(args.out)
+    m.pop("prediction")
+    atomic_write_json(out / "metrics.json", m)
+    report.confusion_png(out / "confusion.png", m["confusion"], m["classes"],
+                         f"{Path(args.data).name}: run-grouped CV, accuracy {100 * m['accuracy']:.1f} %")
+    print(report.summary_text(m))
+    print(f"chosen parameters per fold: {m['params']}")
+    print(f"→ {out}/metrics.json, {out}/confusion.png")
+    return _summary(m, dict(fold_accuracy=m["fold_accuracy"], train_time_s=m["train_time_s"],
+                            predict_time_s=m["predict_time_s"], out=str(out)))
+
+
+def cmd_train(args) -> dict:
+    from iartec_jax.classify import chain, model
+
+    spec = _spec(args)
+    data = _load(args.data, spec)
+    if len(data.classes) < 2:
+        raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
+    out = Path(args.out)
+    if not out.parent.exists():
+        raise CLIError(f"{out.parent}: output folder does not exist")
+    print(f"training on {len(data.y)} windows of {len(data.runs)} runs, {data.F.shape[1]} features…", file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        mdl = chain.fit(spec, data)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    t = time.perf_counter() - t0
+    acc = float((chain.predict(mdl, data.F, data.groups, data.order) == data.y).mean())
+    npz, js = model.save(mdl, out, dict(trained_on=str(args.data), n_windows=int(len(data.y)), n_runs=len(data.runs),
+                                        train_time_s=t, training_accuracy=acc))
+    print(f"classes {', '.join(data.classes)}; {len(data.channels)} channels; chosen {mdl.params}; training accuracy "
+          f"{100 * acc:.1f} % ({t:.1f} s) → {npz}, {js}")
+    return dict(model=str(js), classes=data.classes, params=mdl.params, training_accuracy=acc,
+                n_windows=int(len(data.y)), n_runs=len(data.runs), train_time_s=t)
+
+
+def cmd_eval(args) -> dict:
+    from iartec_jax.classify import chain, datasets, model, report, validate
+
+    try:
+        mdl = model.load(args.model)
+    except model.ModelError as e:
+        raise CLIError(str(e)) from None
+    spec = mdl.spec
+    src = spec["source"]
+    try:
+        runs, classes = datasets.load_dataset(args.data, min_seconds=src["min_seconds"], too_short=src["too_short"])
+        unknown = [c for c in classes if c not in mdl.classes]
+        if unknown:
+            raise CLIError(f"{args.data}: class folder(s) {', '.join(unknown)} unknown to the model "
+                           f"(model classes: {', '.join(mdl.classes)})")
+        prog = Progress("features", len(runs))
+        data = chain.extract(spec, runs, mdl.classes, channels=mdl.channels, rate=mdl.rate,
+                             progress=lambda i, n: prog.update(i))
+        prog.close()
+    except datasets.DatasetError as e:
+        raise CLIError(str(e)) from None
+    t0 = time.perf_counter()
+    pred = chain.predict(mdl, data.F, data.groups, data.order)
+    t = time.perf_counter() - t0
+    raw = chain.predict(mdl, data.F)
+    m = validate.metrics(data.y, pred, len(mdl.classes), mdl.classes)
+    m.update(window_accuracy=float((raw == data.y).mean()), n_runs=len(runs), predict_time_s=t)
+    if args.confusion:
+        report.confusion_png(args.confusion, m["confusion"], m["classes"], f"{Path(args.data).name}: accuracy "
+                             f"{100 * m['accuracy']:.1f} %")
+    print(report.summary_text(m))
+    return _summary(m, dict(predict_time_s=t))
+
+
+def cmd_select(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.classify import datasets, report, select
+
+    spec = _spec(args)
+    try:
+        lengths = [float(v) for v in args.windows.split(",") if v.strip()]
+    except ValueError:
+        raise CLIError(f"--windows: expected comma-separated seconds, got {args.windows!r}") from None
+    if any(not np.isfinite(v) or v <= 0 for v in lengths):
+        raise CLIError(f"--windows: lengths must be positive, got {args.windows!r}")
+    data = _load(args.data, spec)
+    groups = select.sensor_groups(data.channels, args.group)
+    out = Path(args.out)
+    prog = Progress(f"eliminating {len(groups)} groups", len(groups) - 1)
+    try:
+        res = select.backward_elimination(spec, data, groups, args.method, args.tolerance,
+                                          progress=lambda i, n: prog.update(i))
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    prog.close()
+    curve = res["curve"]
+    report.write_csv(out / "channels.csv", curve, ["n_groups", "n_channels", "accuracy", "window_accuracy", "removed",
+                                                   "kept"])
+    report.curve_png(out / "channels.png", [c["n_channels"] for c in curve],
+                     {"smoothed": [c["accuracy"] for c in curve], "per window": [c["window_accuracy"] for c in curve]},
+                     "channels kept", f"backward elimination ({res['method']})", mark=res["selected"]["n_channels"])
+    wc = []
+    if lengths:
+        try:
+            runs, _ = datasets.load_dataset(args.data, min_seconds=min(lengths), too_short="skip")
+            prog = Progress("window lengths", len(lengths))
+            wc = select.window_curve(spec, runs, data.classes, lengths, progress=lambda i, n: prog.update(i))
+            prog.close()
+        except (datasets.DatasetError, ValueError) as e:
+            raise CLIError(str(e)) from None
+        report.write_csv(out / "windows.csv", wc, ["window_s", "stride_s", "accuracy", "window_accuracy", "n_windows",
+                                                   "n_runs"])
+        report.curve_png(out / "windows.png", [w["window_s"] for w in wc],
+                         {"smoothed": [w["accuracy"] for w in wc], "per window": [w["window_accuracy"] for w in wc]},
+                         "window length [s]", "accuracy vs window length")
+    sel = res["selected"]
+    print(f"best accuracy {100 * res['best']:.1f} % with {curve[0]['n_channels']} channels; "
+          f"{sel['n_channels']} channels ({len(sel['kept'])} groups: {', '.join(sel['kept'])}) keep "
+          f"{100 * sel['accuracy']:.1f} %")
+    for w in wc:
+        print(f"window {w['window_s']:.2f} s: accuracy {100 * w['accuracy']:.1f} % "
+              f"(per window {100 * w['window_accuracy']:.1f} %)")
+    print(f"→ {out}/channels.csv, channels.png" + (", windows.csv, windows.png" if wc else ""))
+    return dict(best_accuracy=res["best"], selected_channels=sel["channels"], selected_accuracy=sel["accuracy"],
+                n_channels=curve[0]["n_channels"], curve=[(c["n_channels"], c["accuracy"]) for c in curve],
+                window_curve=[(w["window_s"], w["accuracy"]) for w in wc], out=str(out))
+
+
+def cmd_spec(args) -> dict:
+    import yaml
+
+    from iartec_jax.classify.spec import DEFAULT
+
+    print(yaml.safe_dump(DEFAULT, sort_keys=False), end="")
+    return dict(nodes=[n["node"] for n in DEFAULT["node_chain"]])

@@ -1,0 +1,103 @@
+"""`iartec classify proprio …` end to end on a small synthetic dataset (with the simulator's
+metadata columns) and the shipped BorealTC sample; bad input exits 2 with one clear line."""
+import json
+from pathlib import Path
+
+import pytest
+
+from iartec_jax.cli.main import main
+from tests.classify.helpers import write_dataset
+
+KEYS = {"accuracy", "balanced_accuracy", "recall", "n_windows", "n_runs"}
+
+
+def last_json(capsys):
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli")
+    data = write_dataset(root / "data", n_runs=3, seconds=6.0, extra_columns=True)
+    spec = root / "chain.yaml"
+    spec.write_text("source: {window: 1.0, stride: 0.5}\nnode_chain:\n  - NaN2Number: {}\n"
+                    "  - ChannelNameSelector: {include: ['*'], exclude: [noise]}\n"
+                    "  - Decimation: {target_rate: 50}\n  - Statistical_Features: {order: 3, bands: 4}\n"
+                    "  - GaussianFeatureNormalization: {}\n  - SVM: {C: [0.1, 1.0]}\n"
+                    "  - DecisionSmoothing: {windows: 3}\n  - PerformanceSink: {}\n")
+    return root, data, spec
+
+
+def test_cv_train_eval(ds, capsys, tmp_path):
+    root, data, spec = ds
+    assert main(["classify", "proprio", "cv", str(data), "--spec", str(spec), "--out", str(tmp_path / "cv"),
+                 "--json"]) == 0
+    s = last_json(capsys)
+    assert KEYS <= set(s) and s["n_runs"] == 9 and s["accuracy"] >= 0.9
+    assert set(s["recall"]) == {"grass", "gravel", "tile"}
+    assert (tmp_path / "cv" / "confusion.png").read_bytes()[:4] == b"\x89PNG"
+    assert json.loads((tmp_path / "cv" / "metrics.json").read_text())["n_windows"] == s["n_windows"]
+    model = tmp_path / "m"
+    assert main(["classify", "proprio", "train", str(data), "--spec", str(spec), "--out", str(model), "--json"]) == 0
+    t = last_json(capsys)
+    assert t["params"]["C"] in (0.1, 1.0) and (tmp_path / "m.npz").exists() and (tmp_path / "m.json").exists()
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert "noise" not in meta["channels"]
+    new = write_dataset(tmp_path / "new", n_runs=2, seconds=5.0, seed=9, classes=("grass", "tile"))
+    assert main(["classify", "proprio", "eval", str(tmp_path / "m.npz"), str(new), "--confusion",
+                 str(tmp_path / "e.png"), "--json"]) == 0
+    e = last_json(capsys)
+    assert KEYS <= set(e) and e["n_runs"] == 4 and e["accuracy"] >= 0.9
+    assert e["recall"]["gravel"] is None                                 # no gravel runs in the new data
+    assert (tmp_path / "e.png").exists()
+
+
+def test_select_writes_curves(ds, capsys, tmp_path):
+    _, data, spec = ds
+    out = tmp_path / "sel"
+    assert main(["classify", "proprio", "select", str(data), "--spec", str(spec), "--group", "channel",
+                 "--windows", "0.5,1.0", "--out", str(out), "--json"]) == 0
+    s = last_json(capsys)
+    assert s["n_channels"] == 2 and len(s["curve"]) == 2 and len(s["window_curve"]) == 2
+    for f in ("channels.csv", "channels.png", "windows.csv", "windows.png"):
+        assert (out / f).exists()
+    assert (out / "channels.csv").read_text().splitlines()[0].startswith("n_groups,n_channels,accuracy")
+
+
+def test_spec_prints_a_valid_default(capsys, tmp_path):
+    assert main(["classify", "proprio", "spec"]) == 0
+    p = tmp_path / "d.yaml"
+    p.write_text(capsys.readouterr().out)
+    from iartec_jax.classify.spec import load_spec
+    assert load_spec(p) == load_spec()
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["cv", "NOPE"], "not a folder"),
+    (["cv", "{data}", "--spec", "{root}/missing.yaml"], "cannot read"),
+    (["eval", "{root}/nomodel", "{data}"], "cannot read model metadata"),
+    (["select", "{data}", "--windows", "a,b"], "--windows"),
+])
+def test_bad_input_exits_2(ds, capsys, tmp_path, argv, needle):
+    root, data, _ = ds
+    argv = [a.format(data=data, root=root) for a in argv]
+    assert main(["classify", "proprio", *argv]) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_eval_rejects_unknown_classes(ds, capsys, tmp_path):
+    _, data, spec = ds
+    assert main(["classify", "proprio", "train", str(data), "--spec", str(spec), "--out", str(tmp_path / "m")]) == 0
+    other = write_dataset(tmp_path / "o", n_runs=1, seconds=4.0, classes=("grass", "mud"))
+    capsys.readouterr()
+    assert main(["classify", "proprio", "eval", str(tmp_path / "m"), str(other)]) == 2
+    assert "mud" in capsys.readouterr().err
+
+
+def test_help():
+    for sub in ("cv", "train", "eval", "select", "spec"):
+        with pytest.raises(SystemExit) as e:
+            main(["classify", "proprio", sub, "--help"])
+        assert e.value.code == 0
+
+
