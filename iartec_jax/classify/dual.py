@@ -28,36 +28,61 @@ def violation(alpha, grad, C):
     return jnp.max(jnp.abs(pg) * (C > 0), -1)
 
 
-def coordinate_descent(grad_i, update, state0, diag, C, n_epochs: int, tol: float, key):
-    """One machine by dual coordinate descent.
+def coordinate_descent(grad_i, update, state0, diag, C, n_epochs: int, tol: float, key, n_active: int | None = None,
+                       q_alpha=None):
+    """One machine by dual coordinate descent with shrinking (liblinear's dual method).
 
     grad_i(i, state) = (Qα)_i, update(i, δ, state) applies α_i += δ to the state that represents
-    Qα (w for a linear machine); diag (n,) = Q_ii; C (n,). Returns (α (n,), violation)."""
+    Qα (w for a linear machine); diag (n,) = Q_ii; C (n,). Each epoch visits the samples with
+    C_i > 0 that are not shrunk, in a random order; n_active (static, ≥ their count) bounds the
+    visits per epoch (the masked samples of a one-vs-one machine are skipped, not visited). A
+    sample at a bound whose gradient points out of the box by more than the last epoch's largest
+    violation is shrunk (left out) until the shrunk problem converges; then all are visited again
+    to confirm. Stops when the largest violation over all samples is below tol or, given
+    q_alpha(state) = Qα (n,), when the relative duality gap is. Returns (α (n,), violation)."""
     n = diag.shape[0]
+    steps = n if n_active is None else min(int(n_active), n)
+    inf = jnp.asarray(jnp.inf, diag.dtype)
 
     def epoch(carry):
-        alpha, state, k, _, ep = carry
+        alpha, state, k, _, ep, shrunk, hi, lo = carry
         k, sub = jax.random.split(k)
-        order = jax.random.permutation(sub, n)
+        skip = (C <= 0) | shrunk
+        order = jnp.argsort(jax.random.uniform(sub, (n,)) + 2.0 * skip)          # visited samples first
+        count = jnp.minimum(jnp.sum(~skip), steps)
 
         def step(j, c):
-            alpha, state, viol = c
+            alpha, state, shrunk, pmax, pmin = c
             i = order[j]
             g = grad_i(i, state) - 1.0
             a = alpha[i]
+            out = ((a <= 0) & (g > hi)) | ((a >= C[i]) & (g < lo))               # shrink this one
             pg = jnp.where(a <= 0, jnp.minimum(g, 0.0), jnp.where(a >= C[i], jnp.maximum(g, 0.0), g))
+            pg = jnp.where(out, 0.0, pg)
             new = jnp.clip(a - g / jnp.maximum(diag[i], 1e-12), 0.0, C[i])
-            delta = jnp.where(C[i] > 0, new - a, 0.0)
-            return alpha.at[i].add(delta), update(i, delta, state), jnp.maximum(viol, jnp.abs(pg) * (C[i] > 0))
+            delta = jnp.where(out, 0.0, new - a)
+            state = jax.lax.cond(delta != 0, lambda st: update(i, delta, st), lambda st: st, state)
+            return (alpha.at[i].add(delta), state, shrunk.at[i].set(out),
+                    jnp.maximum(pmax, pg), jnp.minimum(pmin, pg))
 
-        alpha, state, viol = jax.lax.fori_loop(0, n, step, (alpha, state, jnp.zeros((), alpha.dtype)))
-        return alpha, state, k, viol, ep + 1
+        alpha, state, shrunk, pmax, pmin = jax.lax.fori_loop(0, count, step, (alpha, state, shrunk, -inf, inf))
+        viol = jnp.maximum(pmax, -pmin)
+        done_shrunk = viol <= tol
+        any_shrunk = jnp.any(shrunk)
+        # converged on the shrunk problem: un-shrink everything and check with a full epoch
+        shrunk = jnp.where(done_shrunk, jnp.zeros_like(shrunk), shrunk)
+        viol = jnp.where(done_shrunk & any_shrunk, inf, viol)
+        hi = jnp.where(done_shrunk, inf, jnp.where(pmax > 0, pmax, inf))
+        lo = jnp.where(done_shrunk, -inf, jnp.where(pmin < 0, pmin, -inf))
+        if q_alpha is not None:
+            viol = jnp.where(duality_gap(alpha, q_alpha(state), C) <= tol, 0.0, viol)
+        return alpha, state, k, viol, ep + 1, shrunk, hi, lo
 
     def cond(carry):
         return (carry[4] < n_epochs) & (carry[3] > tol)
 
-    alpha0 = jnp.zeros(n, diag.dtype)
-    alpha, _, _, viol, _ = jax.lax.while_loop(cond, epoch, (alpha0, state0, key, jnp.asarray(jnp.inf, diag.dtype), 0))
+    init = (jnp.zeros(n, diag.dtype), state0, key, inf, 0, jnp.zeros(n, bool), inf, -inf)
+    alpha, _, _, viol, *_ = jax.lax.while_loop(cond, epoch, init)
     return alpha, viol
 
 

@@ -48,7 +48,7 @@ PARAMS = {
     "GaussianFeatureNormalization": {},
     "CrossValidationSplitter": dict(splits=5, seed=0, inner_splits=5),
     "MultiClassLayer": dict(strategy="ovr"),
-    "SVM": dict(kernel="linear", C=[0.01, 0.03, 0.1, 0.3], gamma=["scale"], degree=3, coef0=0.0,
+    "SVM": dict(kernel="linear", C=[0.001, 0.003, 0.01, 0.03, 0.1], gamma=["scale"], degree=3, coef0=0.0,
                 class_weight="balanced", tol=1e-3, max_epochs=200),
     "DecisionSmoothing": dict(windows=12),
     "PerformanceSink": {},

@@ -99,7 +99,7 @@ def fit_linear(X, y, n_classes: int, C=1.0, *, multi_class: str = "ovr", class_w
             grad = lambda i, w: jnp.dot(Z[i], w)                    # noqa: E731  (Qα)_i = z_i·w
             update = lambda i, d, w: w + d * Z[i]                   # noqa: E731
             alpha, _ = dual.coordinate_descent(grad, update, jnp.zeros(Xb.shape[1], X.dtype), diag, Ci,
-                                               n_epochs, tol, key)
+                                               n_epochs, tol, key, q_alpha=lambda w: Z @ w)
             return Z.T @ alpha
 
         W = jax.vmap(one)(Y, Cs, keys)
@@ -129,14 +129,16 @@ def kernel_matrix(A, B, kernel: str = "rbf", gamma=1.0, degree: int = 3, coef0=0
 
 
 @functools.partial(jax.jit, static_argnames=("n_classes", "kernel", "degree", "multi_class", "n_epochs", "tol",
-                                             "bias_k", "solver"))
+                                             "bias_k", "solver", "n_active"))
 def fit_kernel(X, y, n_classes: int, C=1.0, *, kernel: str = "rbf", gamma=1.0, degree: int = 3, coef0=0.0,
                multi_class: str = "ovo", class_weight=None, n_epochs: int = 200, tol: float = 1e-3,
-               seed: int = 0, bias_k: float = 1.0, solver: str = "pg", sample_weight=None) -> KernelModel:
+               seed: int = 0, bias_k: float = 1.0, solver: str = "cd", sample_weight=None,
+               n_active: int | None = None) -> KernelModel:
     """Kernel L1-SVMs on the kernel matrix K + bias_k (the bias through the constant).
 
-    solver: "pg" (accelerated projected gradient, all machines in one product with K per
-    iteration, 50·n_epochs iterations at most) or "cd" (coordinate descent, n_epochs epochs)."""
+    solver: "cd" (coordinate descent, n_epochs epochs; n_active, static, bounds the samples one
+    machine sees, e.g. the largest class pair of one-vs-one) or "pg" (accelerated projected
+    gradient, all machines in one product with K per iteration, 50·n_epochs iterations at most)."""
     X = jnp.asarray(X, jnp.float32)
     y = jnp.asarray(y, jnp.int32)
     K = kernel_matrix(X, X, kernel, gamma, degree, coef0) + bias_k
@@ -150,12 +152,12 @@ def fit_kernel(X, y, n_classes: int, C=1.0, *, kernel: str = "rbf", gamma=1.0, d
         def one(yy, Ci, key):
             # state: Qα = y ∘ (K (α∘y)); keep v = K (α∘y)
             grad = lambda i, v: yy[i] * v[i]                         # noqa: E731
-            update = lambda i, d, v: v + d * yy[i] * K[:, i]         # noqa: E731
+            update = lambda i, d, v: v + d * yy[i] * K[i]            # noqa: E731  (K symmetric: a row)
             alpha, _ = dual.coordinate_descent(grad, update, jnp.zeros(X.shape[0], X.dtype), diag, Ci,
-                                               n_epochs, tol, key)
+                                               n_epochs, tol, key, n_active, q_alpha=lambda v: yy * v)
             return alpha * yy
 
-        coef = jax.vmap(one)(Y, Cs, keys)
+        coef = jax.lax.map(lambda a: one(*a), (Y, Cs, keys))     # machines in turn: skipped updates stay skipped
     else:
         raise ValueError(f"solver must be 'cd' or 'pg', got {solver!r}")
     return KernelModel(X=X, coef=coef, b=bias_k * coef.sum(1), gamma=jnp.asarray(gamma, jnp.float32),
@@ -254,7 +256,7 @@ class KernelSVM(_Base):
     """Kernel L1 soft-margin SVM (rbf, poly, sigmoid, linear; Table 5.1), fitted in JAX."""
 
     def __init__(self, C=1.0, kernel="rbf", gamma="scale", degree=3, coef0=0.0, multi_class="ovo",
-                 class_weight=None, max_epochs=200, tol=1e-3, random_state=0, solver="pg"):
+                 class_weight=None, max_epochs=200, tol=1e-3, random_state=0, solver="cd"):
         self.C, self.kernel, self.gamma, self.degree, self.coef0 = C, kernel, gamma, degree, coef0
         self.multi_class, self.class_weight = multi_class, class_weight
         self.max_epochs, self.tol, self.random_state, self.solver = max_epochs, tol, random_state, solver
@@ -267,10 +269,12 @@ class KernelSVM(_Base):
         elif g == "auto":
             g = 1.0 / X.shape[1]
         self.gamma_ = float(g)
+        counts = np.bincount(yi[:n], minlength=len(self.classes_))
+        top = np.sort(counts)[-2:].sum() if self._mc() == "ovo" else n
         self.model_ = fit_kernel(X, yi, len(self.classes_), float(self.C), kernel=self.kernel, gamma=self.gamma_,
                                  degree=int(self.degree), coef0=float(self.coef0), multi_class=self.multi_class,
                                  class_weight=cw, n_epochs=self.max_epochs, tol=self.tol, seed=self.random_state,
-                                 solver=self.solver, sample_weight=sw)
+                                 solver=self.solver, sample_weight=sw, n_active=_bucket(int(top)))
         keep = np.asarray(jnp.any(self.model_.coef != 0, 0))                # support vectors only
         self.model_ = self.model_._replace(X=self.model_.X[keep], coef=self.model_.coef[:, keep])
         return self

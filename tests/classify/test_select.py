@@ -1,6 +1,5 @@
 """Sensor selection: groups by name, backward elimination keeps the informative sensor, both rules,
 and the window-length curve."""
-import numpy as np
 import pytest
 
 from iartec_jax.classify import chain, datasets, select, spec as S

@@ -1,7 +1,6 @@
 """`iartec classify proprio …` end to end on a small synthetic dataset (with the simulator's
 metadata columns) and the shipped BorealTC sample; bad input exits 2 with one clear line."""
 import json
-from pathlib import Path
 
 import pytest
 
