@@ -78,19 +78,23 @@ def describe(ii, kp, scale: float):
 
 
 def grid_keypoints(shape, n: int, scale: float, margin: float | None = None) -> np.ndarray:
-    """About n keypoints (x, y) on a regular grid over an image of shape (H, W), keeping the
-    descriptor window and its Haar boxes (half-width 10.5·s + 1 unless `margin` [px] is given)
-    inside the image. Returns
-    (K, 2) float32 with K = rows·cols ≤ n chosen to match the aspect ratio."""
+    """n keypoints (x, y) on a regular grid over an image of shape (H, W), keeping the descriptor
+    window and its Haar boxes (half-width 10.5·s + 1 unless `margin` [px] is given) inside the
+    image: the smallest rows × cols grid (matching the aspect ratio) with at least n points,
+    thinned evenly to n. Returns (n, 2) float32."""
     H, W = shape
     m = 9.5 * scale + max(1, round(scale)) + 1 if margin is None else margin
     if H - 2 * m < 1 or W - 2 * m < 1:
         raise ValueError(f"image {W}×{H} px is too small for scale {scale} (needs > {2 * m:.0f} px per side)")
-    rows = max(1, int(np.floor(np.sqrt(n * (H - 2 * m) / (W - 2 * m)))))
-    cols = max(1, n // rows)
-    ys = np.linspace(m, H - 1 - m, rows)
-    xs = np.linspace(m, W - 1 - m, cols)
-    return np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2).astype(np.float32)
+    if n < 1:
+        raise ValueError(f"need at least 1 keypoint, got {n}")
+    rows = max(1, int(round(np.sqrt(n * (H - 2 * m) / (W - 2 * m)))))
+    cols = max(1, int(np.ceil(n / rows)))
+    ys = np.linspace(m, H - 1 - m, rows) if rows > 1 else np.array([(H - 1) / 2])
+    xs = np.linspace(m, W - 1 - m, cols) if cols > 1 else np.array([(W - 1) / 2])
+    pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    keep = np.round(np.linspace(0, len(pts) - 1, n)).astype(int)
+    return pts[keep].astype(np.float32)
 
 
 def descriptors(images, kp, scale: float):
