@@ -1,0 +1,64 @@
+"""Homogeneous visual classification on a folder of ground photographs (default
+../shared/data/textures): many augmented views per photograph, then
+(a) the thesis protocol: 3 random sets, 1/3 of the views to train, 2/3 to test;
+(b) leave-one-photo-out: every photograph's views tested by a model that never saw it.
+Pipelines: "thesis" (U-SURF words + linear SVM), "colour" (colour statistics only, the Fig 8.33
+baseline), "fused" (default pipeline). Prints a table, writes a CSV.
+Usage: python experiments/visual_acceptance.py [DATA] [--views 40] [--size 192] [--out visual.csv]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+
+import numpy as np
+
+from iartec_jax.vision import terrain, views
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("data", nargs="?", default="../shared/data/textures")
+    ap.add_argument("--views", type=int, default=40, help="views per photograph")
+    ap.add_argument("--size", type=int, default=192)
+    ap.add_argument("--out", default="visual_acceptance.csv")
+    ap.add_argument("--no-lopo", action="store_true")
+    a = ap.parse_args(argv)
+    photos, classes = views.load_folder(a.data)
+    V, lab, src = views.make_views(photos, a.views, a.size, seed=0)
+    y = np.array([classes.index(v) for v in lab])
+    print(f"{len(photos)} photographs, {len(classes)} classes, {len(V)} views of {a.size} px")
+    specs = {"thesis": terrain.VisualSpec.thesis(C=(0.1,)),
+             "colour": terrain.VisualSpec(scales=(), n_features=(), words=(), stats=False, C=(0.1,)),
+             "fused": terrain.VisualSpec(C=(0.1,))}
+    rows = []
+
+    def run(protocol, splits):
+        for name, spec in specs.items():
+            t = time.perf_counter()
+            acc = []
+            for seed, (tr, te) in enumerate(splits):
+                m = terrain.fit(spec, V[tr], y[tr], classes, seed=seed)
+                acc.append(float(np.mean(terrain.predict(m, V[te]) == y[te])))
+            rows.append(dict(protocol=protocol, pipeline=name, accuracy=float(np.mean(acc)), std=float(np.std(acc)),
+                             n_splits=len(acc), seconds=time.perf_counter() - t))
+            print(f"{protocol:<22}{name:<8} accuracy {100 * np.mean(acc):5.1f} % ± {100 * np.std(acc):4.1f}  "
+                  f"({len(acc)} splits, {time.perf_counter() - t:.0f} s)", flush=True)
+
+    thesis = []
+    for s in range(3):
+        p = np.random.default_rng(s).permutation(len(y))
+        thesis.append((p[: len(y) // 3], p[len(y) // 3:]))
+    run("thesis (1/3 train)", thesis)
+    if not a.no_lopo:
+        run("leave-one-photo-out", [(np.where(src != i)[0], np.where(src == i)[0]) for i in range(len(photos))])
+    with open(a.out, "w", newline="") as f:
+        w = csv.DictWriter(f, list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"→ {a.out}")
+
+
+if __name__ == "__main__":
+    main()

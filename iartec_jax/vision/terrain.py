@@ -1,0 +1,152 @@
+"""Homogeneous visual terrain classification (thesis §6.5–6.6, §8.4): U-SURF words on a grid, a
+k-means++ vocabulary, word histograms, the linear SVM shared with the proprioceptive classifier.
+
+Two pipelines, both selectable:
+- "thesis": one grid scale (250 features), 150 words, L1 word histograms, linear SVM;
+- "fused" (default): words at two grid scales with the Hellinger map (√h, for which a linear SVM
+  acts as a Hellinger kernel), plus colour statistics (CIE Lab means and spreads, a 4 × 4 a–b
+  chroma histogram) and the mean and spread of the descriptors — where the thesis pipeline falls
+  short on real ground photographs.
+Views are RGB float32 (N, H, W, 3) in [0, 1]; everything numeric is JAX except the colour
+conversion (OpenCV).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from iartec_jax.classify import nodes, svm
+from iartec_jax.vision import bow, surf
+
+LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+
+
+@dataclass(frozen=True)
+class VisualSpec:
+    """Pipeline settings: view size [px], per grid scale s [px] the number of features and words,
+    k-means iterations, descriptors sampled for the vocabulary, SVM C values (grid-searched when
+    several), and whether colour and descriptor statistics are fused in."""
+
+    pipeline: str = "fused"
+    size: int = 192
+    scales: tuple = (1.5, 3.0)
+    n_features: tuple = (250, 100)
+    words: tuple = (150, 100)
+    kmeans_iter: int = 50
+    vocab_sample: int = 20000
+    C: tuple = (0.01, 0.1, 1.0)
+    colour: bool = True
+    stats: bool = True
+    hellinger: bool = True
+
+    @staticmethod
+    def thesis(**kw) -> "VisualSpec":
+        """The thesis pipeline: 250 U-SURF features at one scale, 150 words, L1 histograms."""
+        base = dict(pipeline="thesis", scales=(2.0,), n_features=(250,), words=(150,), colour=False, stats=False,
+                    hellinger=False)
+        return VisualSpec(**(base | kw))
+
+
+def colour_features(views) -> np.ndarray:
+    """Colour statistics (N, 22): Lab L/a/b means and standard deviations (scaled to about unit
+    range) and the square-rooted 4 × 4 histogram of the (a, b) chroma."""
+    import cv2
+
+    out = []
+    for v in np.asarray(views, np.float32):
+        lab = cv2.cvtColor(v, cv2.COLOR_RGB2Lab)
+        L, a, b = lab[..., 0] / 100, lab[..., 1] / 128, lab[..., 2] / 128
+        h, _, _ = np.histogram2d(a.ravel(), b.ravel(), bins=4, range=[[-0.3, 0.3], [-0.3, 0.5]])
+        out.append(np.r_[L.mean(), L.std(), a.mean(), a.std(), b.mean(), b.std(), np.sqrt(h.ravel() / max(h.sum(), 1))])
+    return np.asarray(out, np.float32).reshape(-1, 22)
+
+
+def grey(views) -> np.ndarray:
+    v = np.asarray(views, np.float32)
+    return v @ LUMA if v.ndim == 4 else v
+
+
+def descriptors_of(spec: VisualSpec, views, batch: int = 64) -> list[np.ndarray]:
+    """Per grid scale, descriptors (N, K_s, 64) of the views."""
+    g = grey(views)
+    H, W = g.shape[1:3]
+    out = []
+    for s, n in zip(spec.scales, spec.n_features):
+        kp = surf.grid_keypoints((H, W), n, s)
+        fn = jax.jit(lambda x, kp=kp, s=s: surf.descriptors(x, kp, s))
+        out.append(np.concatenate([np.asarray(fn(g[i:i + batch])) for i in range(0, len(g), batch)]))
+    return out
+
+
+def vocabularies(spec: VisualSpec, descs, seed: int = 0) -> list[np.ndarray]:
+    """One k-means++ / k-means vocabulary (k, 64) per scale from training descriptors."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for D, k in zip(descs, spec.words):
+        flat = D.reshape(-1, D.shape[-1])
+        if len(flat) < k:
+            raise ValueError(f"{len(flat)} training descriptors are fewer than the {k} words asked for")
+        sample = flat[rng.choice(len(flat), min(spec.vocab_sample, len(flat)), replace=False)]
+        out.append(np.asarray(bow.kmeans(jax.random.PRNGKey(seed), sample, k, spec.kmeans_iter).centres))
+    return out
+
+
+def features(spec: VisualSpec, vocabs, views, descs=None) -> np.ndarray:
+    """Feature matrix (N, F) of views: word histograms per scale (√ when hellinger), then colour and
+    descriptor statistics as the spec asks."""
+    descs = descriptors_of(spec, views) if descs is None else descs
+    parts = []
+    for D, C in zip(descs, vocabs):
+        w = jax.vmap(lambda d: bow.assign(jnp.asarray(C), d))(jnp.asarray(D))
+        h = np.asarray(bow.histograms(w, C.shape[0]))
+        parts.append(np.sqrt(h) if spec.hellinger else h)
+    if spec.colour:
+        parts.append(colour_features(views))
+    if spec.stats:
+        parts += [np.c_[D.mean(1), D.std(1)] for D in descs]
+    return np.concatenate(parts, 1).astype(np.float32)
+
+
+@dataclass
+class VisualModel:
+    """A trained visual classifier: spec, class names, vocabularies, normalisation, linear SVM."""
+
+    spec: VisualSpec
+    classes: list
+    vocabs: list
+    norm: nodes.Normalization
+    estimator: svm.LinearSVM
+    params: dict = field(default_factory=dict)
+
+
+def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None) -> VisualModel:
+    """Train on views (N, H, W, 3) with class indices `labels` (N,). Several C values are chosen by
+    3-fold CV over `groups` (e.g. source photo; default: every view its own group)."""
+    from iartec_jax.classify import validate
+
+    y = np.asarray(labels)
+    descs = descriptors_of(spec, views)
+    vocabs = vocabularies(spec, descs, seed)
+    F = features(spec, vocabs, views, descs)
+    best = {"C": spec.C[0]}
+    if len(spec.C) > 1:
+        g = np.arange(len(y)) if groups is None else np.asarray(groups)
+
+        def score(p, tr, te):
+            n = nodes.fit_normalization(F[tr])
+            m = svm.LinearSVM(C=p["C"]).fit(np.asarray(nodes.normalize(n, F[tr])), y[tr])
+            return float(np.mean(m.predict(np.asarray(nodes.normalize(n, F[te]))) == y[te]))
+
+        best, _ = validate.grid_search(score, y, g, {"C": list(spec.C)}, 3, seed)
+    norm = nodes.fit_normalization(F)
+    est = svm.LinearSVM(C=best["C"]).fit(np.asarray(nodes.normalize(norm, F)), y)
+    return VisualModel(spec, list(classes), vocabs, norm, est, best)
+
+
+def predict(model: VisualModel, views) -> np.ndarray:
+    """Class indices (N,) of views."""
+    F = features(model.spec, model.vocabs, views)
+    return np.asarray(model.estimator.predict(np.asarray(nodes.normalize(model.norm, F))))
