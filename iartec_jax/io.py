@@ -22,12 +22,17 @@ def _publish(tmp: str, path: Path) -> None:
 
 def atomic_write_text(path, text: str) -> None:
     """Write `text` to `path` atomically (a reader sees the old file or the whole new one)."""
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    """Write `data` to `path` atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
         _publish(tmp, path)
     except BaseException:
         try:
@@ -60,11 +65,19 @@ def read_json(path, error: type[Exception], what: str = "file"):
     """The parsed JSON of `path`; unreadable or invalid files raise `error` naming the file (and
     the line of a syntax error)."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise error(f"{p}: cannot read {what} ({e.strerror})") from None
+    text = read_text(p, error, what)
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
         raise error(f"{p}: line {e.lineno}: invalid JSON ({e.msg})") from None
+
+
+def read_text(path, error: type[Exception], what: str = "file") -> str:
+    """The text of `path`; an unreadable file raises `error` naming it."""
+    p = Path(path)
+    try:
+        return p.read_text()
+    except OSError as e:
+        raise error(f"{p}: cannot read {what} ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise error(f"{p}: {what} is not a text file") from None

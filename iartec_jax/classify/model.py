@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.classify import chain, nodes, svm
-from iartec_jax.io import atomic_write_json, read_json
+from iartec_jax.io import atomic_write_bytes, atomic_write_json, read_json
 
 FORMAT = "iartec-proprio-model/1"
 
@@ -30,22 +30,9 @@ def paths(path) -> tuple[Path, Path]:
 
 
 def _write_npz(path: Path, arrays: dict) -> None:
-    import os
-    import tempfile
-
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Path]:

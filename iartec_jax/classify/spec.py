@@ -33,6 +33,8 @@ from pathlib import Path
 
 import yaml
 
+from iartec_jax.io import read_text
+
 ORDER = ["NaN2Number", "Int2Float", "ChannelNameSelector", "Decimation", "Statistical_Features",
          "GaussianFeatureNormalization", "CrossValidationSplitter", "MultiClassLayer", "SVM", "DecisionSmoothing", "PerformanceSink"]
 ALIASES = {"StatisticalFeatures": "Statistical_Features", "LinearSVM": "SVM", "LibSVMClassifier": "SVM",
@@ -192,10 +194,7 @@ def load_spec(path=None) -> dict:
     if path is None:
         return parse_spec(copy.deepcopy(DEFAULT), "<default spec>")
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise SpecError(f"{path}: cannot read ({e.strerror})") from None
+    text = read_text(path, SpecError, "the spec")
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as e:
