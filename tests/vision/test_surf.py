@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from iartec_jax.vision import surf
@@ -18,9 +18,11 @@ def texture(seed=0, size=160, blur=2.0):
 
 
 def ref_descriptor(img, x, y, s):
-    """Plain numpy: boxes summed pixel by pixel (clipped to the image), same sampling rules."""
+    """Plain numpy: boxes summed pixel by pixel (clipped to the image), same sampling rules (sample
+    positions in float32, as the JAX code computes them, so pixel rounding agrees)."""
     H, W = img.shape
-    off = (np.arange(20) - 9.5) * s
+    x, y = np.float32(x), np.float32(y)
+    off = (np.arange(20, dtype=np.float32) - np.float32(9.5)) * np.float32(s)
     size = max(2, 2 * int(round(s)))
     h = size // 2
     sig = 3.3 * s
@@ -32,10 +34,10 @@ def ref_descriptor(img, x, y, s):
     d = np.zeros((4, 4, 4))
     for i, oy in enumerate(off):
         for j, ox in enumerate(off):
-            px, py = int(np.round(x + ox)), int(np.round(y + oy))
+            px, py = int(np.round(np.float32(x + ox))), int(np.round(np.float32(y + oy)))
             dx = box(py - h, px, py + h, px + h) - box(py - h, px - h, py + h, px)
             dy = box(py, px - h, py + h, px + h) - box(py - h, px - h, py, px + h)
-            wgt = np.exp(-(ox ** 2 + oy ** 2) / (2 * sig ** 2))
+            wgt = np.exp(-(float(ox) ** 2 + float(oy) ** 2) / (2 * sig ** 2))
             dx, dy = dx * wgt, dy * wgt
             d[i // 5, j // 5] += [dx, dy, abs(dx), abs(dy)]
     d = d.reshape(64)
@@ -44,6 +46,7 @@ def ref_descriptor(img, x, y, s):
 
 @settings(max_examples=15, deadline=None)
 @given(st.floats(10, 150), st.floats(10, 150), st.sampled_from([1.0, 1.6, 2.0, 3.0]), st.integers(0, 3))
+@example(10.0, 10.999999999999972, 1.0, 0)                             # float32 rounding of the position
 def test_matches_numpy_reference(x, y, s, seed):
     img = texture(seed)
     got = np.asarray(surf.describe(surf.integral_image(img), jnp.array([[x, y]], jnp.float32), s))[0]
