@@ -9,8 +9,11 @@ from iartec_jax.cli.common import CLIError, Progress
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("classify", help="terrain classifiers: proprioceptive (node chain + SVM)")
-    s = p.add_subparsers(dest="classify_cmd", required=True, metavar="{proprio}")
+    from iartec_jax.cli import visual
+
+    p = sub.add_parser("classify", help="terrain classifiers: proprioceptive (node chain + SVM) and visual")
+    s = p.add_subparsers(dest="classify_cmd", required=True, metavar="{proprio,visual}")
+    visual.add_classify_parser(s)
     pr = s.add_parser("proprio", help="classify terrain from proprioceptive time series (dataset: DATA/<class>/*.csv)")
     c = pr.add_subparsers(dest="proprio_cmd", required=True, metavar="{cv,train,eval,select,spec}")
 

@@ -131,3 +131,19 @@ def make_views(photos, n_per_photo: int, size: int, seed: int = 0, **kw):
             labels.append(ph.label)
             src.append(i)
     return np.stack(out), np.array(labels), np.array(src)
+
+
+def tiles(img, size: int) -> np.ndarray:
+    """Non-overlapping size × size patches (n, size, size, 3) covering an image, centred; an image
+    smaller than `size` on a side is first scaled up to it (area-preserving aspect)."""
+    import cv2
+
+    H, W = img.shape[:2]
+    if min(H, W) < size:
+        f = size / min(H, W)
+        img = cv2.resize(img, (max(size, int(round(W * f))), max(size, int(round(H * f)))), interpolation=cv2.INTER_CUBIC)
+        H, W = img.shape[:2]
+    ny, nx = H // size, W // size
+    y0, x0 = (H - ny * size) // 2, (W - nx * size) // 2
+    out = [img[y0 + i * size: y0 + (i + 1) * size, x0 + j * size: x0 + (j + 1) * size] for i in range(ny) for j in range(nx)]
+    return np.stack(out).astype(np.float32)

@@ -48,3 +48,18 @@ def test_colour_features_follow_the_colour():
     fa, fb = terrain.colour_features(a)[0], terrain.colour_features(b)[0]
     assert fa[2] < fb[2]                                                 # a* (green–red) mean
     assert fa[1] == pytest.approx(0, abs=1e-6)                           # flat image: no spread
+
+
+def test_model_files_round_trip(data, tmp_path):
+    from iartec_jax.vision import model
+
+    V, y, src = data
+    spec = terrain.VisualSpec(scales=(1.5,), n_features=(64,), words=(16,), C=(0.1,))
+    m = terrain.fit(spec, V, y, ["grass", "sand", "tile"])
+    npz, js = model.save(m, tmp_path / "vm")
+    m2 = model.load(npz)
+    assert m2.spec == spec and m2.classes == m.classes
+    np.testing.assert_array_equal(terrain.predict(m2, V[:10]), terrain.predict(m, V[:10]))
+    js.write_text('{"format": "iartec-proprio-model/1"}')
+    with pytest.raises(model.ModelError, match="not a visual model"):
+        model.load(js)

@@ -1,0 +1,152 @@
+"""`iartec classify visual …` and `iartec camera …`: the visual terrain classifier and camera
+calibration (parse, call, print, plot)."""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from iartec_jax.cli.common import CLIError, Progress
+
+
+def add_classify_parser(s) -> None:
+    """`classify visual` under the `classify` sub-command group `s`."""
+    v = s.add_parser("visual", help="classify terrain in camera images (dataset: DATA/<class>/<images>)")
+    c = v.add_subparsers(dest="visual_cmd", required=True, metavar="{train,eval}")
+    tr = c.add_parser("train", help="train on augmented views of the photographs → MODEL.npz + MODEL.json")
+    tr.add_argument("data", metavar="DATA", help="folder of <class>/<image files>")
+    tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json)")
+    tr.add_argument("--pipeline", choices=("fused", "thesis"), default="fused",
+                    help="fused (words at two scales + colour + descriptor statistics; default) or thesis (U-SURF words)")
+    tr.add_argument("--views", type=int, default=40, help="augmented views per photograph (default 40)")
+    tr.add_argument("--size", type=int, default=192, help="view size [px] (default 192)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
+    tr.set_defaults(func=cmd_train)
+    ev = c.add_parser("eval", help="classify the tiles of every image of a dataset folder: accuracy, recall, confusion")
+    ev.add_argument("model", metavar="MODEL")
+    ev.add_argument("data", metavar="DATA", help="folder of <class>/<image files> (classes must be the model's)")
+    ev.add_argument("--confusion", metavar="PNG", help="write the confusion matrix figure")
+    ev.add_argument("--json", action="store_true")
+    ev.set_defaults(func=cmd_eval)
+
+
+def add_camera_parser(sub) -> None:
+    p = sub.add_parser("camera", help="camera model: calibration from checkerboard images")
+    s = p.add_subparsers(dest="camera_cmd", required=True, metavar="{calibrate}")
+    c = s.add_parser("calibrate", help="intrinsics and distortion from checkerboard images (OpenCV)")
+    c.add_argument("images", nargs="+", metavar="IMAGE", help="image files, or one folder of them")
+    c.add_argument("--pattern", default="9x6", help="board size in squares, COLSxROWS (default 9x6: 8x5 inner corners)")
+    c.add_argument("--square", type=float, default=0.035, help="square side [m] (default 0.035)")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_calibrate)
+
+
+def _photos(data):
+    from iartec_jax.vision import views
+
+    try:
+        return views.load_folder(data)
+    except views.ImageError as e:
+        raise CLIError(str(e)) from None
+
+
+def cmd_train(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.vision import model, terrain, views
+
+    if args.views < 1 or args.size < 48:
+        raise CLIError(f"--views must be ≥ 1 and --size ≥ 48 px (got {args.views}, {args.size})")
+    photos, classes = _photos(args.data)
+    if len(classes) < 2:
+        raise CLIError(f"{args.data}: need at least 2 class folders, found {len(classes)}")
+    out = Path(args.out)
+    if not out.parent.exists():
+        raise CLIError(f"{out.parent}: output folder does not exist")
+    spec = terrain.VisualSpec.thesis(size=args.size) if args.pipeline == "thesis" else terrain.VisualSpec(size=args.size)
+    print(f"{len(photos)} photographs, {len(classes)} classes → {args.views} views each of {args.size} px…", file=sys.stderr)
+    t0 = time.perf_counter()
+    V, lab, src = views.make_views(photos, args.views, args.size, args.seed)
+    y = np.array([classes.index(v) for v in lab])
+    try:
+        m = terrain.fit(spec, V, y, classes, seed=args.seed, groups=src)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    t = time.perf_counter() - t0
+    acc = float(np.mean(terrain.predict(m, V) == y))
+    npz, js = model.save(m, out, dict(trained_on=str(args.data), n_views=int(len(V)), n_photos=len(photos),
+                                      train_time_s=t, training_accuracy=acc))
+    print(f"classes {', '.join(classes)}; {args.pipeline} pipeline; C {m.params['C']}; training accuracy "
+          f"{100 * acc:.1f} % ({t:.1f} s) → {npz}, {js}")
+    return dict(model=str(js), classes=classes, params=m.params, training_accuracy=acc, n_views=int(len(V)),
+                train_time_s=t)
+
+
+def cmd_eval(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.classify import report, validate
+    from iartec_jax.vision import model, terrain, views
+
+    try:
+        m = model.load(args.model)
+    except model.ModelError as e:
+        raise CLIError(str(e)) from None
+    photos, classes = _photos(args.data)
+    unknown = [c for c in classes if c not in m.classes]
+    if unknown:
+        raise CLIError(f"{args.data}: class folder(s) {', '.join(unknown)} unknown to the model "
+                       f"(model classes: {', '.join(m.classes)})")
+    prog = Progress("images", len(photos))
+    y, pred, t_cls, n_tiles = [], [], 0.0, 0
+    for i, ph in enumerate(photos):
+        T = views.tiles(ph.image, m.spec.size)
+        t0 = time.perf_counter()
+        p = terrain.predict(m, T)
+        t_cls += time.perf_counter() - t0
+        n_tiles += len(T)
+        pred += list(p)
+        y += [m.classes.index(ph.label)] * len(T)
+        prog.update(i + 1)
+    prog.close()
+    met = validate.metrics(np.array(y), np.array(pred), len(m.classes), m.classes)
+    met.update(n_images=len(photos), ms_per_tile=1e3 * t_cls / max(n_tiles, 1))
+    if args.confusion:
+        report.confusion_png(args.confusion, met["confusion"], met["classes"],
+                             f"{Path(args.data).name}: accuracy {100 * met['accuracy']:.1f} %")
+    print(report.summary_text(met))
+    print(f"{n_tiles} tiles of {m.spec.size} px from {len(photos)} images, {met['ms_per_tile']:.1f} ms per tile")
+    return {k: met[k] for k in ("accuracy", "balanced_accuracy", "recall", "precision", "confusion", "classes",
+                                "n_windows", "n_images", "ms_per_tile")}
+
+
+def cmd_calibrate(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.vision import calibrate, views
+
+    try:
+        cols, rows = (int(v) for v in args.pattern.lower().split("x"))
+    except ValueError:
+        raise CLIError(f"--pattern: expected COLSxROWS squares such as 9x6, got {args.pattern!r}") from None
+    if cols < 3 or rows < 3 or not args.square > 0:
+        raise CLIError("--pattern needs at least 3x3 squares and --square a positive size [m]")
+    files = args.images
+    if len(files) == 1 and Path(files[0]).is_dir():
+        files = sorted(str(p) for p in Path(files[0]).iterdir() if p.suffix.lower() in views.EXTS)
+    try:
+        imgs = [views.read_image(f).mean(2) for f in files]
+        res = calibrate.calibrate(np.stack(imgs) if len({i.shape for i in imgs}) == 1 else imgs, (cols, rows),
+                                  args.square, names=files)
+    except (views.ImageError, calibrate.CalibrationError) as e:
+        raise CLIError(str(e)) from None
+    K = res["K"]
+    print(f"{len(res['used'])} of {len(files)} images used; mean reprojection error {res['mean_error']:.3f} px "
+          f"(RMS {res['rms']:.3f} px)")
+    print(f"fx {K[0, 0]:.2f}  fy {K[1, 1]:.2f}  cx {K[0, 2]:.2f}  cy {K[1, 2]:.2f}  skew {K[0, 1]:.3f} px; "
+          f"distortion {np.round(res['dist'], 5).tolist()}")
+    if res["skipped"]:
+        print(f"no board found in: {', '.join(res['skipped'])}")
+    return dict(K=K.tolist(), dist=res["dist"].tolist(), mean_error_px=res["mean_error"], rms_px=res["rms"],
+                used=[files[i] for i in res["used"]], skipped=res["skipped"])

@@ -1,0 +1,65 @@
+"""`iartec classify visual train|eval` and `iartec camera calibrate` end to end on small synthetic
+folders; bad input exits 2 with one clear line."""
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from iartec_jax.cli.main import main
+from iartec_jax.vision import calibrate, camera
+
+
+def last_json(capsys):
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def texture_folder(root, seed=0):
+    rng = np.random.default_rng(seed)
+    for c, (blur, tint) in {"grass": (1.0, (60, 150, 50)), "sand": (4.0, (150, 140, 100))}.items():
+        (root / c).mkdir(parents=True)
+        for k in range(2):
+            g = cv2.GaussianBlur(rng.random((200, 220)).astype(np.float32), (0, 0), blur)
+            g = (g - g.min()) / (g.max() - g.min())
+            cv2.imwrite(str(root / c / f"p{k}.jpg"), (g[..., None] * np.array(tint[::-1])).astype(np.uint8))
+    return root
+
+
+def test_visual_train_and_eval(tmp_path, capsys):
+    data = texture_folder(tmp_path / "data")
+    assert main(["classify", "visual", "train", str(data), "--out", str(tmp_path / "vm"), "--views", "6",
+                 "--size", "96", "--json"]) == 0
+    s = last_json(capsys)
+    assert s["classes"] == ["grass", "sand"] and (tmp_path / "vm.npz").exists()
+    new = texture_folder(tmp_path / "new", seed=3)
+    assert main(["classify", "visual", "eval", str(tmp_path / "vm.json"), str(new), "--confusion",
+                 str(tmp_path / "c.png"), "--json"]) == 0
+    e = last_json(capsys)
+    assert e["accuracy"] >= 0.8 and set(e["recall"]) == {"grass", "sand"} and e["n_images"] == 4
+    assert (tmp_path / "c.png").exists()
+    (new / "mud").mkdir()
+    cv2.imwrite(str(new / "mud" / "m.png"), np.zeros((64, 64), np.uint8))
+    assert main(["classify", "visual", "eval", str(tmp_path / "vm"), str(new)]) == 2
+    assert "mud" in capsys.readouterr().err
+
+
+def test_visual_bad_input(tmp_path, capsys):
+    (tmp_path / "d" / "a").mkdir(parents=True)
+    (tmp_path / "d" / "a" / "x.png").write_bytes(b"garbage")
+    assert main(["classify", "visual", "train", str(tmp_path / "d"), "--out", str(tmp_path / "m")]) == 2
+    assert "x.png: not a readable image" in capsys.readouterr().err
+    assert main(["classify", "visual", "eval", str(tmp_path / "none"), str(tmp_path / "d")]) == 2
+    assert "cannot read model metadata" in capsys.readouterr().err
+
+
+def test_camera_calibrate(tmp_path, capsys):
+    K = camera.intrinsics(420.0, 420.0, 199.5, 149.5)
+    imgs, _ = calibrate.render_views(K, (300, 400), n_views=5, seed=2, supersample=3)
+    for i, im in enumerate(imgs):
+        cv2.imwrite(str(tmp_path / f"v{i}.png"), np.round(im * 255).astype(np.uint8))
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((300, 400), 200, np.uint8))
+    assert main(["camera", "calibrate", str(tmp_path), "--pattern", "9x6", "--square", "0.035", "--json"]) == 0
+    s = last_json(capsys)
+    assert s["mean_error_px"] <= 0.15 and len(s["used"]) == 5 and s["skipped"] == [str(tmp_path / "blank.png")]
+    assert s["K"][0][0] == pytest.approx(420, rel=0.02)
+    assert main(["camera", "calibrate", str(tmp_path / "blank.png"), "--pattern", "9by6"]) == 2
