@@ -12,7 +12,7 @@ from iartec_jax.cli.common import CLIError, Progress
 def add_classify_parser(s) -> None:
     """`classify visual` under the `classify` sub-command group `s`."""
     v = s.add_parser("visual", help="classify terrain in camera images (dataset: DATA/<class>/<images>)")
-    c = v.add_subparsers(dest="visual_cmd", required=True, metavar="{train,eval}")
+    c = v.add_subparsers(dest="visual_cmd", required=True, metavar="{train,eval,segment,eval-seg,mosaic}")
     tr = c.add_parser("train", help="train on augmented views of the photographs → MODEL.npz + MODEL.json")
     tr.add_argument("data", metavar="DATA", help="folder of <class>/<image files>")
     tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json)")
@@ -29,6 +29,31 @@ def add_classify_parser(s) -> None:
     ev.add_argument("--confusion", metavar="PNG", help="write the confusion matrix figure")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=cmd_eval)
+    sg = c.add_parser("segment", help="label every pixel of a mixed-terrain image (sliding windows, per-pixel votes)")
+    sg.add_argument("model", metavar="MODEL")
+    sg.add_argument("image", metavar="IMAGE")
+    sg.add_argument("--out", required=True, metavar="LABELS.png", help="single-channel PNG of class indices")
+    sg.add_argument("--overlay", metavar="PNG", help="also write the image with the labels as colours")
+    sg.add_argument("--stride", type=int, help="classification-point spacing [px] (default: window/4)")
+    sg.add_argument("--json", action="store_true")
+    sg.set_defaults(func=cmd_segment)
+    es = c.add_parser("eval-seg", help="score segmentations against masks (class index per pixel, 255 unlabelled)")
+    es.add_argument("model", metavar="MODEL")
+    es.add_argument("images", metavar="IMAGES", help="folder of images")
+    es.add_argument("masks", metavar="MASKS", help="folder of single-channel PNG masks with the images' file stems")
+    es.add_argument("--stride", type=int)
+    es.add_argument("--json", action="store_true")
+    es.set_defaults(func=cmd_eval_seg)
+    mo = c.add_parser("mosaic", help="mixed-terrain test images with exact masks from a photo folder")
+    mo.add_argument("data", metavar="PHOTOS")
+    mo.add_argument("--n", type=int, default=5, help="number of mosaics (default 5)")
+    mo.add_argument("--size", type=int, default=384, help="mosaic side [px] (default 384)")
+    mo.add_argument("--regions", type=int, default=6, help="terrain regions per mosaic (default 6)")
+    mo.add_argument("--view-size", type=int, default=192, help="training view size whose pixel scale to match")
+    mo.add_argument("--seed", type=int, default=0)
+    mo.add_argument("--out", required=True, help="folder: images/NNN.png and masks/NNN.png")
+    mo.add_argument("--json", action="store_true")
+    mo.set_defaults(func=cmd_mosaic)
 
 
 def add_camera_parser(sub) -> None:
@@ -119,6 +144,108 @@ def cmd_eval(args) -> dict:
     print(f"{n_tiles} tiles of {m.spec.size} px from {len(photos)} images, {met['ms_per_tile']:.1f} ms per tile")
     return {k: met[k] for k in ("accuracy", "balanced_accuracy", "recall", "precision", "confusion", "classes",
                                 "n_windows", "n_images", "ms_per_tile")}
+
+
+def _model(path):
+    from iartec_jax.vision import model
+
+    try:
+        return model.load(path)
+    except model.ModelError as e:
+        raise CLIError(str(e)) from None
+
+
+def _write_png(path, arr) -> None:
+    import cv2
+
+    from iartec_jax.io import atomic_write_bytes
+
+    ok, buf = cv2.imencode(".png", arr)
+    if not ok:
+        raise CLIError(f"{path}: cannot encode PNG")
+    atomic_write_bytes(path, buf.tobytes())
+
+
+def cmd_segment(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.vision import segment, views
+
+    m = _model(args.model)
+    try:
+        img = views.read_image(args.image)
+    except views.ImageError as e:
+        raise CLIError(str(e)) from None
+    t0 = time.perf_counter()
+    labels, _ = segment.segment(m, img, args.stride)
+    t = time.perf_counter() - t0
+    _write_png(args.out, labels)
+    if args.overlay:
+        pal = (np.array([[60, 180, 75], [230, 25, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180],
+                         [70, 240, 240], [240, 50, 230]]) / 255.0)[labels % 8]
+        _write_png(args.overlay, (np.clip(0.5 * img + 0.5 * pal, 0, 1)[..., ::-1] * 255).astype(np.uint8))
+    share = {c: float(np.mean(labels == i)) for i, c in enumerate(m.classes)}
+    print(", ".join(f"{c} {100 * v:.1f} %" for c, v in share.items()) + f" ({t:.1f} s) → {args.out}")
+    return dict(out=args.out, share=share, seconds=t, classes=m.classes)
+
+
+def cmd_eval_seg(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.vision import segment, views
+
+    m = _model(args.model)
+    imgs = sorted(p for p in Path(args.images).iterdir() if p.suffix.lower() in views.EXTS) \
+        if Path(args.images).is_dir() else []
+    if not imgs:
+        raise CLIError(f"{args.images}: no images")
+    pred_all, mask_all = [], []
+    prog = Progress("images", len(imgs))
+    for i, p in enumerate(imgs):
+        mp = Path(args.masks) / (p.stem + ".png")
+        try:
+            img = views.read_image(p)
+            import cv2
+
+            mask = cv2.imread(str(mp), cv2.IMREAD_UNCHANGED)
+        except views.ImageError as e:
+            raise CLIError(str(e)) from None
+        if mask is None:
+            raise CLIError(f"{mp}: missing or unreadable mask for {p.name}")
+        if mask.ndim != 2 or mask.shape != img.shape[:2]:
+            raise CLIError(f"{mp}: mask must be single-channel {img.shape[1]}×{img.shape[0]}, got shape {mask.shape}")
+        bad = np.setdiff1d(np.unique(mask), np.r_[np.arange(len(m.classes)), 255])
+        if bad.size:
+            raise CLIError(f"{mp}: pixel value(s) {bad[:5].tolist()} are not class indices 0–{len(m.classes) - 1} or 255")
+        labels, _ = segment.segment(m, img, args.stride)
+        pred_all.append(labels.ravel())
+        mask_all.append(mask.ravel())
+        prog.update(i + 1)
+    prog.close()
+    s = segment.scores(np.concatenate(pred_all), np.concatenate(mask_all), len(m.classes), m.classes)
+    for c in m.classes:
+        pr, rc = s["precision"][c], s["recall"][c]
+        print(f"{c:<14} precision {'  n/a' if pr is None else f'{100 * pr:5.1f}'} %   recall "
+              f"{'  n/a' if rc is None else f'{100 * rc:5.1f}'} %")
+    print(f"pixel accuracy {100 * s['accuracy']:.1f} % over {s['n_pixels']} labelled pixels of {len(imgs)} images")
+    return s
+
+
+def cmd_mosaic(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.vision import segment
+
+    if args.n < 1 or args.size < 32 or args.regions < 1:
+        raise CLIError("--n, --regions must be ≥ 1 and --size ≥ 32")
+    photos, classes = _photos(args.data)
+    out = Path(args.out)
+    for k in range(args.n):
+        img, mask = segment.mosaic(photos, classes, (args.size, args.size), args.regions, args.seed + k, args.view_size)
+        _write_png(out / "images" / f"{k:03d}.png", (img[..., ::-1] * 255).round().astype(np.uint8))
+        _write_png(out / "masks" / f"{k:03d}.png", mask)
+    print(f"{args.n} mosaics of {', '.join(classes)} → {out}/images, {out}/masks (pixel value = class index)")
+    return dict(n=args.n, classes=classes, out=str(out))
 
 
 def cmd_calibrate(args) -> dict:

@@ -63,3 +63,27 @@ def test_camera_calibrate(tmp_path, capsys):
     assert s["mean_error_px"] <= 0.15 and len(s["used"]) == 5 and s["skipped"] == [str(tmp_path / "blank.png")]
     assert s["K"][0][0] == pytest.approx(420, rel=0.02)
     assert main(["camera", "calibrate", str(tmp_path / "blank.png"), "--pattern", "9by6"]) == 2
+
+
+def test_segment_mosaic_and_eval_seg(tmp_path, capsys):
+    data = texture_folder(tmp_path / "data")
+    assert main(["classify", "visual", "train", str(data), "--out", str(tmp_path / "vm"), "--views", "6",
+                 "--size", "96"]) == 0
+    assert main(["classify", "visual", "mosaic", str(data), "--n", "2", "--size", "160", "--regions", "2",
+                 "--view-size", "96", "--out", str(tmp_path / "mo")]) == 0
+    mask = cv2.imread(str(tmp_path / "mo" / "masks" / "000.png"), cv2.IMREAD_UNCHANGED)
+    assert mask.shape == (160, 160) and set(np.unique(mask)) <= {0, 1}
+    capsys.readouterr()
+    assert main(["classify", "visual", "segment", str(tmp_path / "vm"), str(tmp_path / "mo" / "images" / "000.png"),
+                 "--out", str(tmp_path / "lab.png"), "--overlay", str(tmp_path / "ov.png"), "--json"]) == 0
+    s = last_json(capsys)
+    assert abs(sum(s["share"].values()) - 1) < 1e-6
+    assert cv2.imread(str(tmp_path / "lab.png"), cv2.IMREAD_UNCHANGED).shape == (160, 160)
+    assert main(["classify", "visual", "eval-seg", str(tmp_path / "vm"), str(tmp_path / "mo" / "images"),
+                 str(tmp_path / "mo" / "masks"), "--json"]) == 0
+    e = last_json(capsys)
+    assert set(e["precision"]) == {"grass", "sand"} and e["accuracy"] >= 0.7
+    cv2.imwrite(str(tmp_path / "mo" / "masks" / "001.png"), np.full((160, 160), 9, np.uint8))
+    assert main(["classify", "visual", "eval-seg", str(tmp_path / "vm"), str(tmp_path / "mo" / "images"),
+                 str(tmp_path / "mo" / "masks")]) == 2
+    assert "pixel value(s) [9]" in capsys.readouterr().err

@@ -63,3 +63,23 @@ def test_model_files_round_trip(data, tmp_path):
     js.write_text('{"format": "iartec-proprio-model/1"}')
     with pytest.raises(model.ModelError, match="not a visual model"):
         model.load(js)
+
+
+def test_mixed_terrain_segmentation_on_a_mosaic(data):
+    from iartec_jax.vision import segment
+
+    V, y, src = data
+    classes = ["grass", "sand", "tile"]
+    spec = terrain.VisualSpec(size=96, scales=(1.5,), n_features=(64,), words=(20,), C=(0.1,))
+    m = terrain.fit(spec, V, y, classes)
+    img, mask = segment.mosaic(photos(), classes, (192, 192), n_regions=3, seed=2, view_size=96)
+    assert set(np.unique(mask)) <= {0, 1, 2} and img.shape == (192, 192, 3)
+    labels, votes = segment.segment(m, img, stride=24)
+    assert labels.shape == (192, 192) and votes.shape == (192, 192, 3)
+    s = segment.scores(labels, mask, 3, classes)
+    assert s["accuracy"] >= 0.7 and s["n_pixels"] == 192 * 192
+    mask2 = mask.copy()
+    mask2[:10] = 255                                                     # unlabelled pixels are ignored
+    assert segment.scores(labels, mask2, 3)["n_pixels"] == 192 * 182
+    with pytest.raises(ValueError, match="class index 7"):
+        segment.scores(labels, np.full_like(mask, 7), 3)

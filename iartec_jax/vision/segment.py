@@ -1,0 +1,90 @@
+"""Mixed-terrain images (thesis §6.7, Alg 3, Eq 8.3, Table 8.5): sliding-window classification with
+per-pixel voting, mosaics of several terrains with exact masks, and per-class scores.
+
+`segment` places classification points on a grid (step `stride` [px]); around each it takes the
+window the model was trained on (its view size; the image is reflect-padded at the border so every
+window is whole), classifies it, and adds the window's decision values (softmax-normalised) to
+every pixel within `radius` of the point. Each pixel's label is the class with the largest summed
+vote. Masks are class indices in the model's class order, 255 = unlabelled.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from iartec_jax.classify import validate
+from iartec_jax.vision import terrain, views
+
+UNLABELLED = 255
+
+
+def windows_at(image, points, size: int) -> np.ndarray:
+    """Windows (n, size, size, 3) centred on points (n, 2) = (x, y) [px] of an RGB image."""
+    import cv2
+
+    h = size // 2
+    pad = cv2.copyMakeBorder(image, h, h, h, h, cv2.BORDER_REFLECT)
+    out = [pad[int(y): int(y) + size, int(x): int(x) + size] for x, y in np.round(points).astype(int)]
+    return np.stack(out).astype(np.float32)
+
+
+def segment(model: terrain.VisualModel, image, stride: int | None = None, radius: float | None = None):
+    """(labels (H, W) uint8 class indices, votes (H, W, n_classes)) of an RGB image (H, W, 3).
+    stride defaults to a quarter of the model's window, radius to half the window."""
+    H, W = image.shape[:2]
+    size = model.spec.size
+    stride = max(1, size // 4) if stride is None else int(stride)
+    radius = size / 2 if radius is None else float(radius)
+    xs = np.arange(stride / 2, W, stride)
+    ys = np.arange(stride / 2, H, stride)
+    pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    F = terrain.features(model.spec, model.vocabs, windows_at(image, pts, size))
+    from iartec_jax.classify import nodes
+
+    d = np.asarray(model.estimator.decision_function(np.asarray(nodes.normalize(model.norm, F))))
+    if d.ndim == 1:
+        d = np.stack([-d, d], 1)
+    p = np.exp(d - d.max(1, keepdims=True))
+    p /= p.sum(1, keepdims=True)
+    votes = np.zeros((H, W, p.shape[1]), np.float32)
+    yy, xx = np.mgrid[0:H, 0:W]
+    r2 = radius ** 2
+    for (x, y), pi in zip(pts, p):
+        x0, x1 = int(max(0, np.floor(x - radius))), int(min(W, np.ceil(x + radius) + 1))
+        y0, y1 = int(max(0, np.floor(y - radius))), int(min(H, np.ceil(y + radius) + 1))
+        m = (xx[y0:y1, x0:x1] - x) ** 2 + (yy[y0:y1, x0:x1] - y) ** 2 <= r2
+        votes[y0:y1, x0:x1][m] += pi
+    return np.argmax(votes, 2).astype(np.uint8), votes
+
+
+def mosaic(photos, classes, shape=(384, 384), n_regions: int = 6, seed: int = 0, view_size: int = 192):
+    """(image (H, W, 3), mask (H, W) uint8) of Voronoi regions, each filled with an augmented view of
+    a random photograph at the pixel scale of training views of `view_size` px (so textures look
+    as they did in training); the mask holds each pixel's class index exactly."""
+    rng = np.random.default_rng(seed)
+    H, W = shape
+    seeds = rng.uniform([0, 0], [W, H], (n_regions, 2))
+    yy, xx = np.mgrid[0:H, 0:W]
+    region = np.argmin((xx[..., None] - seeds[:, 0]) ** 2 + (yy[..., None] - seeds[:, 1]) ** 2, 2)
+    img = np.zeros((H, W, 3), np.float32)
+    mask = np.zeros((H, W), np.uint8)
+    side = max(H, W)
+    for r in range(n_regions):
+        ph = photos[int(rng.integers(len(photos)))]
+        f = side / view_size
+        v = views.random_view(ph.image, side, rng, perspective=0.0, zoom=(0.7 * f, 1.5 * f))[:H, :W]
+        m = region == r
+        img[m] = v[m]
+        mask[m] = classes.index(ph.label)
+    return img, mask
+
+
+def scores(pred, mask, n_classes: int, class_names=None) -> dict:
+    """Per-class precision (Eq 8.3: of the pixels labelled c, the share that are c), recall, the
+    pixel confusion matrix and accuracy over labelled pixels (mask ≠ 255)."""
+    pred, mask = np.asarray(pred).ravel(), np.asarray(mask).ravel()
+    ok = mask != UNLABELLED
+    if np.any(mask[ok] >= n_classes):
+        raise ValueError(f"mask has class index {int(mask[ok].max())} ≥ the model's {n_classes} classes")
+    m = validate.metrics(mask[ok], pred[ok], n_classes, class_names)
+    return dict(precision=m["precision"], recall=m["recall"], confusion=m["confusion"], accuracy=m["accuracy"],
+                n_pixels=int(ok.sum()), classes=m["classes"])
