@@ -21,7 +21,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("data", nargs="?", default="../shared/data/textures")
     ap.add_argument("--views", type=int, default=40, help="views per photograph")
-    ap.add_argument("--size", type=int, default=192)
+    ap.add_argument("--size", type=int, default=448)
     ap.add_argument("--out", default="visual_acceptance.csv")
     ap.add_argument("--no-lopo", action="store_true")
     a = ap.parse_args(argv)
@@ -29,9 +29,9 @@ def main(argv=None):
     V, lab, src = views.make_views(photos, a.views, a.size, seed=0)
     y = np.array([classes.index(v) for v in lab])
     print(f"{len(photos)} photographs, {len(classes)} classes, {len(V)} views of {a.size} px")
-    specs = {"thesis": terrain.VisualSpec.thesis(C=(0.1,)),
-             "colour": terrain.VisualSpec(scales=(), n_features=(), words=(), stats=False, C=(0.1,)),
-             "fused": terrain.VisualSpec(C=(0.1,))}
+    specs = {"thesis": terrain.VisualSpec.thesis(size=a.size, C=(0.1,)),
+             "colour": terrain.VisualSpec(size=a.size, scales=(), n_features=(), words=(), stats=False, C=(0.1,)),
+             "fused": terrain.VisualSpec(size=a.size, C=(0.1,))}
     rows = []
 
     def run(protocol, splits):

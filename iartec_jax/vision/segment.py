@@ -56,7 +56,7 @@ def segment(model: terrain.VisualModel, image, stride: int | None = None, radius
     return np.argmax(votes, 2).astype(np.uint8), votes
 
 
-def mosaic(photos, classes, shape=(384, 384), n_regions: int = 6, seed: int = 0, view_size: int = 192):
+def mosaic(photos, classes, shape=(896, 896), n_regions: int = 6, seed: int = 0, view_size: int = 448):
     """(image (H, W, 3), mask (H, W) uint8) of Voronoi regions, each filled with an augmented view of
     a random photograph at the pixel scale of training views of `view_size` px (so textures look
     as they did in training); the mask holds each pixel's class index exactly."""

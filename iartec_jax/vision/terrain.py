@@ -31,9 +31,9 @@ class VisualSpec:
     several), and whether colour and descriptor statistics are fused in."""
 
     pipeline: str = "fused"
-    size: int = 192
-    scales: tuple = (1.5, 3.0)
-    n_features: tuple = (250, 100)
+    size: int = 448
+    scales: tuple = (2.0, 4.0)
+    n_features: tuple = (250, 150)
     words: tuple = (150, 100)
     kmeans_iter: int = 50
     vocab_sample: int = 20000
