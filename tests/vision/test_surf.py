@@ -49,8 +49,8 @@ def ref_descriptor(img, x, y, s):
 @example(10.0, 10.999999999999972, 1.0, 0)                             # float32 rounding of the position
 def test_matches_numpy_reference(x, y, s, seed):
     img = texture(seed)
-    got = np.asarray(surf.describe(surf.integral_image(img), jnp.array([[x, y]], jnp.float32), s))[0]
-    np.testing.assert_allclose(got, ref_descriptor(img, x, y, s), atol=2e-4)
+    got = np.asarray(surf.descriptors(img[None], np.array([[x, y]], np.float32), s))[0, 0]
+    np.testing.assert_allclose(got, ref_descriptor(img - img.mean(), x, y, s), atol=2e-4)   # descriptors removes the mean
 
 
 def test_integral_image_and_box_sum():
