@@ -29,15 +29,45 @@ def paths(path) -> tuple[Path, Path]:
     return p.with_name(p.name + ".npz"), p.with_name(p.name + ".json")
 
 
-def _write_npz(path: Path, arrays: dict) -> None:
+def write(path, arrays: dict, meta: dict) -> tuple[Path, Path]:
+    """Write arrays to MODEL.npz and meta to MODEL.json atomically (npz first, JSON last); meta is
+    checked to be JSON before anything is written. Shared by every model kind."""
+    npz, js = paths(path)
+    json.dumps(meta)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(npz, buf.getvalue())
+    atomic_write_json(js, meta)
+    return npz, js
+
+
+def read(path, fmt: str, kind: str, fields, error: type[Exception]):
+    """(meta, arrays) of a model written by `write`: the JSON must carry format `fmt` and every
+    field of `fields`; arrays are loaded without pickle. Errors (class `error`) name the file."""
+    npz, js = paths(path)
+    meta = read_json(js, error, "model metadata")
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
+        got = meta.get("format") if isinstance(meta, dict) else None
+        raise error(f"{js}: not a {kind} model (format {got!r}, expected {fmt!r})")
+    for k in fields:
+        if k not in meta:
+            raise error(f"{js}: field '{k}' missing")
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as e:
+        raise error(f"{npz}: cannot read model arrays ({e})") from None
+    return meta, arrays
+
+
+def require(arrays: dict, names, path, error: type[Exception]) -> None:
+    missing = [k for k in names if k not in arrays]
+    if missing:
+        raise error(f"{paths(path)[0]}: array(s) {', '.join(missing)} missing")
 
 
 def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Path]:
     """Write the model; `extra` (e.g. the cross-validation summary) goes into the JSON."""
-    npz, js = paths(path)
     est = model.estimator
     arrays = {}
     if model.norm is not None:
@@ -55,36 +85,19 @@ def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Pat
     meta = dict(format=FORMAT, estimator=kind, hyper=hyper, classes=list(model.classes), channels=list(model.channels),
                 rate=model.rate, params=model.params, spec=model.spec, search=model.search,
                 feature_names=list(model.feature_names), arrays=sorted(arrays), **(extra or {}))
-    json.dumps(meta)                                  # fail before writing anything
-    _write_npz(npz, arrays)
-    atomic_write_json(js, meta)
-    return npz, js
+    return write(path, arrays, meta)
 
 
 def load(path) -> chain.Model:
     """Read a model written by `save` (either file's path, or the common stem)."""
-    npz, js = paths(path)
-    meta = read_json(js, ModelError, "model metadata")
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise ModelError(f"{js}: not a proprioceptive model (format {meta.get('format') if isinstance(meta, dict) else None!r}, "
-                         f"expected {FORMAT!r})")
-    for k in ("estimator", "hyper", "classes", "channels", "rate", "spec", "params", "arrays"):
-        if k not in meta:
-            raise ModelError(f"{js}: field '{k}' missing")
-    try:
-        with np.load(npz, allow_pickle=False) as z:
-            arr = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
-        raise ModelError(f"{npz}: cannot read model arrays ({e})") from None
-    missing = [k for k in meta["arrays"] if k not in arr]
-    if missing:
-        raise ModelError(f"{npz}: array(s) {', '.join(missing)} missing (listed in {js.name})")
+    meta, arr = read(path, FORMAT, "proprioceptive", ("estimator", "hyper", "classes", "channels", "rate", "spec",
+                                                      "params", "arrays"), ModelError)
+    js = paths(path)[1]
+    require(arr, meta["arrays"], path, ModelError)
     classes = np.asarray(meta["classes"])
     h = meta["hyper"]
     if meta["estimator"] == "linear":
-        est = svm.LinearSVM(C=meta["params"].get("C", 1.0), multi_class=h["multi_class"])
-        est.model_ = svm.LinearModel(jnp.asarray(arr["w"]), jnp.asarray(arr["b"]))
-        est.coef_, est.intercept_ = arr["w"], arr["b"]
+        est = svm.LinearSVM.from_weights(arr["w"], arr["b"], len(classes), h["multi_class"], meta["params"].get("C", 1.0))
     elif meta["estimator"] == "kernel":
         est = svm.KernelSVM(C=meta["params"].get("C", 1.0), kernel=h["kernel"], gamma=h["gamma"], degree=h["degree"],
                             coef0=h["coef0"], multi_class=h["multi_class"])

@@ -251,6 +251,16 @@ class LinearSVM(_Base):
     def _decision(self, X):
         return decision_linear(self.model_, X)
 
+    @classmethod
+    def from_weights(cls, w, b, n_classes: int, multi_class: str = "ovr", C: float = 1.0) -> "LinearSVM":
+        """A fitted estimator from stored weights w (M, D) and biases b (M,); classes 0…n_classes−1."""
+        est = cls(C=C, multi_class=multi_class)
+        est.model_ = LinearModel(jnp.asarray(w, jnp.float32), jnp.asarray(b, jnp.float32))
+        est.coef_, est.intercept_ = np.asarray(w), np.asarray(b)
+        est.classes_ = np.arange(n_classes)
+        est.n_features_in_ = int(np.asarray(w).shape[1])
+        return est
+
 
 class KernelSVM(_Base):
     """Kernel L1 soft-margin SVM (rbf, poly, sigmoid, linear; Table 5.1), fitted in JAX."""
