@@ -29,11 +29,12 @@ def windows_at(image, points, size: int) -> np.ndarray:
 
 def segment(model: terrain.VisualModel, image, stride: int | None = None, radius: float | None = None):
     """(labels (H, W) uint8 class indices, votes (H, W, n_classes)) of an RGB image (H, W, 3).
-    stride defaults to a quarter of the model's window, radius to half the window."""
+    stride defaults to a quarter of the model's window, radius to 1.35 strides (a window votes
+    near its centre only: sharper boundaries than voting over the whole window, measured)."""
     H, W = image.shape[:2]
     size = model.spec.size
     stride = max(1, size // 4) if stride is None else int(stride)
-    radius = size / 2 if radius is None else float(radius)
+    radius = 1.35 * stride if radius is None else float(radius)
     xs = np.arange(stride / 2, W, stride)
     ys = np.arange(stride / 2, H, stride)
     pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
@@ -56,10 +57,11 @@ def segment(model: terrain.VisualModel, image, stride: int | None = None, radius
     return np.argmax(votes, 2).astype(np.uint8), votes
 
 
-def mosaic(photos, classes, shape=(896, 896), n_regions: int = 6, seed: int = 0, view_size: int = 448):
+def mosaic(photos, classes, shape=(1792, 1792), n_regions: int = 5, seed: int = 0, view_size: int = 448):
     """(image (H, W, 3), mask (H, W) uint8) of Voronoi regions, each filled with an augmented view of
     a random photograph at the pixel scale of training views of `view_size` px (so textures look
-    as they did in training); the mask holds each pixel's class index exactly."""
+    as they did in training); the mask holds each pixel's class index exactly. Keep regions larger
+    than the classifier's window (the defaults give regions of about 1.8 windows across)."""
     rng = np.random.default_rng(seed)
     H, W = shape
     seeds = rng.uniform([0, 0], [W, H], (n_regions, 2))
