@@ -96,18 +96,24 @@ def _feature_fn(rate, order, bands, f_lo, stats):
     return jax.jit(lambda w: features.statistical_features(w, rate, order, bands, stats, f_lo))
 
 
+def in_chunks(fn, X, chunk: int) -> np.ndarray:
+    """fn applied to X along axis 0 in chunks of exactly `chunk` rows (the last padded by repeating
+    its final row, the padding dropped), so a jitted fn compiles once for any n. Returns the
+    concatenated results as numpy."""
+    out = []
+    for i in range(0, len(X), chunk):
+        x = X[i:i + chunk]
+        pad = chunk - len(x)
+        if pad:
+            x = np.concatenate([x, np.repeat(x[-1:], pad, 0)], 0)
+        out.append(np.asarray(fn(x))[: chunk - pad])
+    return np.concatenate(out) if out else np.zeros((0, 0), np.float32)
+
+
 def window_features(spec, W, rate, chunk: int = 256) -> np.ndarray:
     """Statistical_Features of windows W (n, L, C), in fixed-size chunks (one compile)."""
     p = spec["nodes"]["Statistical_Features"]
-    fn = _feature_fn(float(rate), p["order"], p["bands"], p["f_lo"], tuple(p["stats"]))
-    out = []
-    for i in range(0, len(W), chunk):
-        w = W[i:i + chunk]
-        pad = chunk - len(w)
-        if pad:
-            w = np.concatenate([w, np.repeat(w[-1:], pad, 0)], 0)
-        out.append(np.asarray(fn(w))[: chunk - pad])
-    return np.concatenate(out) if out else np.zeros((0, 0), np.float32)
+    return in_chunks(_feature_fn(float(rate), p["order"], p["bands"], p["f_lo"], tuple(p["stats"])), W, chunk)
 
 
 def extract(spec, runs, classes, channels=None, rate=None, progress=None) -> Data:

@@ -22,12 +22,6 @@ import jax
 import jax.numpy as jnp
 
 
-def violation(alpha, grad, C):
-    """Largest |projected gradient| (…,) of α (…, n) with gradient `grad` and bounds C (…, n)."""
-    pg = jnp.where(alpha <= 0, jnp.minimum(grad, 0.0), jnp.where(alpha >= C, jnp.maximum(grad, 0.0), grad))
-    return jnp.max(jnp.abs(pg) * (C > 0), -1)
-
-
 def coordinate_descent(grad_i, update, state0, diag, C, n_epochs: int, tol: float, key, n_active: int | None = None,
                        q_alpha=None):
     """One machine by dual coordinate descent with shrinking (liblinear's dual method).

@@ -12,6 +12,7 @@ conversion (OpenCV).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import jax
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.classify import nodes, svm
+from iartec_jax.classify.chain import in_chunks
 from iartec_jax.vision import bow, surf
 
 LUMA = np.array([0.299, 0.587, 0.114], np.float32)
@@ -69,16 +71,20 @@ def grey(views) -> np.ndarray:
     return v @ LUMA if v.ndim == 4 else v
 
 
+@functools.lru_cache(maxsize=32)
+def _descriptor_fn(H: int, W: int, n: int, s: float):
+    """Jitted U-SURF of a batch of (H, W) grey images at n grid keypoints of scale s (cached, so
+    every call with the same image size reuses one compile)."""
+    kp = surf.grid_keypoints((H, W), n, s)
+    return jax.jit(lambda x: surf.descriptors(x, kp, s))
+
+
 def descriptors_of(spec: VisualSpec, views, batch: int = 64) -> list[np.ndarray]:
     """Per grid scale, descriptors (N, K_s, 64) of the views."""
     g = grey(views)
     H, W = g.shape[1:3]
-    out = []
-    for s, n in zip(spec.scales, spec.n_features):
-        kp = surf.grid_keypoints((H, W), n, s)
-        fn = jax.jit(lambda x, kp=kp, s=s: surf.descriptors(x, kp, s))
-        out.append(np.concatenate([np.asarray(fn(g[i:i + batch])) for i in range(0, len(g), batch)]))
-    return out
+    b = min(batch, 1 << max(len(g) - 1, 0).bit_length())          # few distinct chunk sizes: few compiles
+    return [in_chunks(_descriptor_fn(H, W, int(n), float(s)), g, b) for s, n in zip(spec.scales, spec.n_features)]
 
 
 def vocabularies(spec: VisualSpec, descs, seed: int = 0) -> list[np.ndarray]:
