@@ -35,6 +35,7 @@ def add_classify_parser(s) -> None:
     sg.add_argument("--out", required=True, metavar="LABELS.png", help="single-channel PNG of class indices")
     sg.add_argument("--overlay", metavar="PNG", help="also write the image with the labels as colours")
     sg.add_argument("--stride", type=int, help="classification-point spacing [px] (default: window/4)")
+    sg.add_argument("--no-refine", action="store_true", help="plain window votes, no boundary refinement")
     sg.add_argument("--json", action="store_true")
     sg.set_defaults(func=cmd_segment)
     es = c.add_parser("eval-seg", help="score segmentations against masks (class index per pixel, 255 unlabelled)")
@@ -42,6 +43,7 @@ def add_classify_parser(s) -> None:
     es.add_argument("images", metavar="IMAGES", help="folder of images")
     es.add_argument("masks", metavar="MASKS", help="folder of single-channel PNG masks with the images' file stems")
     es.add_argument("--stride", type=int)
+    es.add_argument("--no-refine", action="store_true", help="plain window votes, no boundary refinement")
     es.add_argument("--json", action="store_true")
     es.set_defaults(func=cmd_eval_seg)
     mo = c.add_parser("mosaic", help="mixed-terrain test images with exact masks from a photo folder")
@@ -177,7 +179,7 @@ def cmd_segment(args) -> dict:
     except views.ImageError as e:
         raise CLIError(str(e)) from None
     t0 = time.perf_counter()
-    labels, _ = segment.segment(m, img, args.stride)
+    labels, _ = segment.segment(m, img, args.stride, refine=not args.no_refine)
     t = time.perf_counter() - t0
     _write_png(args.out, labels)
     if args.overlay:
@@ -217,7 +219,7 @@ def cmd_eval_seg(args) -> dict:
         bad = np.setdiff1d(np.unique(mask), np.r_[np.arange(len(m.classes)), 255])
         if bad.size:
             raise CLIError(f"{mp}: pixel value(s) {bad[:5].tolist()} are not class indices 0–{len(m.classes) - 1} or 255")
-        labels, _ = segment.segment(m, img, args.stride)
+        labels, _ = segment.segment(m, img, args.stride, refine=not args.no_refine)
         pred_all.append(labels.ravel())
         mask_all.append(mask.ravel())
         prog.update(i + 1)

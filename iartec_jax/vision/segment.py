@@ -5,7 +5,8 @@ per-pixel voting, mosaics of several terrains with exact masks, and per-class sc
 window the model was trained on (its view size; the image is reflect-padded at the border so every
 window is whole), classifies it, and adds the window's decision values (softmax-normalised) to
 every pixel within `radius` of the point. Each pixel's label is the class with the largest summed
-vote. Masks are class indices in the model's class order, 255 = unlabelled.
+vote; then pixels near label boundaries are re-labelled by the image's own colour and texture
+(`vision.refine`, beyond the thesis: window votes blur boundaries by half a window). Masks are class indices in the model's class order, 255 = unlabelled.
 """
 from __future__ import annotations
 
@@ -27,10 +28,13 @@ def windows_at(image, points, size: int) -> np.ndarray:
     return np.stack(out).astype(np.float32)
 
 
-def segment(model: terrain.VisualModel, image, stride: int | None = None, radius: float | None = None):
+def segment(model: terrain.VisualModel, image, stride: int | None = None, radius: float | None = None,
+            refine: bool = True):
     """(labels (H, W) uint8 class indices, votes (H, W, n_classes)) of an RGB image (H, W, 3).
     stride defaults to a quarter of the model's window, radius to 1.35 strides (a window votes
-    near its centre only: sharper boundaries than voting over the whole window, measured)."""
+    near its centre only: sharper boundaries than voting over the whole window, measured). With
+    `refine` (default) the pixels near label boundaries are re-labelled by the image's local colour
+    and texture statistics (`vision.refine`); without it the labels are the plain vote maxima."""
     H, W = image.shape[:2]
     size = model.spec.size
     stride = max(1, size // 4) if stride is None else int(stride)
@@ -54,6 +58,10 @@ def segment(model: terrain.VisualModel, image, stride: int | None = None, radius
         y0, y1 = int(max(0, np.floor(y - radius))), int(min(H, np.ceil(y + radius) + 1))
         m = (xx[y0:y1, x0:x1] - x) ** 2 + (yy[y0:y1, x0:x1] - y) ** 2 <= r2
         votes[y0:y1, x0:x1][m] += pi
+    if refine:
+        from iartec_jax.vision import refine as _refine
+
+        return _refine.refine(image, votes, size), votes
     return np.argmax(votes, 2).astype(np.uint8), votes
 
 
