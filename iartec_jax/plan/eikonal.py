@@ -1,0 +1,214 @@
+"""E*-style navigation function (thesis §7.1–7.2, Eq 7.2–7.4): the travel cost T [cost units] to the
+goal over a grid whose cell cost per metre is J = 1/(τΛ), solved by fast sweeping in JAX.
+
+Grid convention: array index [row, col] = [y, x]; cell centres at (x, y) = (col·h, row·h) [m].
+J (H, W) ≥ 0 per metre (inf = obstacle), goal cells have T = 0.
+
+The local update is E*'s interpolated upwind update: with a, b the smaller of the two neighbours'
+T along y and along x, solve (T−a)² + (T−b)² = (hJ)² and fall back to min(a, b) + hJ when the
+two-sided solution is not upwind. It is written for the *factored* unknown τ = T/T0 (T0 = J_goal ·
+distance to a point goal, Fomel–Luo–Zhao 2009); with T0 ≡ 1 it is exactly E*'s update. Factoring
+removes the source singularity: a point goal in uniform cost is solved to rounding error, and the
+error elsewhere keeps first order without the O(h log h) source loss (measured in
+benchmarks/plan.py against scikit-fmm order 2).
+
+Sweeps run along anti-diagonals: in a (+row, +col) Gauss–Seidel sweep the cells of one
+anti-diagonal depend only on the previous one, so each diagonal is one vector update (a parallel
+fast sweeping method, Detrixhe et al. 2013) inside a `lax.scan`; four orientations per round,
+rounds until no value changes by more than `tol`.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+INF = jnp.inf
+
+
+class Factor(NamedTuple):
+    """Factorisation T = T0·τ: T0 (H, W) and its gradient (gy, gx) [cost/m] in array axes; T0 ≡ 1,
+    g ≡ 0 for the plain (E*) scheme."""
+
+    T0: jax.Array
+    gy: jax.Array
+    gx: jax.Array
+
+
+def plain_factor(shape) -> Factor:
+    z = jnp.zeros(shape, jnp.float32)
+    return Factor(jnp.ones(shape, jnp.float32), z, z)
+
+
+def point_factor(shape, goal_rc, s0, h: float) -> Factor:
+    """T0 = s0·|x − goal| for a goal at fractional (row, col) `goal_rc`, slowness s0 [cost/m]."""
+    r = jnp.arange(shape[0], dtype=jnp.float32)[:, None] - goal_rc[0]
+    c = jnp.arange(shape[1], dtype=jnp.float32)[None, :] - goal_rc[1]
+    d = jnp.sqrt(r * r + c * c)
+    safe = jnp.where(d > 0, d, 1.0)
+    return Factor(s0 * h * d, jnp.where(d > 0, s0 * r / safe, 0.0), jnp.where(d > 0, s0 * c / safe, 0.0))
+
+
+def _axis(Tn_a, Tn_b, T0n_a, T0n_b, T0c, g, h):
+    """One axis: pick the upwind neighbour (smaller T; a = the −1 side, σ = +1), return (σ, T_n, p, q)
+    with the one-sided derivative of T along the axis = p·τ_c − q (q finite only for finite T_n)."""
+    use_a = Tn_a <= Tn_b
+    Tn = jnp.where(use_a, Tn_a, Tn_b)
+    T0n = jnp.where(use_a, T0n_a, T0n_b)
+    sig = jnp.where(use_a, 1.0, -1.0)
+    fin = jnp.isfinite(Tn)
+    tau_n = jnp.where(fin & (T0n > 0), jnp.where(fin, Tn, 0.0) / jnp.where(T0n > 0, T0n, 1.0), 1.0)
+    p = g + sig * T0c / h
+    q = sig * T0c * tau_n / h
+    return sig, Tn, fin, p, q, tau_n
+
+
+def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, h):
+    """E*'s upwind update of every cell given its four neighbours' T (vectors of one shape);
+    returns the candidate T (inf where unreachable or obstacle). Thesis Eq 7.4 / E* update."""
+    sy, Ty, fy, py, qy, ty = _axis(up, down, T0u, T0d, T0c, gy, h)
+    sx, Tx, fx, px, qx, tx = _axis(left, right, T0l, T0r, T0c, gx, h)
+    ok = jnp.isfinite(J)
+    s = jnp.where(ok, J, 0.0)
+    # unknown τ_c = r + δ around r = the smaller neighbour's τ; derivative along an axis = p·δ + e
+    r = jnp.where(fy & (~fx | (Ty <= Tx)), ty, tx)
+    r = jnp.where(fy | fx, r, 0.0)
+    ey = gy * r + sy * T0c * (r - ty) / h
+    ex = gx * r + sx * T0c * (r - tx) / h
+    # two-sided: (py δ + ey)² + (px δ + ex)² = s², the larger root in a cancellation-free form
+    A = px * px + py * py
+    B = px * ex + py * ey
+    Cm = ex * ex + ey * ey - s * s
+    disc = B * B - A * Cm
+    both = fx & fy & (disc >= 0) & (A > 0)
+    sq = jnp.sqrt(jnp.where(both, disc, 0.0))
+    den = jnp.where(B > 0, B + sq, 1.0)
+    d2 = jnp.where(B > 0, -Cm / jnp.where(den > 0, den, 1.0), (sq - B) / jnp.where(A > 0, A, 1.0))
+    both = both & (sx * (px * d2 + ex) >= 0) & (sy * (py * d2 + ey) >= 0)
+
+    def one(sig, f, p, e):
+        okp = f & (jnp.abs(p) > 1e-12)
+        d = (sig * s - e) / jnp.where(okp, p, 1.0)
+        return jnp.where(okp & (r + d >= 0), d, INF)
+
+    d = jnp.where(both, d2, jnp.minimum(one(sy, fy, py, ey), one(sx, fx, px, ex)))
+    return jnp.where(ok & jnp.isfinite(d), (r + d) * T0c, INF)
+
+
+# ---- sheared (anti-diagonal) layout ---------------------------------------------------------
+
+def _shear(A, fill):
+    """(H+W−1, H) array S[d, i] = A[i, d−i] (fill outside the grid)."""
+    H, W = A.shape
+    d = jnp.arange(H + W - 1)[:, None]
+    i = jnp.arange(H)[None, :]
+    j = d - i
+    valid = (j >= 0) & (j < W)
+    return jnp.where(valid, A[i, jnp.clip(j, 0, W - 1)], fill)
+
+
+def _unshear(S, H, W):
+    i = jnp.arange(H)[:, None]
+    j = jnp.arange(W)[None, :]
+    return S[i + j, jnp.broadcast_to(i, (H, W))]
+
+
+ORIENTATIONS = ((False, False), (True, False), (True, True), (False, True))   # (+,+) (−,+) (−,−) (+,−)
+
+
+def _flip(a, fr, fc):
+    rows = slice(None, None, -1) if fr else slice(None)
+    cols = slice(None, None, -1) if fc else slice(None)
+    return a[rows, cols]
+
+
+def prepare(J, fac: Factor, fixed):
+    """Per sweep orientation, the sheared static arrays (cost, fixed mask, T0 and its neighbours
+    along the diagonal, gradient), computed once per solve."""
+    out = []
+    for fr, fc in ORIENTATIONS:
+        gy = _flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
+        gx = _flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
+        S0 = _shear(_flip(fac.T0, fr, fc), 1.0)
+        H = S0.shape[1]
+        one = jnp.ones((1, H))
+        out.append((_shear(_flip(J, fr, fc), INF), _shear(_flip(fixed, fr, fc), True), S0,
+                    jnp.concatenate([one, S0[:-1]]), jnp.concatenate([S0[1:], one]),
+                    _shear(gy, 0.0), _shear(gx, 0.0)))
+    return tuple(out)
+
+
+def _sweep(T, static, h):
+    """One Gauss–Seidel sweep in the (+row, +col) order of T, diagonal by diagonal."""
+    H, W = T.shape
+    Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx = static
+    St = _shear(T, INF)
+    nxt_T = jnp.concatenate([St[1:], jnp.full((1, H), INF)])
+    infc = jnp.full((1,), INF)
+    onec = jnp.ones((1,))
+
+    def step(prev, x):
+        tc, tn, jc, fc, t0c, t0p, t0n, gyc, gxc = x
+        up = jnp.concatenate([infc, prev[:-1]])
+        down = jnp.concatenate([tn[1:], infc])
+        t0u = jnp.concatenate([onec, t0p[:-1]])
+        t0d = jnp.concatenate([t0n[1:], onec])
+        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h)
+        new = jnp.where(fc, tc, jnp.minimum(tc, cand))
+        return new, new
+
+    _, out = jax.lax.scan(step, jnp.full((H,), INF), (St, nxt_T, Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx))
+    return _unshear(out, H, W)
+
+
+def sweep_round(T, prepared, h):
+    """Four sweeps: (+,+), (−,+), (−,−), (+,−)."""
+    for (fr, fc), st in zip(ORIENTATIONS, prepared):
+        T = _flip(_sweep(_flip(T, fr, fc), st, h), fr, fc)
+    return T
+
+
+def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64):
+    """Rounds of four sweeps from T_init until no finite value changes by more than tol·(1+|T|).
+    Returns (T, rounds)."""
+    prepared = prepare(J, fac, fixed)
+
+    def cond(c):
+        _, k, change = c
+        return (k < max_rounds) & change
+
+    def body(c):
+        T, k, _ = c
+        Tn = sweep_round(T, prepared, h)
+        fin = jnp.isfinite(Tn)
+        d = jnp.where(fin, jnp.abs(Tn - jnp.where(jnp.isfinite(T), T, 0.0)), 0.0)
+        grew = jnp.any(fin & ~jnp.isfinite(T))
+        return Tn, k + 1, grew | jnp.any(d > tol * (1.0 + jnp.where(fin, jnp.abs(Tn), 0.0)))
+
+    T, k, _ = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True)))
+    return T, k
+
+
+def jacobi_update(T, J, fac: Factor, fixed, h):
+    """The local update applied to every cell at once (the fixed-point map of the sweeps)."""
+    p = jnp.pad(T, 1, constant_values=INF)
+    q = jnp.pad(fac.T0, 1, constant_values=1.0)
+    cand = local_update(T, p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:], J, fac.T0,
+                        q[:-2, 1:-1], q[2:, 1:-1], q[1:-1, :-2], q[1:-1, 2:], fac.gy, fac.gx, h)
+    return jnp.where(fixed, T, cand)
+
+
+def validate_cost(cost, name: str = "cost") -> np.ndarray:
+    """Check a cost map given by a user: 2-D, no NaN, no negative values (inf = obstacle)."""
+    c = np.asarray(cost, np.float64)
+    if c.ndim != 2 or min(c.shape) < 2:
+        raise ValueError(f"{name}: expected a 2-D grid of at least 2×2 cells, got shape {c.shape}")
+    if np.isnan(c).any():
+        r, k = np.argwhere(np.isnan(c))[0]
+        raise ValueError(f"{name}: NaN cost at row {r}, column {k} (use inf for obstacles)")
+    if (c < 0).any():
+        r, k = np.argwhere(c < 0)[0]
+        raise ValueError(f"{name}: negative cost {c[r, k]:g} at row {r}, column {k}")
+    return c

@@ -1,0 +1,227 @@
+"""The navigation function T (thesis §7.1, E*): travel cost to the goal from every cell of a cost
+grid, differentiable in the cost.
+
+`navigation(cost, goal, h)` → T (H, W) [cost units; cost [1/m] × distance [m]]; grid convention of
+`plan.eikonal` (index [row, col] = [y, x], cell centres at (col·h, row·h) [m]). The goal is one or
+more points (x, y) [m]; cells whose centre lies within one cell of a goal start at J_goal·distance
+(exact in locally uniform cost). With one goal the factored scheme is used (see `eikonal`).
+
+Gradients: `jax.grad` of any function of T with respect to the cost uses the implicit-function
+theorem at the converged solution: with Φ the local-update map (T = Φ(T, J) at convergence), the
+adjoint λ = v + (∂Φ/∂T)ᵀ λ is summed along the upwind graph (a DAG: the series ends when the
+cotangent has reached the goal) and dJ = (∂Φ/∂J)ᵀ λ. The upwind choices are frozen at the solution,
+so the gradient is exact wherever no neighbour choice switches (checked against finite
+differences in the tests).
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from iartec_jax.plan import eikonal as E
+
+
+class PlanError(ValueError):
+    """Bad planning input: goal outside the grid or inside an obstacle, bad cost map."""
+
+
+def goal_cells(shape, goals, h: float):
+    """(fixed (H, W) bool, distance (H, W) [m]) for goal points (k, 2) = (x, y) [m]: the cells whose
+    centre lies within one cell of a goal, and each cell's distance to its nearest goal."""
+    goals = np.asarray(goals, np.float64).reshape(-1, 2)
+    H, W = shape
+    rr, cc = np.mgrid[0:H, 0:W]
+    d = np.full(shape, np.inf)
+    for x, y in goals:
+        if not (-0.5 <= x / h <= W - 0.5 and -0.5 <= y / h <= H - 0.5):
+            raise PlanError(f"goal ({x:g}, {y:g}) m lies outside the grid "
+                            f"[0, {(W - 1) * h:g}] × [0, {(H - 1) * h:g}] m")
+        d = np.minimum(d, np.hypot(cc - x / h, rr - y / h) * h)
+    return d <= h * (1.0 + 1e-6), d
+
+
+def _factor(J, statics):
+    goals, h, factored, shape = statics
+    if factored and len(goals) == 1:
+        (x, y), = goals
+        r, c = int(np.clip(round(y / h), 0, shape[0] - 1)), int(np.clip(round(x / h), 0, shape[1] - 1))
+        return E.point_factor(shape, jnp.array([y / h, x / h], jnp.float32), J[r, c], h)
+    return E.plain_factor(shape)
+
+
+def _init(J, fixed, dist, statics):
+    """Start values of the goal cells: J·distance with J at each goal cell's own cost."""
+    return jnp.where(fixed, jnp.where(fixed, J, 0.0) * dist, jnp.inf)
+
+
+def _phi(T, J, fixed, dist, statics):
+    fac = _factor(J, statics)
+    return jnp.where(fixed, _init(J, fixed, dist, statics), E.jacobi_update(T, J, fac, fixed, statics[1]))
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
+def _solve(J, fixed, dist, statics, tol, max_rounds):
+    T0 = _init(J, fixed, dist, statics)
+    T, _ = E.sweep_solve(T0, J, _factor(J, statics), fixed, statics[1], tol, max_rounds)
+    return T
+
+
+def _solve_fwd(J, fixed, dist, statics, tol, max_rounds):
+    T = _solve(J, fixed, dist, statics, tol, max_rounds)
+    return T, (T, J, fixed, dist)
+
+
+def _solve_bwd(statics, tol, max_rounds, res, v):
+    T, J, fixed, dist = res
+    _, vjp = jax.vjp(lambda T_, J_: _phi(T_, J_, fixed, dist, statics), T, J)
+    v = jnp.where(jnp.isfinite(T), v, 0.0)
+    n_max = T.size
+
+    def cond(c):
+        w, lam, k = c
+        return (k < n_max) & (jnp.max(jnp.abs(w)) > 1e-10 * (1.0 + jnp.max(jnp.abs(lam))))
+
+    def body(c):
+        w, lam, k = c
+        w = jnp.where(jnp.isfinite(T), vjp(w)[0], 0.0)
+        return w, lam + w, k + 1
+
+    _, lam, _ = jax.lax.while_loop(cond, body, (v, v, jnp.int32(0)))
+    gJ = vjp(lam)[1]
+    return jnp.where(jnp.isfinite(J), gJ, 0.0), None, None
+
+
+_solve.defvjp(_solve_fwd, _solve_bwd)
+
+
+def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256):
+    """Navigation function T (H, W) of a cost grid J (H, W) [cost/m, inf = obstacle, ≥ 0] toward
+    goal point(s) (x, y) [m] (shape (2,) or (k, 2)), cell size h [m]. Unreachable cells are inf.
+    jit-able (goal, h, factored static) and differentiable in `cost`."""
+    goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
+    J = jnp.asarray(cost, jnp.float32)
+    fixed, dist = goal_cells(J.shape, goals, h)
+    statics = (goals, float(h), bool(factored), tuple(J.shape))
+    return _solve(J, jnp.asarray(fixed), jnp.asarray(dist, jnp.float32), statics, float(tol), int(max_rounds))
+
+
+def check_goal(cost, goal, h: float):
+    """Raise PlanError when a goal point is outside the grid or its cell is an obstacle."""
+    c = np.asarray(cost)
+    for x, y in np.asarray(goal, np.float64).reshape(-1, 2):
+        goal_cells(c.shape, [(x, y)], h)
+        r, k = int(round(y / h)), int(round(x / h))
+        r, k = min(max(r, 0), c.shape[0] - 1), min(max(k, 0), c.shape[1] - 1)
+        if not np.isfinite(c[r, k]):
+            raise PlanError(f"goal ({x:g}, {y:g}) m lies in an obstacle cell (row {r}, column {k})")
+
+
+@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds"))
+def _box_solve(T_prev, J, fixed, T0, gy, gx, reset, h, tol, max_rounds):
+    T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
+    T, k = E.sweep_solve(T_init, J, E.Factor(T0, gy, gx), fixed, h, tol, max_rounds)
+    return T, k
+
+
+def _bucket(lo, hi, n, q=32):
+    """Grow [lo, hi) to a multiple of q cells (fewer compiles), inside [0, n)."""
+    size = min(n, -(-(hi - lo) // q) * q)
+    lo = max(0, min(lo, n - size))
+    return lo, lo + size
+
+
+def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6,
+           max_rounds: int = 256, margin: int = 8):
+    """Update the navigation function after a change of costs (E*'s replanning), from the previous
+    solution T_prev of cost_prev. Returns (T, info). Cells whose value can depend on a changed cell
+    (T_prev ≥ the smallest T_prev of the changed cells) are recomputed inside a box around the
+    change, the box's rim held at T_prev; when a value next to the rim moves, the box grows to the
+    grid edge on that side and the solve repeats, so the result equals a full solve (within tol). Not differentiable."""
+    Tp = np.asarray(T_prev, np.float32)
+    Jn = np.asarray(cost_new, np.float32)
+    changed = np.asarray(cost_prev, np.float32) != Jn
+    H, W = Jn.shape
+    if not changed.any():
+        return jnp.asarray(Tp), dict(box=None, rounds=0, grown=0, cells=0)
+    goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
+    fixed_goal, dist = goal_cells((H, W), goals, h)
+    statics = (goals, float(h), bool(factored), (H, W))
+    fac = _factor(jnp.asarray(Jn), statics)
+    T0f, gyf, gxf = (np.asarray(a) for a in fac)
+    Tn = Tp.copy()
+    Tn[fixed_goal] = (Jn * dist)[fixed_goal]
+    rr, cc = np.nonzero(changed)
+    r0, r1, c0, c1 = _shadow_box(rr, cc, goals, h, (H, W), margin)
+    fin = np.isfinite(Tp[changed])
+    t_star = float(Tp[changed][fin].min()) if fin.any() else -np.inf
+    grown = rounds = 0
+    while True:
+        (r0, r1), (c0, c1) = _bucket(r0, r1, H), _bucket(c0, c1, W)
+        sl = (slice(r0, r1), slice(c0, c1))
+        # the outermost ring of the box is held fixed except where the box meets the grid edge
+        hold = np.zeros((r1 - r0, c1 - c0), bool)
+        if r0 > 0:
+            hold[0, :] = True
+        if r1 < H:
+            hold[-1, :] = True
+        if c0 > 0:
+            hold[:, 0] = True
+        if c1 < W:
+            hold[:, -1] = True
+        reset = (Tp[sl] >= t_star) | ~np.isfinite(Tp[sl])
+        T_sub, k = _box_solve(jnp.asarray(Tn[sl]), jnp.asarray(Jn[sl]), jnp.asarray(hold | fixed_goal[sl]),
+                              jnp.asarray(T0f[sl]), jnp.asarray(gyf[sl]), jnp.asarray(gxf[sl]),
+                              jnp.asarray(reset), float(h), float(tol), int(max_rounds))
+        T_sub = np.asarray(T_sub)
+        rounds += int(k)
+        # a value moved next to the held ring → cells outside may depend on it: grow that side
+        ring2 = np.zeros_like(hold)
+        ring2[1:-1, 1:-1] = True
+        ring2[2:-2, 2:-2] = False
+        old = Tp[sl]
+        moved = ring2 & ~_close(T_sub, old, tol)
+        grow = dict(top=r0 > 0 and moved[1].any(), bottom=r1 < H and moved[-2].any(),
+                    left=c0 > 0 and moved[:, 1].any(), right=c1 < W and moved[:, -2].any())
+        if not any(grow.values()):
+            Tn[sl] = T_sub
+            break
+        grown += 1
+        r0 = 0 if grow["top"] else r0                  # a shadow runs on to the edge: grow there at once
+        r1 = H if grow["bottom"] else r1
+        c0 = 0 if grow["left"] else c0
+        c1 = W if grow["right"] else c1
+    return jnp.asarray(Tn), dict(box=(r0, r1, c0, c1), rounds=rounds, grown=grown, cells=(r1 - r0) * (c1 - c0))
+
+
+def _shadow_box(rr, cc, goals, h, shape, margin, spread=0.35):
+    """Box around the changed cells and their shadow as seen from the nearest goal (straight rays
+    from the goal through the change's corners, on to the grid edge, widened by ±`spread` rad for
+    the first-order scheme's spreading dependence): where cells depending on the change lie in
+    near-uniform cost. The growth loop of `replan` corrects a wrong guess."""
+    H, W = shape
+    corners = np.array([[rr.min(), cc.min()], [rr.min(), cc.max()], [rr.max(), cc.min()], [rr.max(), cc.max()]], float)
+    g = np.array([(y / h, x / h) for x, y in goals])
+    g = g[np.argmin(np.hypot(*(g - corners.mean(0)).T))]
+    pts = [corners]
+    for p, a in ((p, a) for p in corners for a in (-spread, 0.0, spread)):
+        d0 = p - g
+        d = np.array([np.cos(a) * d0[0] - np.sin(a) * d0[1], np.sin(a) * d0[0] + np.cos(a) * d0[1]])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.min([((H - 1) - p[0]) / d[0] if d[0] > 0 else (-p[0] / d[0] if d[0] < 0 else np.inf),
+                        ((W - 1) - p[1]) / d[1] if d[1] > 0 else (-p[1] / d[1] if d[1] < 0 else np.inf)])
+        if np.isfinite(t):
+            pts.append((p + t * d)[None])
+    P = np.concatenate(pts)
+    return (max(0, int(P[:, 0].min()) - margin), min(H, int(np.ceil(P[:, 0].max())) + 1 + margin),
+            max(0, int(P[:, 1].min()) - margin), min(W, int(np.ceil(P[:, 1].max())) + 1 + margin))
+
+
+def _close(a, b, tol):
+    fa, fb = np.isfinite(a), np.isfinite(b)
+    both = fa & fb
+    out = fa == fb
+    out[both] = np.abs(a[both] - b[both]) <= 10 * tol * (1 + np.abs(b[both]))
+    return out
