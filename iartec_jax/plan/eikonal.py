@@ -83,7 +83,7 @@ def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, 
     Cm = ex * ex + ey * ey - s * s
     disc = B * B - A * Cm
     both = fx & fy & (disc >= 0) & (A > 0)
-    sq = jnp.sqrt(jnp.where(both, disc, 0.0))
+    sq = jnp.where(both, jnp.sqrt(jnp.where(both, disc, 1.0)), 0.0)          # no inf derivative at 0
     den = jnp.where(B > 0, B + sq, 1.0)
     d2 = jnp.where(B > 0, -Cm / jnp.where(den > 0, den, 1.0), (sq - B) / jnp.where(A > 0, A, 1.0))
     both = both & (sx * (px * d2 + ex) >= 0) & (sy * (py * d2 + ey) >= 0)
@@ -94,7 +94,8 @@ def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, 
         return jnp.where(okp & (r + d >= 0), d, INF)
 
     d = jnp.where(both, d2, jnp.minimum(one(sy, fy, py, ey), one(sx, fx, px, ex)))
-    return jnp.where(ok & jnp.isfinite(d), (r + d) * T0c, INF)
+    good = ok & jnp.isfinite(d)
+    return jnp.where(good, (r + jnp.where(good, d, 0.0)) * T0c, INF)      # no inf·0 in gradients
 
 
 # ---- sheared (anti-diagonal) layout ---------------------------------------------------------
@@ -171,8 +172,9 @@ def sweep_round(T, prepared, h):
 
 
 def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64):
-    """Rounds of four sweeps from T_init until no finite value changes by more than tol·(1+|T|).
-    Returns (T, rounds)."""
+    """Rounds of four sweeps from T_init until no cell's local update would lower it by more than
+    tol·(1+|T|) (checked by one Jacobi pass, cheaper than a verifying round of sweeps: if no cell
+    can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds)."""
     prepared = prepare(J, fac, fixed)
 
     def cond(c):
@@ -182,10 +184,11 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
     def body(c):
         T, k, _ = c
         Tn = sweep_round(T, prepared, h)
-        fin = jnp.isfinite(Tn)
-        d = jnp.where(fin, jnp.abs(Tn - jnp.where(jnp.isfinite(T), T, 0.0)), 0.0)
-        grew = jnp.any(fin & ~jnp.isfinite(T))
-        return Tn, k + 1, grew | jnp.any(d > tol * (1.0 + jnp.where(fin, jnp.abs(Tn), 0.0)))
+        Tj = jnp.minimum(Tn, jacobi_update(Tn, J, fac, fixed, h))
+        fin = jnp.isfinite(Tj)
+        d = jnp.where(fin, jnp.abs(Tj - jnp.where(jnp.isfinite(Tn), Tn, 0.0)), 0.0)
+        grew = jnp.any(fin & ~jnp.isfinite(Tn))
+        return Tn, k + 1, grew | jnp.any(d > tol * (1.0 + jnp.where(fin, jnp.abs(Tj), 0.0)))
 
     T, k, _ = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True)))
     return T, k

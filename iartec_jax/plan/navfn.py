@@ -95,6 +95,7 @@ def _solve_bwd(statics, tol, max_rounds, res, v):
 
 
 _solve.defvjp(_solve_fwd, _solve_bwd)
+_solve_jit = jax.jit(_solve, static_argnums=(3, 4, 5))      # one compile per grid shape and goal
 
 
 def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256):
@@ -105,7 +106,7 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     J = jnp.asarray(cost, jnp.float32)
     fixed, dist = goal_cells(J.shape, goals, h)
     statics = (goals, float(h), bool(factored), tuple(J.shape))
-    return _solve(J, jnp.asarray(fixed), jnp.asarray(dist, jnp.float32), statics, float(tol), int(max_rounds))
+    return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, jnp.float32), statics, float(tol), int(max_rounds))
 
 
 def check_goal(cost, goal, h: float):

@@ -1,0 +1,130 @@
+"""Planning benchmark: our navigation function (JAX fast sweeping, factored at the goal) against
+scikit-fmm `travel_time(order=2)` on n² grids of the unit square, in this run, with exact answers:
+(a) a point source in uniform cost (T = distance) and (b) two media with a straight interface
+(refraction, Snell's law; slowness 1 below, 2 above). Errors are mean |T − exact| over all cells
+(max in the table too); the empirical order is the log–log slope of the mean error over n.
+Replanning: a 10 × 10-cell cost change (raise ×5, new obstacle, lowering ×0.5) beside the goal's
+quadrant, `navfn.replan` from the previous solution against a full solve of the changed map.
+Usage: python benchmarks/plan.py [--json] [--quick] [--sizes 256,512,1024]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import jax
+import numpy as np
+
+from iartec_jax.plan import analytic, navfn
+
+
+def best_of(fn, reps):
+    fn()
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts)
+
+
+def cases(n):
+    h = 1.0 / n
+    y, x = np.mgrid[0:n, 0:n] * h
+    gi, gj = n // 4, n // 2                              # goal cell (row, col)
+    goal = (gj * h, gi * h)
+    yi = (n // 2 - 0.5) * h                              # interface between rows n/2 − 1 and n/2
+    return h, gi, gj, goal, {
+        "uniform": (np.ones((n, n)), analytic.point_uniform(x, y, *goal)),
+        "refraction": (np.where(y < yi, 1.0, 2.0), analytic.refraction(x, y, goal[0], goal[1], yi, 1.0, 2.0)),
+    }
+
+
+def main(argv=None):
+    import skfmm
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="sizes 128, 256; one repetition")
+    ap.add_argument("--sizes", default=None)
+    a = ap.parse_args(argv)
+    sizes = [int(s) for s in a.sizes.split(",")] if a.sizes else ([128, 256] if a.quick else [256, 512, 1024])
+    reps = 1 if a.quick else 3
+    info = dict(machine=platform.machine(), cpu_count=os.cpu_count(), jax=jax.__version__,
+                skfmm=getattr(skfmm, "__version__", "?"), backend=jax.default_backend())
+    print(f"machine: {info['machine']}, {info['cpu_count']} cores, jax {info['jax']} ({info['backend']}), "
+          f"scikit-fmm {info['skfmm']}")
+    print(f"{'case':<11}{'n':>6}{'ours s':>9}{'skfmm s':>9}{'t ratio':>8}{'ours mean':>11}{'skfmm mean':>11}"
+          f"{'e ratio':>8}{'ours max':>10}{'skfmm max':>10}")
+    time_ratio, err_ratio, max_ratio, errs = {}, {}, {}, {"uniform": {}, "refraction": {}}
+    skerrs = {"uniform": {}, "refraction": {}}
+    for n in sizes:
+        h, gi, gj, goal, cs = cases(n)
+        f = jax.jit(lambda J, goal=goal, h=h: navfn.navigation(J, goal, h))
+        tr = []
+        for name, (J, exact) in cs.items():
+            Jj = jax.numpy.asarray(J, jax.numpy.float32)
+            T = np.asarray(f(Jj))
+            t_ours = best_of(lambda: f(Jj).block_until_ready(), reps)
+            phi = np.ones((n, n))
+            phi[gi, gj] = 0.0
+            S = skfmm.travel_time(phi, 1.0 / J, dx=h, order=2)
+            t_sk = best_of(lambda: skfmm.travel_time(phi, 1.0 / J, dx=h, order=2), reps)
+            e_o, e_s = np.abs(T - exact), np.abs(np.asarray(S) - exact)
+            errs[name][n], skerrs[name][n] = float(e_o.mean()), float(e_s.mean())
+            err_ratio[f"{name}_{n}"] = float(e_o.mean() / e_s.mean())
+            max_ratio[f"{name}_{n}"] = float(e_o.max() / e_s.max())
+            tr.append(t_ours / t_sk)
+            print(f"{name:<11}{n:>6}{t_ours:>9.4f}{t_sk:>9.4f}{t_ours / t_sk:>8.2f}{e_o.mean():>11.2e}{e_s.mean():>11.2e}"
+                  f"{e_o.mean() / e_s.mean():>8.3f}{e_o.max():>10.2e}{e_s.max():>10.2e}")
+        time_ratio[str(n)] = float(np.mean(tr))
+
+    def order(d):
+        ns = np.array(sorted(d))
+        e = np.array([d[k] for k in ns])
+        return float(np.polyfit(np.log(1.0 / ns), np.log(e), 1)[0]) if len(ns) > 1 else None
+
+    orders = {k: order(errs[k]) for k in errs}
+    sk_orders = {k: order(skerrs[k]) for k in skerrs}
+    uniform_exact = max(errs["uniform"].values()) < 1e-6
+    print(f"empirical order (mean error vs h): ours uniform {orders['uniform']:.2f}"
+          f"{' (exact to rounding: error ≤ 1e-6 at every size)' if uniform_exact else ''}, refraction "
+          f"{orders['refraction']:.2f}; scikit-fmm uniform {sk_orders['uniform']:.2f}, refraction {sk_orders['refraction']:.2f}")
+
+    # replanning
+    n = sizes[-1]
+    h, gi, gj, goal, cs = cases(n)
+    J = np.asarray(cs["uniform"][0], np.float32)
+    f = jax.jit(lambda J: navfn.navigation(J, goal, h))
+    T = f(J)
+    r, c = int(0.55 * n), int(0.6 * n)
+    rep = {}
+    for kind, val in (("raise", 5.0), ("obstacle", np.inf), ("lower", 0.5)):
+        J2 = J.copy()
+        J2[r:r + 10, c:c + 10] = val
+        T_full = np.asarray(f(J2))
+        t_full = best_of(lambda: f(J2).block_until_ready(), reps)
+        t_rep = best_of(lambda: navfn.replan(T, J, J2, goal, h)[0].block_until_ready(), reps)
+        T_rep, info_r = navfn.replan(T, J, J2, goal, h)
+        fin = np.isfinite(T_full)
+        diff = float(np.abs(np.asarray(T_rep)[fin] - T_full[fin]).max())
+        same = bool(np.array_equal(np.isfinite(np.asarray(T_rep)), fin))
+        rep[kind] = dict(ratio=t_rep / t_full, full_s=t_full, replan_s=t_rep, max_diff=diff, same_reachable=same,
+                         box_cells=int(info_r["cells"]))
+        print(f"replan {kind:<9} n={n}: full {t_full:.4f} s, replan {t_rep:.4f} s → ratio {t_rep / t_full:.3f}; "
+              f"max |ΔT| vs full solve {diff:.1e}, box {info_r['cells']} cells")
+    out = dict(time_ratio_vs_skfmm=time_ratio, error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
+               replan_ratio=float(np.mean([v["ratio"] for v in rep.values()])), replan=rep,
+               order_uniform=orders["uniform"], order_refraction=orders["refraction"], uniform_exact=uniform_exact,
+               skfmm_order_uniform=sk_orders["uniform"], skfmm_order_refraction=sk_orders["refraction"],
+               mean_error=errs, skfmm_mean_error=skerrs, **info)
+    if a.json:
+        print(json.dumps(out, separators=(",", ":")))
+    return out
+
+
+if __name__ == "__main__":
+    main()

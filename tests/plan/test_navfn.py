@@ -1,0 +1,168 @@
+"""Navigation function: exact solutions, scikit-fmm, hand-computed E* updates, gradients (finite
+differences and Euler's identity), replanning equal to a full solve, bad input."""
+import hypothesis.strategies as st
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+from iartec_jax.plan import analytic, eikonal, mtcn, navfn
+
+
+def test_point_goal_in_uniform_cost_is_exact_and_beats_skfmm():
+    skfmm = pytest.importorskip("skfmm")
+    n, h = 64, 1.0 / 64
+    y, x = np.mgrid[0:n, 0:n] * h
+    goal = (20 * h, 30 * h)
+    T = np.asarray(navfn.navigation(np.ones((n, n)), goal, h))
+    exact = analytic.point_uniform(x, y, *goal)
+    np.testing.assert_allclose(T, exact, atol=1e-6)
+    phi = np.ones((n, n))
+    phi[30, 20] = 0
+    S = skfmm.travel_time(phi, np.ones((n, n)), dx=h, order=2)
+    assert np.abs(S - exact).mean() > 100 * np.abs(T - exact).mean()
+
+
+def test_plain_scheme_matches_a_direct_numpy_e_star():
+    """Gauss–Seidel in plain numpy with E*'s update, iterated to convergence, on a random map."""
+    rng = np.random.default_rng(3)
+    n, h = 14, 0.5
+    J = rng.uniform(1.0, 4.0, (n, n))
+    J[5:9, 6] = np.inf
+    T = np.full((n, n), np.inf)
+    T[2, 3] = 0.0
+    for _ in range(60):
+        for i in range(n):
+            for j in range(n):
+                if (i, j) == (2, 3) or not np.isfinite(J[i, j]):
+                    continue
+                a = min(T[i - 1, j] if i > 0 else np.inf, T[i + 1, j] if i < n - 1 else np.inf)
+                b = min(T[i, j - 1] if j > 0 else np.inf, T[i, j + 1] if j < n - 1 else np.inf)
+                hj = h * J[i, j]
+                if np.isfinite(a) and np.isfinite(b) and abs(a - b) < hj:
+                    t = 0.5 * (a + b + np.sqrt(2 * hj * hj - (a - b) ** 2))
+                else:
+                    t = min(a, b) + hj
+                T[i, j] = min(T[i, j], t)
+    ours = np.asarray(navfn.navigation(J, (3 * h, 2 * h), h, factored=False))
+    # the goal cell's 4 neighbours start at J·h in ours (cells within one cell of the goal)
+    np.testing.assert_allclose(ours[np.isfinite(T)], T[np.isfinite(T)], rtol=2e-5)
+    assert np.array_equal(np.isinf(ours), np.isinf(T))
+
+
+@pytest.mark.parametrize("n", [48, 96])
+def test_refraction_error_below_skfmm(n):
+    skfmm = pytest.importorskip("skfmm")
+    h = 1.0 / n
+    y, x = np.mgrid[0:n, 0:n] * h
+    goal = (n // 2 * h, n // 4 * h)
+    yi = (n // 2 - 0.5) * h
+    J = np.where(y < yi, 1.0, 2.0)
+    exact = analytic.refraction(x, y, goal[0], goal[1], yi, 1.0, 2.0)
+    T = np.asarray(navfn.navigation(J, goal, h))
+    phi = np.ones((n, n))
+    phi[n // 4, n // 2] = 0
+    S = skfmm.travel_time(phi, 1.0 / J, dx=h, order=2)
+    assert np.abs(T - exact).mean() < 0.7 * np.abs(S - exact).mean()
+    assert np.abs(T - exact).max() < 1.0 * h                     # first order at the interface
+
+
+def test_refraction_reference_obeys_snell():
+    x0, y0, yi, s1, s2 = 0.0, 0.0, 1.0, 1.0, 1.7
+    X, Y = np.array([2.0]), np.array([2.5])
+    T = analytic.refraction(X, Y, x0, y0, yi, s1, s2)
+    ps = np.linspace(0, 2, 200001)
+    brute = s1 * np.hypot(ps, 1.0) + s2 * np.hypot(2.0 - ps, 1.5)
+    np.testing.assert_allclose(T, brute.min(), rtol=1e-9)
+
+
+def test_obstacles_unreachable_and_walls():
+    J = np.ones((20, 20))
+    J[:, 10] = np.inf                                            # a full wall: the right side is cut off
+    T = np.asarray(navfn.navigation(J, (2.0, 3.0), 1.0))
+    assert np.isinf(T[:, 10:]).all() and np.isfinite(T[:, :10]).all()
+    with pytest.raises(navfn.PlanError, match="obstacle"):
+        navfn.check_goal(J, (10.0, 4.0), 1.0)
+    with pytest.raises(navfn.PlanError, match="outside"):
+        navfn.navigation(J, (30.0, 4.0), 1.0)
+    with pytest.raises(ValueError, match="NaN cost at row 1, column 2"):
+        eikonal.validate_cost(np.where(np.arange(400).reshape(20, 20) == 22, np.nan, 1.0))
+    with pytest.raises(ValueError, match="negative"):
+        eikonal.validate_cost(-np.ones((3, 3)))
+
+
+def _start_cost(goal, start, h=1.0, **kw):
+    i, j = start
+    return lambda J: navfn.navigation(J, goal, h, **kw)[i, j]
+
+
+@pytest.mark.parametrize("factored", [True, False])
+def test_gradient_matches_finite_differences(factored):
+    rng = np.random.default_rng(0)
+    J = jnp.asarray(rng.uniform(1.0, 3.0, (12, 12)), jnp.float32)
+    f = _start_cost((2.0, 3.0), (9, 10), factored=factored)
+    g = np.asarray(jax.grad(f)(J))
+    assert np.isfinite(g).all() and (g >= -1e-6).all()
+    for (i, j) in [(9, 10), (6, 7), (4, 4), (3, 2), (10, 2)]:
+        e = 2e-2
+        fd = (float(f(J.at[i, j].add(e))) - float(f(J.at[i, j].add(-e)))) / (2 * e)
+        assert abs(g[i, j] - fd) < 3e-3 + 3e-2 * abs(fd), (i, j, g[i, j], fd)
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10 ** 6), factored=st.booleans())
+def test_gradient_obeys_euler_identity(seed, factored):
+    """T is homogeneous of degree 1 in the costs, so Σ J·∂T/∂J = T (exact for the discrete scheme)."""
+    rng = np.random.default_rng(seed)
+    J = rng.uniform(0.5, 4.0, (16, 16))
+    J[rng.random((16, 16)) < 0.1] = np.inf
+    J[3, 4] = 1.0
+    Jj = jnp.asarray(J, jnp.float32)
+    T = np.asarray(navfn.navigation(Jj, (4.0, 3.0), 1.0, factored=factored))
+    i, j = np.argwhere(np.isfinite(T) & (T > 5))[0] if (np.isfinite(T) & (T > 5)).any() else (3, 4)
+    g = np.asarray(jax.grad(_start_cost((4.0, 3.0), (i, j), factored=factored))(Jj))
+    assert np.isfinite(g).all()
+    fin = np.isfinite(J)
+    np.testing.assert_allclose(np.sum(J[fin] * g[fin]), T[i, j], rtol=1e-4, atol=1e-5)
+
+
+def test_gradient_through_the_terrain_metric():
+    classes = np.zeros((10, 14), int)
+    classes[:, 5:9] = 1                                   # a band of class 1 between start and goal
+    f = lambda lam: navfn.navigation(mtcn.metric_cost(lam, classes), (1.0, 5.0), 1.0)[5, 12]   # noqa: E731
+    lam = jnp.array([1.0, 0.5])
+    g = np.asarray(jax.grad(f)(lam))
+    for c in range(2):
+        e = 1e-2
+        fd = (float(f(lam.at[c].add(e))) - float(f(lam.at[c].add(-e)))) / (2 * e)
+        assert abs(g[c] - fd) < 2e-2 * abs(fd) + 1e-3
+    assert g[1] < g[0] < 0                               # a better metric lowers the cost
+
+
+@pytest.mark.parametrize("val", [6.0, np.inf, 0.4])
+def test_replan_equals_a_full_solve(val):
+    rng = np.random.default_rng(1)
+    n = 96
+    J = rng.uniform(1.0, 2.0, (n, n)).astype(np.float32)
+    goal = (30.0, 40.0)
+    T = navfn.navigation(J, goal, 1.0)
+    for r, c in [(50, 60), (10, 80), (70, 5)]:
+        J2 = J.copy()
+        J2[r:r + 10, c:c + 10] = val
+        full = np.asarray(navfn.navigation(J2, goal, 1.0))
+        rep, info = navfn.replan(T, J, J2, goal, 1.0)
+        rep = np.asarray(rep)
+        assert np.array_equal(np.isfinite(rep), np.isfinite(full))
+        fin = np.isfinite(full)
+        np.testing.assert_allclose(rep[fin], full[fin], rtol=1e-5, atol=1e-5)
+    same, info = navfn.replan(T, J, J, goal, 1.0)
+    assert info["cells"] == 0 and np.array_equal(np.asarray(same), np.asarray(T))
+
+
+def test_jit_and_no_jit_agree():
+    J = np.random.default_rng(5).uniform(1, 2, (6, 9))
+    a = np.asarray(jax.jit(lambda J: navfn.navigation(J, (2.5, 1.2), 0.5))(J))
+    with jax.disable_jit():
+        b = np.asarray(navfn.navigation(J, (2.5, 1.2), 0.5))
+    np.testing.assert_allclose(a, b, rtol=1e-6)

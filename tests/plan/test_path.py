@@ -1,0 +1,63 @@
+"""Path extraction: straight lines in uniform cost, never through obstacles, robust at saddles and
+next to walls, ending at the goal; length against the navigation function."""
+import numpy as np
+import pytest
+
+from iartec_jax.plan import navfn, path
+
+
+def _dense(P, k=20):
+    return np.concatenate([np.linspace(a, b, k) for a, b in zip(P[:-1], P[1:])])
+
+
+def test_uniform_cost_gives_the_straight_line():
+    h = 0.1
+    T = navfn.navigation(np.ones((100, 100)), (5.0, 5.0), h)
+    P = path.extract(T, (0.5, 1.0), (5.0, 5.0), h)
+    assert np.allclose(P[0], [0.5, 1.0]) and np.allclose(P[-1], [5.0, 5.0])
+    u = np.array([4.5, 4.0]) / np.hypot(4.5, 4.0)
+    dev = np.abs((P[:, 0] - 0.5) * u[1] - (P[:, 1] - 1.0) * u[0])
+    assert dev.max() < 0.01
+    assert abs(path.length(P) - np.hypot(4.5, 4.0)) < 0.01
+
+
+@pytest.mark.parametrize("start", [(5.0, 1.0), (0.5, 4.0), (8.9, 3.85), (0.0, 0.0), (9.9, 9.9), (5.0, 4.3)])
+def test_paths_go_around_a_wall_without_touching_it(start):
+    h = 0.1
+    J = np.ones((100, 100))
+    J[40:42, 10:90] = np.inf
+    T = navfn.navigation(J, (5.0, 8.0), h)
+    P = path.extract(T, start, (5.0, 8.0), h)
+    Q = _dense(P)
+    ii, jj = np.round(Q[:, 1] / h).astype(int), np.round(Q[:, 0] / h).astype(int)
+    assert not np.isinf(J[ii, jj]).any()
+    assert np.allclose(P[-1], [5.0, 8.0])
+    Ts = float(np.asarray(T)[int(round(start[1] / h)), int(round(start[0] / h))])
+    assert path.length(P) <= Ts * 1.02 + 2 * h                 # no detours beyond the navigation cost
+
+
+def test_saddle_between_two_goals_and_a_narrow_gap():
+    h = 1.0
+    J = np.ones((41, 41))
+    J[20, :] = np.inf
+    J[20, 30] = 1.0                                              # a one-cell gap in a wall
+    goals = [(5.0, 35.0), (35.0, 35.0)]
+    T = navfn.navigation(J, goals, h)
+    P = path.extract(T, (30.0, 2.0), goals, h)                   # must thread the gap
+    Q = _dense(P)
+    assert not np.isinf(J[np.round(Q[:, 1]).astype(int), np.round(Q[:, 0]).astype(int)]).any()
+    assert any(np.allclose(P[-1], g) for g in goals)
+    # exactly on the saddle line between two goals in open space: still ends at a goal
+    T2 = navfn.navigation(np.ones((41, 41)), [(10.0, 20.0), (30.0, 20.0)], h)
+    P2 = path.extract(T2, (20.0, 5.0), [(10.0, 20.0), (30.0, 20.0)], h)
+    assert min(np.hypot(*(P2[-1] - g)) for g in [(10.0, 20.0), (30.0, 20.0)]) < 1e-6
+
+
+def test_bad_starts_are_refused():
+    J = np.ones((20, 20))
+    J[:, 10] = np.inf
+    T = navfn.navigation(J, (2.0, 2.0), 1.0)
+    with pytest.raises(ValueError, match="obstacle or cannot reach"):
+        path.extract(T, (15.0, 5.0), (2.0, 2.0), 1.0)
+    with pytest.raises(ValueError, match="outside"):
+        path.extract(T, (50.0, 5.0), (2.0, 2.0), 1.0)
