@@ -27,7 +27,7 @@ def test_convergence_from_the_region_of_attraction(speed):
     th = np.linspace(0, 1.2 * np.pi, 600)
     circle = F.make_path(np.c_[4 * np.cos(th), 4 * np.sin(th)])
     rng = np.random.default_rng(0)
-    starts, ok = [], []
+    starts = []
     while len(starts) < 64:
         d0, te0 = rng.uniform(-0.8, 0.8), rng.uniform(-1.3, 1.3)
         if F.in_region(d0, te0, g, 0.25):

@@ -65,3 +65,31 @@ def test_fig_8_49_the_robot_takes_the_grass():
         on_tile = cls[np.round(P[:, 1]).astype(int), np.round(P[:, 0]).astype(int)] == t
         routes[label] = on_tile.mean()
     assert routes["fig"] < 0.05 and routes["text"] > 0.5
+
+
+def test_alpha_beta_rule_closed_form():
+    from iartec_jax.plan import alpha_beta as AB
+
+    be = np.array([1.0, 2.0, 3.0, 10.0])
+    th = AB.threshold(be)
+    assert np.isinf(th[:2]).all() and th[2] == pytest.approx(13 / 5) and th[3] == pytest.approx(104 / 96)
+    # at the threshold the two routes cost the same
+    for b in (2.5, 4.0, 7.0):
+        a_star = float(AB.threshold(b))
+        D, a = 10.0, 10.0 / b
+        assert AB.direct_cost(a_star, D) == pytest.approx(float(AB.alternative_cost(a_star, D, a)), rel=1e-9)
+
+
+def test_alpha_beta_rule_agrees_with_the_planner():
+    from iartec_jax.plan import alpha_beta as AB
+
+    rng = np.random.default_rng(7)
+    agree = n = 0
+    while n < 40:
+        al, be = rng.uniform(1.05, 5.0), rng.uniform(1.8, 8.0)
+        th = AB.threshold(be)
+        if np.isfinite(th) and abs(al / th - 1) < 0.05:
+            continue                                          # outside the ±5 % band only
+        agree += (AB.planner_route(al, be) == "alternative") == bool(AB.prefers_alternative(al, be))
+        n += 1
+    assert agree / n >= 0.95
