@@ -16,6 +16,10 @@ Sweeps run along anti-diagonals: in a (+row, +col) Gauss–Seidel sweep the cell
 anti-diagonal depend only on the previous one, so each diagonal is one vector update (a parallel
 fast sweeping method, Detrixhe et al. 2013) inside a `lax.scan`; four orientations per round,
 rounds until no value changes by more than `tol`.
+
+Soft-min relaxation (optional, `mu` > 0 [cost units], plain scheme): each axis's upwind value is
+−μ log(e^(−a/μ) + e^(−b/μ)) instead of min(a, b), so T and its gradient vary smoothly where the
+upwind neighbour switches; T is lowered by at most μ log 2 per step. μ = 0 (default) is exact.
 """
 from __future__ import annotations
 
@@ -51,11 +55,17 @@ def point_factor(shape, goal_rc, s0, h: float) -> Factor:
     return Factor(s0 * h * d, jnp.where(d > 0, s0 * r / safe, 0.0), jnp.where(d > 0, s0 * c / safe, 0.0))
 
 
-def _axis(Tn_a, Tn_b, T0n_a, T0n_b, T0c, g, h):
+def _axis(Tn_a, Tn_b, T0n_a, T0n_b, T0c, g, h, mu: float = 0.0):
     """One axis: pick the upwind neighbour (smaller T; a = the −1 side, σ = +1), return (σ, T_n, p, q)
     with the one-sided derivative of T along the axis = p·τ_c − q (q finite only for finite T_n)."""
     use_a = Tn_a <= Tn_b
     Tn = jnp.where(use_a, Tn_a, Tn_b)
+    if mu > 0:                              # soft-min relaxation (plain scheme only: T0 ≡ 1, σ drops out)
+        fa, fb = jnp.isfinite(Tn_a), jnp.isfinite(Tn_b)
+        za, zb = jnp.where(fa, Tn_a, 0.0), jnp.where(fb, Tn_b, 0.0)
+        lo = jnp.minimum(za, zb)
+        soft = lo - mu * jnp.log(jnp.exp(-(za - lo) / mu) + jnp.exp(-(zb - lo) / mu))
+        Tn = jnp.where(fa & fb, soft, Tn)
     T0n = jnp.where(use_a, T0n_a, T0n_b)
     sig = jnp.where(use_a, 1.0, -1.0)
     fin = jnp.isfinite(Tn)
@@ -65,11 +75,11 @@ def _axis(Tn_a, Tn_b, T0n_a, T0n_b, T0c, g, h):
     return sig, Tn, fin, p, q, tau_n
 
 
-def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, h):
+def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, h, mu: float = 0.0):
     """E*'s upwind update of every cell given its four neighbours' T (vectors of one shape);
     returns the candidate T (inf where unreachable or obstacle). Thesis Eq 7.4 / E* update."""
-    sy, Ty, fy, py, qy, ty = _axis(up, down, T0u, T0d, T0c, gy, h)
-    sx, Tx, fx, px, qx, tx = _axis(left, right, T0l, T0r, T0c, gx, h)
+    sy, Ty, fy, py, qy, ty = _axis(up, down, T0u, T0d, T0c, gy, h, mu)
+    sx, Tx, fx, px, qx, tx = _axis(left, right, T0l, T0r, T0c, gx, h, mu)
     ok = jnp.isfinite(J)
     s = jnp.where(ok, J, 0.0)
     # unknown τ_c = r + δ around r = the smaller neighbour's τ; derivative along an axis = p·δ + e
@@ -141,7 +151,7 @@ def prepare(J, fac: Factor, fixed):
     return tuple(out)
 
 
-def _sweep(T, static, h):
+def _sweep(T, static, h, mu: float = 0.0):
     """One Gauss–Seidel sweep in the (+row, +col) order of T, diagonal by diagonal."""
     H, W = T.shape
     Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx = static
@@ -156,7 +166,7 @@ def _sweep(T, static, h):
         down = jnp.concatenate([tn[1:], infc])
         t0u = jnp.concatenate([onec, t0p[:-1]])
         t0d = jnp.concatenate([t0n[1:], onec])
-        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h)
+        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h, mu)
         new = jnp.where(fc, tc, jnp.minimum(tc, cand))
         return new, new
 
@@ -164,14 +174,15 @@ def _sweep(T, static, h):
     return _unshear(out, H, W)
 
 
-def sweep_round(T, prepared, h):
+def sweep_round(T, prepared, h, mu: float = 0.0):
     """Four sweeps: (+,+), (−,+), (−,−), (+,−)."""
     for (fr, fc), st in zip(ORIENTATIONS, prepared):
-        T = _flip(_sweep(_flip(T, fr, fc), st, h), fr, fc)
+        T = _flip(_sweep(_flip(T, fr, fc), st, h, mu), fr, fc)
     return T
 
 
-def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64):
+def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
+                mu: float = 0.0):
     """Rounds of four sweeps from T_init until no cell's local update would lower it by more than
     tol·(1+|T|) (checked by one Jacobi pass, cheaper than a verifying round of sweeps: if no cell
     can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds)."""
@@ -183,8 +194,8 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
 
     def body(c):
         T, k, _ = c
-        Tn = sweep_round(T, prepared, h)
-        Tj = jnp.minimum(Tn, jacobi_update(Tn, J, fac, fixed, h))
+        Tn = sweep_round(T, prepared, h, mu)
+        Tj = jnp.minimum(Tn, jacobi_update(Tn, J, fac, fixed, h, mu))
         fin = jnp.isfinite(Tj)
         d = jnp.where(fin, jnp.abs(Tj - jnp.where(jnp.isfinite(Tn), Tn, 0.0)), 0.0)
         grew = jnp.any(fin & ~jnp.isfinite(Tn))
@@ -194,12 +205,12 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
     return T, k
 
 
-def jacobi_update(T, J, fac: Factor, fixed, h):
+def jacobi_update(T, J, fac: Factor, fixed, h, mu: float = 0.0):
     """The local update applied to every cell at once (the fixed-point map of the sweeps)."""
     p = jnp.pad(T, 1, constant_values=INF)
     q = jnp.pad(fac.T0, 1, constant_values=1.0)
     cand = local_update(T, p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:], J, fac.T0,
-                        q[:-2, 1:-1], q[2:, 1:-1], q[1:-1, :-2], q[1:-1, 2:], fac.gy, fac.gx, h)
+                        q[:-2, 1:-1], q[2:, 1:-1], q[1:-1, :-2], q[1:-1, 2:], fac.gy, fac.gx, h, mu)
     return jnp.where(fixed, T, cand)
 
 

@@ -44,7 +44,7 @@ def goal_cells(shape, goals, h: float):
 
 
 def _factor(J, statics):
-    goals, h, factored, shape = statics
+    goals, h, factored, shape = statics[:4]
     if factored and len(goals) == 1:
         (x, y), = goals
         r, c = int(np.clip(round(y / h), 0, shape[0] - 1)), int(np.clip(round(x / h), 0, shape[1] - 1))
@@ -59,13 +59,13 @@ def _init(J, fixed, dist, statics):
 
 def _phi(T, J, fixed, dist, statics):
     fac = _factor(J, statics)
-    return jnp.where(fixed, _init(J, fixed, dist, statics), E.jacobi_update(T, J, fac, fixed, statics[1]))
+    return jnp.where(fixed, _init(J, fixed, dist, statics), E.jacobi_update(T, J, fac, fixed, statics[1], statics[4]))
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
 def _solve(J, fixed, dist, statics, tol, max_rounds):
     T0 = _init(J, fixed, dist, statics)
-    T, _ = E.sweep_solve(T0, J, _factor(J, statics), fixed, statics[1], tol, max_rounds)
+    T, _ = E.sweep_solve(T0, J, _factor(J, statics), fixed, statics[1], tol, max_rounds, statics[4])
     return T
 
 
@@ -98,14 +98,21 @@ _solve.defvjp(_solve_fwd, _solve_bwd)
 _solve_jit = jax.jit(_solve, static_argnums=(3, 4, 5))      # one compile per grid shape and goal
 
 
-def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256):
+def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256,
+               softness: float = 0.0):
     """Navigation function T (H, W) of a cost grid J (H, W) [cost/m, inf = obstacle, ≥ 0] toward
     goal point(s) (x, y) [m] (shape (2,) or (k, 2)), cell size h [m]. Unreachable cells are inf.
-    jit-able (goal, h, factored static) and differentiable in `cost`."""
+    softness > 0 [cost units]: the soft-min relaxation of `eikonal` (plain scheme; smoother
+    gradients, T lower by O(softness)); 0 = exact (default).
+    jit-able (goal, h, factored, softness static) and differentiable in `cost`."""
+    if softness < 0:
+        raise PlanError(f"softness must be ≥ 0, got {softness}")
+    if softness > 0:
+        factored = False
     goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
     J = jnp.asarray(cost, jnp.float32)
     fixed, dist = goal_cells(J.shape, goals, h)
-    statics = (goals, float(h), bool(factored), tuple(J.shape))
+    statics = (goals, float(h), bool(factored), tuple(J.shape), float(softness))
     return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, jnp.float32), statics, float(tol), int(max_rounds))
 
 
@@ -149,7 +156,7 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
         return jnp.asarray(Tp), dict(box=None, rounds=0, grown=0, cells=0)
     goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
     fixed_goal, dist = goal_cells((H, W), goals, h)
-    statics = (goals, float(h), bool(factored), (H, W))
+    statics = (goals, float(h), bool(factored), (H, W), 0.0)
     fac = _factor(jnp.asarray(Jn), statics)
     T0f, gyf, gxf = (np.asarray(a) for a in fac)
     Tn = Tp.copy()

@@ -166,3 +166,22 @@ def test_jit_and_no_jit_agree():
     with jax.disable_jit():
         b = np.asarray(navfn.navigation(J, (2.5, 1.2), 0.5))
     np.testing.assert_allclose(a, b, rtol=1e-6)
+
+
+def test_soft_min_relaxation():
+    rng = np.random.default_rng(2)
+    J = jnp.asarray(rng.uniform(1.0, 3.0, (14, 14)), jnp.float32)
+    exact = np.asarray(navfn.navigation(J, (3.0, 3.0), 1.0, factored=False))
+    soft = np.asarray(navfn.navigation(J, (3.0, 3.0), 1.0, softness=0.05))
+    tiny = np.asarray(navfn.navigation(J, (3.0, 3.0), 1.0, softness=1e-4))
+    assert (soft <= exact + 1e-5).all() and (exact - soft).max() > 1e-3
+    np.testing.assert_allclose(tiny, exact, atol=2e-3)
+    f = _start_cost((3.0, 3.0), (11, 12), softness=0.05)
+    g = np.asarray(jax.grad(f)(J))
+    assert np.isfinite(g).all()
+    for (i, j) in [(11, 12), (7, 7), (5, 9)]:
+        e = 2e-2
+        fd = (float(f(J.at[i, j].add(e))) - float(f(J.at[i, j].add(-e)))) / (2 * e)
+        assert abs(g[i, j] - fd) < 3e-3 + 3e-2 * abs(fd)
+    with pytest.raises(navfn.PlanError, match="softness"):
+        navfn.navigation(J, (3.0, 3.0), 1.0, softness=-1.0)
