@@ -27,32 +27,26 @@ import numpy as np
 MIN_PIXELS = 500          # a class needs this many interior pixels for a colour model
 
 
-def box_mean(a, r: int):
-    """Mean of a (H, W, ...) over the (2r+1)² square around each pixel, edges mirrored.
-    Separable running sums (each sum spans one row or column only, so float32 stays precise)."""
-    if r <= 0:
-        return a
+def _box_sum(a, r: int):
+    """Sum of a (H, W, ...) over the (2r+1)² square around each pixel, edges mirrored; separable
+    running sums (each spans one row or column only, so float32 stays precise; exact for ints)."""
     H, W = a.shape[:2]
-    p = jnp.pad(a, ((r, r), (r, r)) + ((0, 0),) * (a.ndim - 2), mode="reflect")
     k = 2 * r + 1
-    c = jnp.cumsum(p, 0)
+    c = jnp.cumsum(jnp.pad(a, ((r, r), (r, r)) + ((0, 0),) * (a.ndim - 2), mode="reflect"), 0)
     c = jnp.concatenate([c[k - 1: k], c[k:] - c[:-k]], 0)[:H]
     c = jnp.cumsum(c, 1)
-    c = jnp.concatenate([c[:, k - 1: k], c[:, k:] - c[:, :-k]], 1)[:, :W]
-    return c / (k * k)
+    return jnp.concatenate([c[:, k - 1: k], c[:, k:] - c[:, :-k]], 1)[:, :W]
+
+
+def box_mean(a, r: int):
+    """Mean of a (H, W, ...) over the (2r+1)² square around each pixel, edges mirrored."""
+    return a if r <= 0 else _box_sum(a, r) / (2 * r + 1) ** 2
 
 
 def box_count(labels, n_classes: int, r: int):
     """Per pixel and class, how many pixels of that label lie in the (2r+1)² square around it
     (int32, exact; edges mirrored). labels (H, W) int."""
-    oh = (labels[..., None] == jnp.arange(n_classes)).astype(jnp.int32)
-    H, W = labels.shape
-    p = jnp.pad(oh, ((r, r), (r, r), (0, 0)), mode="reflect")
-    k = 2 * r + 1
-    c = jnp.cumsum(p, 0)
-    c = jnp.concatenate([c[k - 1: k], c[k:] - c[:-k]], 0)[:H]
-    c = jnp.cumsum(c, 1)
-    return jnp.concatenate([c[:, k - 1: k], c[:, k:] - c[:, :-k]], 1)[:, :W]
+    return _box_sum((labels[..., None] == jnp.arange(n_classes)).astype(jnp.int32), r)
 
 
 def local_statistics(lab, box: int):
@@ -119,5 +113,5 @@ def refine(image, votes, window: int, box: int = 31, iterations: int = 2) -> np.
     band = max(1, min(window // 4, (min(H, W) - 1) // 2))
     reach = max(band, min(window // 2, (min(H, W) - 1) // 2))
     out = refine_labels(jnp.asarray(lab), jnp.asarray(votes, jnp.float32), band, reach,
-                        min(box, min(H, W) - 1 | 1), iterations)
+                        min(box, (min(H, W) - 1) | 1), iterations)
     return np.asarray(out).astype(np.uint8)
