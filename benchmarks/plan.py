@@ -52,7 +52,7 @@ def main(argv=None):
     ap.add_argument("--sizes", default=None)
     a = ap.parse_args(argv)
     sizes = [int(s) for s in a.sizes.split(",")] if a.sizes else ([128, 256] if a.quick else [256, 512, 1024])
-    reps = 1 if a.quick else 3
+    reps = 1 if a.quick else 5
     info = dict(machine=platform.machine(), cpu_count=os.cpu_count(), jax=jax.__version__,
                 skfmm=getattr(skfmm, "__version__", "?"), backend=jax.default_backend())
     print(f"machine: {info['machine']}, {info['cpu_count']} cores, jax {info['jax']} ({info['backend']}), "

@@ -189,20 +189,47 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
     prepared = prepare(J, fac, fixed)
 
     def cond(c):
-        _, k, change = c
+        _, k, change, _ = c
         return (k < max_rounds) & change
 
     def body(c):
-        T, k, _ = c
+        T, k, _, _ = c
         Tn = sweep_round(T, prepared, h, mu)
-        Tj = jnp.minimum(Tn, jacobi_update(Tn, J, fac, fixed, h, mu))
-        fin = jnp.isfinite(Tj)
-        d = jnp.where(fin, jnp.abs(Tj - jnp.where(jnp.isfinite(Tn), Tn, 0.0)), 0.0)
-        grew = jnp.any(fin & ~jnp.isfinite(Tn))
-        return Tn, k + 1, grew | jnp.any(d > tol * (1.0 + jnp.where(fin, jnp.abs(Tj), 0.0)))
+        Tc = jacobi_update(Tn, J, fac, fixed, h, mu)
+        fin, fn = jnp.isfinite(Tc), jnp.isfinite(Tn)
+        both = fin & fn
+        diff = jnp.where(both, Tc - jnp.where(both, Tn, 0.0), 0.0)
+        lim = tol * (1.0 + jnp.where(both, jnp.abs(Tn), 0.0))
+        lower = jnp.any(diff < -lim) | jnp.any(fin & ~fn)
+        # a value clearly below what its update now gives (rounding-level gaps are left alone)
+        higher = jnp.any(diff > 1e-4 * (1.0 + jnp.where(both, jnp.abs(Tn), 0.0))) | jnp.any(fn & ~fin)
+        return Tn, k + 1, lower, higher
 
-    T, k, _ = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True)))
-    return T, k
+    T, k, _, higher = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True), jnp.bool_(False)))
+    return polish(T, J, fac, fixed, h, tol, mu, start=higher), k
+
+
+def polish(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0, start=True):
+    """Jacobi passes T ← Φ(T) (no min) from the swept solution until it is a fixed point of the
+    local update (the factored update is not monotone: a sweep can keep a value below what its
+    final neighbours give; the gradient needs T = Φ(T)). Ends at once when already consistent."""
+    H, W = T.shape
+
+    def cond(c):
+        _, k, ch = c
+        return ch & (k < 2 * (H + W))
+
+    def body(c):
+        T, k, _ = c
+        Tn = jacobi_update(T, J, fac, fixed, h, mu)
+        Tn = jnp.where(jnp.isfinite(Tn) | ~jnp.isfinite(T), Tn, T)
+        both = jnp.isfinite(Tn) & jnp.isfinite(T)
+        d = jnp.where(both, jnp.abs(Tn - jnp.where(both, T, 0.0)), 0.0)
+        ch = jnp.any(d > tol * (1.0 + jnp.where(both, jnp.abs(Tn), 0.0))) | jnp.any(jnp.isfinite(Tn) != jnp.isfinite(T))
+        return Tn, k + 1, ch
+
+    T, _, _ = jax.lax.while_loop(cond, body, (T, jnp.int32(0), jnp.asarray(start)))
+    return T
 
 
 def jacobi_update(T, J, fac: Factor, fixed, h, mu: float = 0.0):

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 
 from iartec_jax.plan import analytic, eikonal, mtcn, navfn
 
@@ -112,6 +112,7 @@ def test_gradient_matches_finite_differences(factored):
 
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10 ** 6), factored=st.booleans())
+@example(seed=43, factored=True)          # a map where a sweep left a value below its final update
 def test_gradient_obeys_euler_identity(seed, factored):
     """T is homogeneous of degree 1 in the costs, so Σ J·∂T/∂J = T (exact for the discrete scheme)."""
     rng = np.random.default_rng(seed)
