@@ -135,11 +135,11 @@ def _flip(a, fr, fc):
     return a[rows, cols]
 
 
-def prepare(J, fac: Factor, fixed):
+def prepare(J, fac: Factor, fixed, orientations=ORIENTATIONS):
     """Per sweep orientation, the sheared static arrays (cost, fixed mask, T0 and its neighbours
     along the diagonal, gradient), computed once per solve."""
     out = []
-    for fr, fc in ORIENTATIONS:
+    for fr, fc in orientations:
         gy = _flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
         gx = _flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
         S0 = _shear(_flip(fac.T0, fr, fc), 1.0)
@@ -174,19 +174,21 @@ def _sweep(T, static, h, mu: float = 0.0):
     return _unshear(out, H, W)
 
 
-def sweep_round(T, prepared, h, mu: float = 0.0):
-    """Four sweeps: (+,+), (−,+), (−,−), (+,−)."""
-    for (fr, fc), st in zip(ORIENTATIONS, prepared):
+def sweep_round(T, prepared, h, mu: float = 0.0, orientations=ORIENTATIONS):
+    """One sweep per orientation (default four: (+,+), (−,+), (−,−), (+,−))."""
+    for (fr, fc), st in zip(orientations, prepared):
         T = _flip(_sweep(_flip(T, fr, fc), st, h, mu), fr, fc)
     return T
 
 
 def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
-                mu: float = 0.0):
+                mu: float = 0.0, orientations=ORIENTATIONS, with_status: bool = False):
     """Rounds of four sweeps from T_init until no cell's local update would lower it by more than
     tol·(1+|T|) (checked by one Jacobi pass, cheaper than a verifying round of sweeps: if no cell
-    can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds)."""
-    prepared = prepare(J, fac, fixed)
+    can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds), and with
+    `with_status` also whether it converged. `orientations`: the sweeps of a round (a subset
+    suffices where all characteristics run one way, e.g. a region on one side of the goal)."""
+    prepared = prepare(J, fac, fixed, orientations)
 
     def cond(c):
         _, k, change, _ = c
@@ -194,7 +196,7 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
 
     def body(c):
         T, k, _, _ = c
-        Tn = sweep_round(T, prepared, h, mu)
+        Tn = sweep_round(T, prepared, h, mu, orientations)
         Tc = jacobi_update(Tn, J, fac, fixed, h, mu)
         fin, fn = jnp.isfinite(Tc), jnp.isfinite(Tn)
         both = fin & fn
@@ -205,7 +207,9 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
         higher = jnp.any(diff > 1e-4 * (1.0 + jnp.where(both, jnp.abs(Tn), 0.0))) | jnp.any(fn & ~fin)
         return Tn, k + 1, lower, higher
 
-    T, k, _, higher = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True), jnp.bool_(False)))
+    T, k, lower, higher = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True), jnp.bool_(False)))
+    if with_status:
+        return T, k, ~lower
     return polish(T, J, fac, fixed, h, tol, mu, start=higher), k
 
 

@@ -127,11 +127,53 @@ def check_goal(cost, goal, h: float):
             raise PlanError(f"goal ({x:g}, {y:g}) m lies in an obstacle cell (row {r}, column {k})")
 
 
-@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds"))
-def _box_solve(T_prev, J, fixed, T0, gy, gx, reset, h, tol, max_rounds):
+@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near"))
+def _box_solve(T_prev, J, fixed, T0, gy, gx, reset, h, tol, max_rounds, orientations, near):
+    """Sweeps in the box. Where characteristics run one way (the box on one side of the goal),
+    only the sweeps pointing away from the goal are needed — except next to the change, which is
+    reached from all sides. So: one pass of those sweeps over the box; full rounds on the small
+    box `near` around the change (its rim held: values there are upper bounds); the one-way pass
+    again; and only if a Jacobi check then finds a cell its update would lower, full rounds over
+    the whole box. Returns (T, rounds)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
-    T, k = E.sweep_solve(T_init, J, E.Factor(T0, gy, gx), fixed, h, tol, max_rounds)
-    return T, k
+    fac = E.Factor(T0, gy, gx)
+    one_way = len(orientations) < 4
+    T, k1 = E.sweep_solve(T_init, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)[:2]
+    if one_way:
+        a, b, c, d = near
+        sl = (slice(a, b), slice(c, d))
+        hold = jnp.zeros((b - a, d - c), bool).at[[0, -1], :].set(True).at[:, [0, -1]].set(True)
+        Tn, kn = E.sweep_solve(T[sl], J[sl], E.Factor(T0[sl], gy[sl], gx[sl]), fixed[sl] | hold, h, tol, max_rounds,
+                               with_status=True)[:2]
+        T = T.at[sl].set(Tn)
+        T, k3, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
+        k1 = k1 + k3
+    else:
+        ok = jnp.bool_(False)
+    T2, k2 = jax.lax.cond(ok, lambda T: (E.polish(T, J, fac, fixed, h, tol), jnp.int32(0)),
+                          lambda T: E.sweep_solve(T, J, fac, fixed, h, tol, max_rounds), T)
+    return T2, k1 + k2
+
+
+def _near(rr, cc, box, margin):
+    """The changed cells' bounding box grown by `margin` (and to multiples of 16 cells), relative
+    to `box`, clipped to it."""
+    r0, r1, c0, c1 = box
+    a, b = _bucket(max(r0, rr.min() - margin), min(r1, rr.max() + 1 + margin), r1, 16)
+    c, d = _bucket(max(c0, cc.min() - margin), min(c1, cc.max() + 1 + margin), c1, 16)
+    a, c = max(a, r0), max(c, c0)
+    return (a - r0, b - r0, c - c0, d - c0)
+
+
+def _orientations(box, goals, h):
+    """Sweep orientations (row flipped, column flipped) consistent with characteristics running
+    from the goals into the box: rows beyond every goal → only +row sweeps, and so on."""
+    r0, r1, c0, c1 = box
+    gr = [y / h for _, y in goals]
+    gc = [x / h for x, _ in goals]
+    rows = [False] if r0 >= max(gr) else [True] if r1 - 1 <= min(gr) else [False, True]
+    cols = [False] if c0 >= max(gc) else [True] if c1 - 1 <= min(gc) else [False, True]
+    return tuple(o for o in E.ORIENTATIONS if o[0] in rows and o[1] in cols)
 
 
 def _bucket(lo, hi, n, q=32):
@@ -182,7 +224,8 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
         reset = (Tp[sl] >= t_star) | ~np.isfinite(Tp[sl])
         T_sub, k = _box_solve(jnp.asarray(Tn[sl]), jnp.asarray(Jn[sl]), jnp.asarray(hold | fixed_goal[sl]),
                               jnp.asarray(T0f[sl]), jnp.asarray(gyf[sl]), jnp.asarray(gxf[sl]),
-                              jnp.asarray(reset), float(h), float(tol), int(max_rounds))
+                              jnp.asarray(reset), float(h), float(tol), int(max_rounds),
+                              _orientations((r0, r1, c0, c1), goals, h), _near(rr, cc, (r0, r1, c0, c1), margin))
         T_sub = np.asarray(T_sub)
         rounds += int(k)
         # a value moved next to the held ring → cells outside may depend on it: grow that side
