@@ -189,7 +189,9 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
     solution T_prev of cost_prev. Returns (T, info). Cells whose value can depend on a changed cell
     (T_prev ≥ the smallest T_prev of the changed cells) are recomputed inside a box around the
     change, the box's rim held at T_prev; when a value next to the rim moves, the box grows to the
-    grid edge on that side and the solve repeats, so the result equals a full solve (within tol). Not differentiable."""
+    grid edge on that side and the solve repeats, so the result equals a full solve: exactly (within
+    tol) for the plain scheme; for the factored one within ~1e-4 relative, since that update is not
+    monotone and its converged state depends slightly on the sweep order. Not differentiable."""
     Tp = np.asarray(T_prev, np.float32)
     Jn = np.asarray(cost_new, np.float32)
     changed = np.asarray(cost_prev, np.float32) != Jn

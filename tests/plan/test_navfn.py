@@ -186,3 +186,28 @@ def test_soft_min_relaxation():
         assert abs(g[i, j] - fd) < 3e-3 + 3e-2 * abs(fd)
     with pytest.raises(navfn.PlanError, match="softness"):
         navfn.navigation(J, (3.0, 3.0), 1.0, softness=-1.0)
+
+
+@pytest.mark.parametrize("seed", [16, 17, 22, 3])
+@pytest.mark.parametrize("factored", [False, True])
+def test_replan_on_random_obstacle_fields(seed, factored):
+    """Plain scheme: equal to a full solve. Factored: the non-monotone update's converged state
+    depends a little on the sweep order; within 2e-4 relative of a full solve."""
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(40, 120))
+    J = rng.uniform(1.0, 3.0, (n, n)).astype(np.float32)
+    J[rng.random((n, n)) < 0.05] = np.inf
+    goal = (float(rng.uniform(2, n - 3)), float(rng.uniform(2, n - 3)))
+    gi, gj = int(round(goal[1])), int(round(goal[0]))
+    J[max(gi - 1, 0):gi + 2, max(gj - 1, 0):gj + 2] = 1.0
+    T = navfn.navigation(J, goal, 1.0, factored=factored)
+    J2 = J.copy()
+    k = int(rng.integers(2, 15))
+    r, c = rng.integers(0, n - k, 2)
+    J2[r:r + k, c:c + k] = rng.choice([0.3, 4.0, np.inf, 1.0]) * rng.uniform(0.5, 1.5, (k, k))
+    J2[max(gi - 1, 0):gi + 2, max(gj - 1, 0):gj + 2] = 1.0
+    full = np.asarray(navfn.navigation(J2, goal, 1.0, factored=factored))
+    rep = np.asarray(navfn.replan(T, J, J2, goal, 1.0, factored=factored)[0])
+    fin = np.isfinite(full)
+    assert np.array_equal(np.isfinite(rep), fin)
+    np.testing.assert_allclose(rep[fin], full[fin], rtol=2e-4 if factored else 1e-5, atol=1e-5)
