@@ -24,6 +24,8 @@ def main(argv=None):
     ap.add_argument("--size", type=int, default=448)
     ap.add_argument("--out", default="visual_acceptance.csv")
     ap.add_argument("--no-lopo", action="store_true")
+    ap.add_argument("--boundary", type=int, default=0, help="boundary views per photograph added to every training set")
+    ap.add_argument("--pipelines", default="thesis,colour,fused")
     a = ap.parse_args(argv)
     photos, classes = views.load_folder(a.data)
     V, lab, src = views.make_views(photos, a.views, a.size, seed=0)
@@ -32,6 +34,9 @@ def main(argv=None):
     specs = {"thesis": terrain.VisualSpec.thesis(size=a.size, C=(0.1,)),
              "colour": terrain.VisualSpec(size=a.size, scales=(), n_features=(), words=(), stats=False, C=(0.1,)),
              "fused": terrain.VisualSpec(size=a.size, C=(0.1,))}
+    specs = {k: v for k, v in specs.items() if k in a.pipelines.split(",")}
+    Vb, lb, sb = views.boundary_views(photos, a.boundary, a.size, seed=1)
+    yb = np.array([classes.index(v) for v in lb], int)
     rows = []
 
     def run(protocol, splits):
@@ -39,7 +44,16 @@ def main(argv=None):
             t = time.perf_counter()
             acc = []
             for seed, (tr, te) in enumerate(splits):
-                m = terrain.fit(spec, V[tr], y[tr], classes, seed=seed)
+                Vt, yt = V[tr], y[tr]
+                if a.boundary:
+                    used = np.unique(src[tr])                   # both sides from training photos only
+                    if len(used) == len(photos):
+                        B, yB = Vb, yb
+                    else:
+                        B, lB, _ = views.boundary_views([photos[k] for k in used], a.boundary, a.size, seed=1)
+                        yB = np.array([classes.index(v) for v in lB], int)
+                    Vt, yt = np.concatenate([Vt, B]), np.concatenate([yt, yB])
+                m = terrain.fit(spec, Vt, yt, classes, seed=seed)
                 acc.append(float(np.mean(terrain.predict(m, V[te]) == y[te])))
             rows.append(dict(protocol=protocol, pipeline=name, accuracy=float(np.mean(acc)), std=float(np.std(acc)),
                              n_splits=len(acc), seconds=time.perf_counter() - t))

@@ -20,6 +20,9 @@ def add_classify_parser(s) -> None:
                     help="fused (words at two scales + colour + descriptor statistics; default) or thesis (U-SURF words)")
     tr.add_argument("--views", type=int, default=40, help="augmented views per photograph (default 40)")
     tr.add_argument("--size", type=int, default=448, help="view size [px] (default 448, as the thesis)")
+    tr.add_argument("--boundary", type=int, default=None,
+                    help="extra views per photograph that straddle a boundary with another class, labelled by "
+                         "their centre (sharper mixed-terrain segmentation; default views/4, 0 = none)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
     tr.set_defaults(func=cmd_train)
@@ -83,8 +86,11 @@ def cmd_train(args) -> dict:
 
     from iartec_jax.vision import model, terrain, views
 
-    if args.views < 1 or args.size < 48:
-        raise CLIError(f"--views must be ≥ 1 and --size ≥ 48 px (got {args.views}, {args.size})")
+    if args.boundary is None:
+        args.boundary = args.views // 4
+    if args.views < 1 or args.size < 48 or args.boundary < 0:
+        raise CLIError(f"--views must be ≥ 1, --boundary ≥ 0 and --size ≥ 48 px "
+                       f"(got {args.views}, {args.boundary}, {args.size})")
     photos, classes = _photos(args.data)
     if len(classes) < 2:
         raise CLIError(f"{args.data}: need at least 2 class folders, found {len(classes)}")
@@ -95,14 +101,19 @@ def cmd_train(args) -> dict:
     print(f"{len(photos)} photographs, {len(classes)} classes → {args.views} views each of {args.size} px…", file=sys.stderr)
     t0 = time.perf_counter()
     V, lab, src = views.make_views(photos, args.views, args.size, args.seed)
+    n_plain = len(V)
+    if args.boundary > 0:
+        Vb, lb, sb = views.boundary_views(photos, args.boundary, args.size, args.seed + 1)
+        V, lab, src = np.concatenate([V, Vb]), np.concatenate([lab, lb]), np.concatenate([src, sb])
     y = np.array([classes.index(v) for v in lab])
     try:
         m = terrain.fit(spec, V, y, classes, seed=args.seed, groups=src)
     except ValueError as e:
         raise CLIError(str(e)) from None
     t = time.perf_counter() - t0
-    acc = float(np.mean(terrain.predict(m, V) == y))
+    acc = float(np.mean(terrain.predict(m, V[:n_plain]) == y[:n_plain]))
     npz, js = model.save(m, out, dict(trained_on=str(args.data), n_views=int(len(V)), n_photos=len(photos),
+                                      n_boundary_views=int(len(V) - n_plain),
                                       train_time_s=t, training_accuracy=acc))
     print(f"classes {', '.join(classes)}; {args.pipeline} pipeline; C {m.params['C']}; training accuracy "
           f"{100 * acc:.1f} % ({t:.1f} s) → {npz}, {js}")

@@ -133,6 +133,31 @@ def make_views(photos, n_per_photo: int, size: int, seed: int = 0, **kw):
     return np.stack(out), np.array(labels), np.array(src)
 
 
+def boundary_views(photos, n_per_photo: int, size: int, seed: int = 0, **kw):
+    """Views that straddle a terrain boundary, for training windows to answer for their centre:
+    (views (N, size, size, 3), labels (N,), photo index (N,)). Each is a view of photo i cut by a
+    random straight line that keeps the centre on i's side, 8–40 % of the side away from it; the
+    other side is a view of a photo of another class. Labelled by photo i's class."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:size, 0:size] - (size - 1) / 2
+    out, labels, src = [], [], []
+    for i, ph in enumerate(photos):
+        others = [k for k, p in enumerate(photos) if p.label != ph.label]
+        if not others:
+            continue
+        for _ in range(n_per_photo):
+            a = random_view(ph.image, size, rng, **kw)
+            b = random_view(photos[int(rng.choice(others))].image, size, rng, **kw)
+            th, d = rng.uniform(0, 2 * np.pi), rng.uniform(0.08, 0.4) * size
+            keep = (np.cos(th) * xx + np.sin(th) * yy) < d
+            out.append(np.where(keep[..., None], a, b))
+            labels.append(ph.label)
+            src.append(i)
+    if not out:
+        return np.zeros((0, size, size, 3), np.float32), np.array([], str), np.array([], int)
+    return np.stack(out).astype(np.float32), np.array(labels), np.array(src)
+
+
 def tiles(img, size: int) -> np.ndarray:
     """Non-overlapping size × size patches (n, size, size, 3) covering an image, centred; an image
     smaller than `size` on a side is first scaled up to it (area-preserving aspect)."""

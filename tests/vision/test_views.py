@@ -57,3 +57,20 @@ def test_homography_matches_the_camera_renderer():
     ok = cv2.erode(((warped >= 0) & (ref >= 0)).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0   # off the texture edge
     assert ok.mean() > 0.5
     np.testing.assert_allclose(warped[ok], ref[ok], atol=0.02)
+
+
+def test_boundary_views_keep_the_centre_class():
+    from iartec_jax.vision import views as V
+
+    red = np.zeros((300, 300, 3), np.float32)
+    red[..., 0] = 1.0
+    blue = np.zeros((300, 300, 3), np.float32)
+    blue[..., 2] = 1.0
+    photos = [V.Photo("r", "r.png", red), V.Photo("b", "b.png", blue)]
+    X, lab, src = V.boundary_views(photos, 6, 64, seed=3, photometric=False)
+    assert X.shape == (12, 64, 64, 3) and list(lab[:6]) == ["r"] * 6 and list(src[6:]) == [1] * 6
+    for x, l in zip(X, lab):
+        c = x[28:36, 28:36].mean((0, 1))
+        assert (c[0] > c[2]) == (l == "r")                   # the centre shows the labelled photo
+        share = np.mean(x[..., 0] > x[..., 2]) if l == "r" else np.mean(x[..., 2] > x[..., 0])
+        assert 0.5 < share < 0.99                            # and the other class is in view
