@@ -10,7 +10,8 @@ Input scaling (7.27): u2 = −k2 u1 z2 − k3 |u1| z3 — along s, z2'' + k3 z2'
 exponentially in distance travelled, whatever the speed. Stable for k2, k3 > 0 (7.28; as read
 here, with the region where the transform holds: |θ_e| < π/2, 1 − d c > 0 along the way).
 Integral variant (7.29–7.30): z0' = z2, u2 = −u1 (k1 z0 + k2 z2) − k3 |u1| z3; stable when
-k1, k2, k3 > 0 and k2 k3 > k1 (7.31, Routh–Hurwitz of λ³ + k3 λ² + k2 λ + k1).
+k1, k2, k3 > 0 and k2 k3 > k1 (7.31, Routh–Hurwitz of λ³ + k3 λ² + k2 λ + k1). z0 integrates
+only while |d| < i_band (conditional integration: no wind-up during a large initial offset).
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ class Path(NamedTuple):
 
 
 class Gains(NamedTuple):
-    k1: float = 0.3            # integral gain [1/m³] (pi only)
+    k1: float = 0.15           # integral gain [1/m³] (pi only; with k2 = 1, k3 = 2 a near-double real root)
     k2: float = 1.0            # [1/m²]
     k3: float = 2.0            # [1/m]  (k3² = 4 k2: critically damped in s)
     lookahead: float = 0.5     # pure pursuit [m]
@@ -44,6 +45,7 @@ class Gains(NamedTuple):
     v_max: float = 0.5
     w_max: float = 1.5         # turn-rate saturation [rad/s]
     te_max: float = 1.2        # |θ_e| beyond which the chained-form laws first realign [rad]
+    i_band: float = 0.1        # the integral law integrates d only while |d| < i_band [m] (anti-windup)
 
 
 def resample(points, ds: float, smooth: int = 0) -> np.ndarray:
@@ -139,7 +141,7 @@ def command(name: str, g: Gains, path: Path, state, z0):
         ddot = v * jnp.sin(te)
         te_dot = (u2 + (ddot * c + d * dc * u1) * jnp.tan(jnp.clip(te, -1.5, 1.5))) * ce * ce / one_dc
         w = jnp.where(align, -g.k_heading * te + c * v, te_dot + c * u1)
-        zdot = jnp.where(align, 0.0, u1 * d)
+        zdot = jnp.where(align | (jnp.abs(d) > g.i_band), 0.0, u1 * d)     # conditional integration (anti-windup)
     elif name == "pure-pursuit":
         tgt = point_at(path, s + g.lookahead)
         alpha = wrap(jnp.arctan2(tgt[1] - y, tgt[0] - x) - th)
