@@ -89,8 +89,11 @@ def main(argv=None):
     ok = np.array([np.isfinite(r[4]) for r in circ])
     res["region"] = dict(in_region=int(inside.sum()), converged_in_region=float(ok[inside].mean()) if inside.any() else None,
                          converged_outside=float(ok[~inside].mean()) if (~inside).any() else None)
-    print(f"input-scaling on the circle: {inside.sum()} starts inside (7.28)-region, {100 * res['region']['converged_in_region']:.1f} % "
-          f"of them converge; outside: {100 * (res['region']['converged_outside'] or 0):.1f} %")
+    r = res["region"]
+    outside = "no starts outside it" if r["converged_outside"] is None else \
+        f"{int((~inside).sum())} outside it, {100 * r['converged_outside']:.1f} % of them converge"
+    print(f"input-scaling on the circle: {int(inside.sum())} starts inside the (7.28) region, "
+          f"{100 * r['converged_in_region']:.1f} % of them converge; {outside}")
     atomic_write_text(out / "path_following.csv", "path,controller,d0,theta_e0,converged_after_m\n" +
                       "".join(f"{p},{c},{d:.4f},{t:.4f},{'' if not np.isfinite(v) else f'{v:.3f}'}\n" for p, c, d, t, v in rows))
     import matplotlib
