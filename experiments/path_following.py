@@ -37,20 +37,15 @@ def run(name, g, path, starts, dt, steps):
     return {k: np.asarray(v) for k, v in r.items()}
 
 
-def summarise(r, dt, tol=0.01):
-    d, v, w = r["d"], r["v"], r["omega"]
-    travelled = np.cumsum(np.abs(v) * dt, 1)
-    conv = []
-    for k in range(len(d)):
-        bad = np.nonzero(np.abs(d[k]) >= tol)[0]
-        conv.append(np.nan if len(bad) and bad[-1] == d.shape[1] - 1 else (travelled[k, bad[-1]] if len(bad) else 0.0))
-    conv = np.array(conv)
-    sgn = np.sign(d[:, :1])
-    over = np.max(np.where(np.sign(d) == -sgn, np.abs(d), 0.0), 1)
+def summarise(r, tol=0.01):
+    """Per-run `follow.metrics` of a batch of runs, pooled: share converged, distances, overshoot."""
+    ms = [F.metrics({k: v[i] for k, v in r.items()}, tol) for i in range(len(r["d"]))]
+    conv = np.array([np.nan if m["converged_after"] is None else m["converged_after"] for m in ms])
     return dict(converged=float(np.mean(np.isfinite(conv))), conv_median_m=float(np.nanmedian(conv)),
                 conv_p95_m=float(np.nanpercentile(conv, 95)) if np.isfinite(conv).any() else None,
-                overshoot_median_m=float(np.median(over)), final_d_max_m=float(np.max(np.abs(d[:, -1]))),
-                max_v=float(np.max(np.abs(v))), max_omega=float(np.max(np.abs(w)))), conv
+                overshoot_median_m=float(np.median([m["overshoot"] for m in ms])),
+                final_d_max_m=float(max(m["final_d"] for m in ms)), max_v=float(max(m["max_v"] for m in ms)),
+                max_omega=float(max(m["max_omega"] for m in ms))), conv
 
 
 def main(argv=None):
@@ -77,7 +72,7 @@ def main(argv=None):
         steps = int(1.2 * float(P.s[-1]) / g.v / dt)
         for name in F.CONTROLLERS:
             r = run(name, g, P, starts, dt, steps)
-            s, conv = summarise(r, dt)
+            s, conv = summarise(r)
             res[f"{pname}/{name}"] = s
             rows += [(pname, name, d0[k], te0[k], conv[k]) for k in range(a.n)]
             print(f"{pname:<10}{name:<15} converged {100 * s['converged']:5.1f} %  median {s['conv_median_m']:.2f} m  "

@@ -103,7 +103,7 @@ def cmd_solve(args) -> dict:
     import numpy as np
 
     from iartec_jax.io import atomic_write_text
-    from iartec_jax.plan import navfn, path
+    from iartec_jax.plan import eikonal, navfn, path
 
     if not args.cell > 0:
         raise CLIError(f"--cell must be a positive size [m], got {args.cell}")
@@ -131,8 +131,7 @@ def cmd_solve(args) -> dict:
             P = path.extract(T, start, goal, args.cell)
         except ValueError as e:
             raise CLIError(str(e)) from None
-        H, W = T.shape
-        i, j = min(max(int(round(start[1] / args.cell)), 0), H - 1), min(max(int(round(start[0] / args.cell)), 0), W - 1)
+        i, j = eikonal.cell_of(start, T.shape, args.cell, "start")
         out.update(T_start=float(T[i, j]), path_length=path.length(P), path_points=len(P))
         if args.path_out:
             atomic_write_text(args.path_out, "x,y\n" + "".join(f"{x:.6f},{y:.6f}\n" for x, y in P))

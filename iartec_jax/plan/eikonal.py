@@ -245,6 +245,20 @@ def jacobi_update(T, J, fac: Factor, fixed, h, mu: float = 0.0):
     return jnp.where(fixed, T, cand)
 
 
+class PlanError(ValueError):
+    """Bad planning input: a point outside the grid or in an obstacle, a bad cost map."""
+
+
+def cell_of(point, shape, h: float, what: str = "point"):
+    """(row, col) of the cell nearest to point (x, y) [m]; PlanError when it lies outside the grid
+    (beyond half a cell from the outer cell centres)."""
+    x, y = (float(v) for v in point)
+    H, W = shape
+    if not (-0.5 <= x / h <= W - 0.5 and -0.5 <= y / h <= H - 0.5):
+        raise PlanError(f"{what} ({x:g}, {y:g}) m lies outside the grid [0, {(W - 1) * h:g}] × [0, {(H - 1) * h:g}] m")
+    return min(max(int(round(y / h)), 0), H - 1), min(max(int(round(x / h)), 0), W - 1)
+
+
 def validate_cost(cost, name: str = "cost") -> np.ndarray:
     """Check a cost map given by a user: 2-D, no NaN, no negative values (inf = obstacle)."""
     c = np.asarray(cost, np.float64)

@@ -24,8 +24,7 @@ import numpy as np
 from iartec_jax.plan import eikonal as E
 
 
-class PlanError(ValueError):
-    """Bad planning input: goal outside the grid or inside an obstacle, bad cost map."""
+PlanError = E.PlanError
 
 
 def goal_cells(shape, goals, h: float):
@@ -36,9 +35,7 @@ def goal_cells(shape, goals, h: float):
     rr, cc = np.mgrid[0:H, 0:W]
     d = np.full(shape, np.inf)
     for x, y in goals:
-        if not (-0.5 <= x / h <= W - 0.5 and -0.5 <= y / h <= H - 0.5):
-            raise PlanError(f"goal ({x:g}, {y:g}) m lies outside the grid "
-                            f"[0, {(W - 1) * h:g}] × [0, {(H - 1) * h:g}] m")
+        E.cell_of((x, y), shape, h, "goal")
         d = np.minimum(d, np.hypot(cc - x / h, rr - y / h) * h)
     return d <= h * (1.0 + 1e-6), d
 
@@ -47,7 +44,7 @@ def _factor(J, statics):
     goals, h, factored, shape = statics[:4]
     if factored and len(goals) == 1:
         (x, y), = goals
-        r, c = int(np.clip(round(y / h), 0, shape[0] - 1)), int(np.clip(round(x / h), 0, shape[1] - 1))
+        r, c = E.cell_of((x, y), shape, h, "goal")
         return E.point_factor(shape, jnp.array([y / h, x / h], jnp.float32), J[r, c], h)
     return E.plain_factor(shape)
 
@@ -120,9 +117,7 @@ def check_goal(cost, goal, h: float):
     """Raise PlanError when a goal point is outside the grid or its cell is an obstacle."""
     c = np.asarray(cost)
     for x, y in np.asarray(goal, np.float64).reshape(-1, 2):
-        goal_cells(c.shape, [(x, y)], h)
-        r, k = int(round(y / h)), int(round(x / h))
-        r, k = min(max(r, 0), c.shape[0] - 1), min(max(k, 0), c.shape[1] - 1)
+        r, k = E.cell_of((x, y), c.shape, h, "goal")
         if not np.isfinite(c[r, k]):
             raise PlanError(f"goal ({x:g}, {y:g}) m lies in an obstacle cell (row {r}, column {k})")
 

@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax.plan.eikonal import cell_of
+
 _NB = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]])
 
 
@@ -97,10 +99,7 @@ def extract(T, start, goal, h: float = 1.0, step: float = 0.5, max_steps: int | 
     T = jnp.asarray(T, jnp.float32)
     H, W = T.shape
     x, y = (float(v) for v in start)
-    if not (-0.5 <= x / h <= W - 0.5 and -0.5 <= y / h <= H - 0.5):
-        raise ValueError(f"start ({x:g}, {y:g}) m lies outside the grid")
-    i, j = int(round(y / h)), int(round(x / h))
-    i, j = min(max(i, 0), H - 1), min(max(j, 0), W - 1)
+    i, j = cell_of((x, y), (H, W), h, "start")
     if not np.isfinite(float(T[i, j])):
         raise ValueError(f"start ({x:g}, {y:g}) m is in an obstacle or cannot reach the goal (T = inf)")
     n_max = max_steps or int(8 * (H + W) / step)
