@@ -4,8 +4,10 @@ scikit-fmm `travel_time(order=2)` on n² grids of the unit square, in this run, 
 (refraction, Snell's law; slowness 1 below, 2 above). Errors are mean |T − exact| over all cells
 (max in the table too); the empirical order is the log–log slope of the mean error over n.
 Replanning: a 10 × 10-cell cost change (raise ×5, new obstacle, lowering ×0.5) beside the goal's
-quadrant, `navfn.replan` from the previous solution against a full solve of the changed map.
-Usage: python benchmarks/plan.py [--json] [--quick] [--sizes 256,512,1024]
+quadrant (`replan_ratio`: their mean), `navfn.replan` from the previous solution against a full
+solve of the changed map; then the same changes at random places (`replan_random`: median, p90,
+max of the ratio).
+Usage: python benchmarks/plan.py [--json] [--quick] [--sizes 256,512,1024] [--random-changes 8]
 """
 from __future__ import annotations
 
@@ -50,6 +52,7 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--quick", action="store_true", help="sizes 128, 256; one repetition")
     ap.add_argument("--sizes", default=None)
+    ap.add_argument("--random-changes", type=int, default=8, help="random places of the replan change (0: none)")
     a = ap.parse_args(argv)
     sizes = [int(s) for s in a.sizes.split(",")] if a.sizes else ([128, 256] if a.quick else [256, 512, 1024])
     reps = 1 if a.quick else 5
@@ -116,7 +119,27 @@ def main(argv=None):
                          box_cells=int(info_r["cells"]))
         print(f"replan {kind:<9} n={n}: full {t_full:.4f} s, replan {t_rep:.4f} s → ratio {t_rep / t_full:.3f}; "
               f"max |ΔT| vs full solve {diff:.1e}, box {info_r['cells']} cells")
-    out = dict(time_ratio_vs_skfmm=time_ratio, error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
+    # the same changes at random places (seeded): near the goal a change shadows much of the map
+    rng = np.random.default_rng(0)
+    ratios, worst = [], 0.0
+    for _ in range(a.random_changes):
+        r, c = (int(v) for v in rng.integers(0, n - 10, 2))
+        for kind, val in (("raise", 5.0), ("obstacle", np.inf), ("lower", 0.5)):
+            J2 = J.copy()
+            J2[r:r + 10, c:c + 10] = val
+            T_full = np.asarray(f(J2))
+            t_full = best_of(lambda: f(J2).block_until_ready(), 2)
+            t_rep = best_of(lambda: navfn.replan(T, J, J2, goal, h)[0].block_until_ready(), 2)
+            fin = np.isfinite(T_full)
+            worst = max(worst, float(np.abs(np.asarray(navfn.replan(T, J, J2, goal, h)[0])[fin] - T_full[fin]).max()))
+            ratios.append(t_rep / t_full)
+    rand = None
+    if ratios:
+        q = np.percentile(ratios, [50, 90, 100])
+        rand = dict(n=len(ratios), median=float(q[0]), p90=float(q[1]), max=float(q[2]), max_diff=worst)
+        print(f"replan at {a.random_changes} random places × 3 kinds, n={n}: ratio median {q[0]:.3f}, p90 {q[1]:.3f}, "
+              f"max {q[2]:.3f}; max |ΔT| vs full solve {worst:.1e}")
+    out = dict(time_ratio_vs_skfmm=time_ratio, replan_random=rand, error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
                replan_ratio=float(np.mean([v["ratio"] for v in rep.values()])), replan=rep,
                order_uniform=orders["uniform"], order_refraction=orders["refraction"], uniform_exact=uniform_exact,
                skfmm_order_uniform=sk_orders["uniform"], skfmm_order_refraction=sk_orders["refraction"],

@@ -197,20 +197,27 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
     def body(c):
         T, k, _, _ = c
         Tn = sweep_round(T, prepared, h, mu, orientations)
-        Tc = jacobi_update(Tn, J, fac, fixed, h, mu)
-        fin, fn = jnp.isfinite(Tc), jnp.isfinite(Tn)
-        both = fin & fn
-        diff = jnp.where(both, Tc - jnp.where(both, Tn, 0.0), 0.0)
-        lim = tol * (1.0 + jnp.where(both, jnp.abs(Tn), 0.0))
-        lower = jnp.any(diff < -lim) | jnp.any(fin & ~fn)
-        # a value clearly below what its update now gives (rounding-level gaps are left alone)
-        higher = jnp.any(diff > 1e-4 * (1.0 + jnp.where(both, jnp.abs(Tn), 0.0))) | jnp.any(fn & ~fin)
+        lower, higher = gaps(Tn, J, fac, fixed, h, tol, mu)
         return Tn, k + 1, lower, higher
 
     T, k, lower, higher = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True), jnp.bool_(False)))
     if with_status:
         return T, k, ~lower
     return polish(T, J, fac, fixed, h, tol, mu, start=higher), k
+
+
+def gaps(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0):
+    """(lower, higher): whether one Jacobi pass finds a cell its local update would lower by more
+    than tol·(1+|T|) (T is not yet converged), and one clearly (1e-4 relative) below its update
+    (rounding-level gaps are left alone; see `polish`)."""
+    Tc = jacobi_update(T, J, fac, fixed, h, mu)
+    fin, fn = jnp.isfinite(Tc), jnp.isfinite(T)
+    both = fin & fn
+    diff = jnp.where(both, Tc - jnp.where(both, T, 0.0), 0.0)
+    scale = 1.0 + jnp.where(both, jnp.abs(T), 0.0)
+    lower = jnp.any(diff < -tol * scale) | jnp.any(fin & ~fn)
+    higher = jnp.any(diff > 1e-4 * scale) | jnp.any(fn & ~fin)
+    return lower, higher
 
 
 def polish(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0, start=True):

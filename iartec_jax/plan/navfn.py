@@ -29,15 +29,23 @@ PlanError = E.PlanError
 
 def goal_cells(shape, goals, h: float):
     """(fixed (H, W) bool, distance (H, W) [m]) for goal points (k, 2) = (x, y) [m]: the cells whose
-    centre lies within one cell of a goal, and each cell's distance to its nearest goal."""
+    centre lies within one cell of a goal, and at those cells the distance to the nearest goal
+    (0 elsewhere: only the goal cells' distances are used). Costs O(goals), not O(H·W)."""
     goals = np.asarray(goals, np.float64).reshape(-1, 2)
     H, W = shape
-    rr, cc = np.mgrid[0:H, 0:W]
-    d = np.full(shape, np.inf)
+    fixed = np.zeros(shape, bool)
+    dist = np.zeros(shape)
     for x, y in goals:
         E.cell_of((x, y), shape, h, "goal")
-        d = np.minimum(d, np.hypot(cc - x / h, rr - y / h) * h)
-    return d <= h * (1.0 + 1e-6), d
+        r0, c0 = max(0, int(np.floor(y / h)) - 1), max(0, int(np.floor(x / h)) - 1)
+        rr, cc = np.mgrid[r0:min(H, r0 + 4), c0:min(W, c0 + 4)]
+        win = (slice(r0, r0 + rr.shape[0]), slice(c0, c0 + rr.shape[1]))
+        d = np.hypot(cc - x / h, rr - y / h) * h
+        near = d <= h * (1.0 + 1e-6)
+        d = np.where(fixed[win], np.minimum(dist[win], d), d)
+        fixed[win] |= near
+        dist[win] = np.where(fixed[win], d, 0.0)
+    return fixed, dist
 
 
 def _factor(J, statics):
@@ -122,32 +130,61 @@ def check_goal(cost, goal, h: float):
             raise PlanError(f"goal ({x:g}, {y:g}) m lies in an obstacle cell (row {r}, column {k})")
 
 
-@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near"))
-def _box_solve(T_prev, J, fixed, T0, gy, gx, reset, h, tol, max_rounds, orientations, near):
+@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near", "factored"))
+def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, orientations, near, factored):
     """Sweeps in the box. Where characteristics run one way (the box on one side of the goal),
     only the sweeps pointing away from the goal are needed — except next to the change, which is
-    reached from all sides. So: one pass of those sweeps over the box; full rounds on the small
-    box `near` around the change (its rim held: values there are upper bounds); the one-way pass
-    again; and only if a Jacobi check then finds a cell its update would lower, full rounds over
-    the whole box. Returns (T, rounds)."""
+    reached from all sides, and where paths fan out of a cheapened region. So, in stages, each
+    ended by a Jacobi check: (0) one pass of those one-way sweeps over the box, full rounds on the
+    small box `near` around the change (its rim held: values there are upper bounds), the one-way
+    pass again; (1) `_fan`; (2) full rounds over the whole box. goal_rc: the (single) goal's
+    fractional (row, col) relative to the box and s0 its cell's cost, for the factored scheme.
+    Returns (T, rounds of sweeps over the box, the stage that converged)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
-    fac = E.Factor(T0, gy, gx)
-    one_way = len(orientations) < 4
+    fac = E.point_factor(J.shape, goal_rc, s0, h) if factored else E.plain_factor(J.shape)
     T, k1 = E.sweep_solve(T_init, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)[:2]
-    if one_way:
+    stage = jnp.int32(2)
+    if len(orientations) < 4:
         a, b, c, d = near
         sl = (slice(a, b), slice(c, d))
         hold = jnp.zeros((b - a, d - c), bool).at[[0, -1], :].set(True).at[:, [0, -1]].set(True)
-        Tn, kn = E.sweep_solve(T[sl], J[sl], E.Factor(T0[sl], gy[sl], gx[sl]), fixed[sl] | hold, h, tol, max_rounds,
-                               with_status=True)[:2]
+        Tn = E.sweep_solve(T[sl], J[sl], E.Factor(*(x[sl] for x in fac)), fixed[sl] | hold, h, tol, max_rounds,
+                           with_status=True)[0]
         T = T.at[sl].set(Tn)
         T, k3, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
-        k1 = k1 + k3
+        stage = jnp.where(ok, 0, 1)
+        T, ok = jax.lax.cond(ok, lambda T: (T, ok), lambda T: _fan(T, J, fac, fixed, h, tol, orientations, near), T)
+        stage = jnp.where(ok, stage, 2)
+        k1 = k1 + k3 + (stage > 0)
     else:
         ok = jnp.bool_(False)
     T2, k2 = jax.lax.cond(ok, lambda T: (E.polish(T, J, fac, fixed, h, tol), jnp.int32(0)),
                           lambda T: E.sweep_solve(T, J, fac, fixed, h, tol, max_rounds), T)
-    return T2, k1 + k2
+    return T2, k1 + k2, stage
+
+
+def _fan(T, J, fac, fixed, h, tol, orientations, near):
+    """Characteristics fanning out of the changed region (a lowered cost draws paths through it and
+    out in every direction): one sweep of each orientation the one-way pass lacks, on the part of
+    the box beyond `near` in that orientation's direction (plus one held cell upstream), then the
+    one-way pass again for the cells where the two families meet. Returns (T, whether a Jacobi
+    check then passes)."""
+    H, W = T.shape
+    a, b, c, d = near
+    for o in E.ORIENTATIONS:
+        if o in orientations:
+            continue
+        r0, r1 = (max(a - 1, 0), H) if not o[0] else (0, min(b + 1, H))
+        c0, c1 = (max(c - 1, 0), W) if not o[1] else (0, min(d + 1, W))
+        hold = jnp.zeros((r1 - r0, c1 - c0), bool)
+        hold = hold.at[0].set(r0 > 0 and not o[0]).at[-1].set(r1 < H and o[0])
+        hold = hold.at[:, 0].set(hold[:, 0] | (c0 > 0 and not o[1])).at[:, -1].set(hold[:, -1] | (c1 < W and o[1]))
+        sl = (slice(r0, r1), slice(c0, c1))
+        sub = E.Factor(*(x[sl] for x in fac))
+        Ts = E.sweep_round(T[sl], E.prepare(J[sl], sub, fixed[sl] | hold, (o,)), h, 0.0, (o,))
+        T = T.at[sl].set(Ts)
+    T, _, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
+    return T, ok
 
 
 def _near(rr, cc, box, margin):
@@ -186,25 +223,28 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
     change, the box's rim held at T_prev; when a value next to the rim moves, the box grows to the
     grid edge on that side and the solve repeats, so the result equals a full solve: exactly (within
     tol) for the plain scheme; for the factored one within ~1e-4 relative, since that update is not
-    monotone and its converged state depends slightly on the sweep order. Not differentiable."""
+    monotone and its converged state depends slightly on the sweep order. Not differentiable.
+    info: box (r0, r1, c0, c1) cells, rounds, grown (times the box grew), cells, stages (per box
+    solve, the stage of `_box_solve` that converged: 0 one-way, 1 fan, 2 full rounds)."""
     Tp = np.asarray(T_prev, np.float32)
     Jn = np.asarray(cost_new, np.float32)
     changed = np.asarray(cost_prev, np.float32) != Jn
     H, W = Jn.shape
     if not changed.any():
-        return jnp.asarray(Tp), dict(box=None, rounds=0, grown=0, cells=0)
+        return jnp.asarray(Tp), dict(box=None, rounds=0, grown=0, cells=0, stages=[])
     goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
     fixed_goal, dist = goal_cells((H, W), goals, h)
-    statics = (goals, float(h), bool(factored), (H, W), 0.0)
-    fac = _factor(jnp.asarray(Jn), statics)
-    T0f, gyf, gxf = (np.asarray(a) for a in fac)
+    factored = bool(factored) and len(goals) == 1
+    (gx_, gy_), = goals[:1]
+    s0 = float(Jn[E.cell_of((gx_, gy_), (H, W), h, "goal")])
     Tn = Tp.copy()
-    Tn[fixed_goal] = (Jn * dist)[fixed_goal]
+    Tn[fixed_goal] = Jn[fixed_goal] * dist[fixed_goal]
     rr, cc = np.nonzero(changed)
     r0, r1, c0, c1 = _shadow_box(rr, cc, goals, h, (H, W), margin)
     fin = np.isfinite(Tp[changed])
     t_star = float(Tp[changed][fin].min()) if fin.any() else -np.inf
     grown = rounds = 0
+    stages = []
     while True:
         (r0, r1), (c0, c1) = _bucket(r0, r1, H), _bucket(c0, c1, W)
         sl = (slice(r0, r1), slice(c0, c1))
@@ -219,12 +259,14 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
         if c1 < W:
             hold[:, -1] = True
         reset = (Tp[sl] >= t_star) | ~np.isfinite(Tp[sl])
-        T_sub, k = _box_solve(jnp.asarray(Tn[sl]), jnp.asarray(Jn[sl]), jnp.asarray(hold | fixed_goal[sl]),
-                              jnp.asarray(T0f[sl]), jnp.asarray(gyf[sl]), jnp.asarray(gxf[sl]),
-                              jnp.asarray(reset), float(h), float(tol), int(max_rounds),
-                              _orientations((r0, r1, c0, c1), goals, h), _near(rr, cc, (r0, r1, c0, c1), margin))
+        T_sub, k, stage = _box_solve(jnp.asarray(Tn[sl]), jnp.asarray(Jn[sl]), jnp.asarray(hold | fixed_goal[sl]),
+                              jnp.asarray(reset), jnp.array([gy_ / h - r0, gx_ / h - c0], jnp.float32),
+                              jnp.float32(s0), float(h), float(tol), int(max_rounds),
+                              _orientations((r0, r1, c0, c1), goals, h), _near(rr, cc, (r0, r1, c0, c1), margin),
+                              factored)
         T_sub = np.asarray(T_sub)
         rounds += int(k)
+        stages.append(int(stage))
         # a value moved next to the held ring → cells outside may depend on it: grow that side
         ring2 = np.zeros_like(hold)
         ring2[1:-1, 1:-1] = True
@@ -241,7 +283,8 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
         r1 = H if grow["bottom"] else r1
         c0 = 0 if grow["left"] else c0
         c1 = W if grow["right"] else c1
-    return jnp.asarray(Tn), dict(box=(r0, r1, c0, c1), rounds=rounds, grown=grown, cells=(r1 - r0) * (c1 - c0))
+    return jnp.asarray(Tn), dict(box=(r0, r1, c0, c1), rounds=rounds, grown=grown, cells=(r1 - r0) * (c1 - c0),
+                                 stages=stages)
 
 
 def _shadow_box(rr, cc, goals, h, shape, margin, spread=0.35):

@@ -211,3 +211,37 @@ def test_replan_on_random_obstacle_fields(seed, factored):
     fin = np.isfinite(full)
     assert np.array_equal(np.isfinite(rep), fin)
     np.testing.assert_allclose(rep[fin], full[fin], rtol=2e-4 if factored else 1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("val", [0.5, 0.2])
+def test_replan_lowering_fans_out_and_equals_a_full_solve(val):
+    """A cheapened block draws paths through it and out in every direction: the one-way pass
+    misses them, the fan stage (sweeps of the other orientations beyond the change) recovers them
+    without full rounds, and the result equals a full solve."""
+    n, h = 192, 1.0 / 192
+    goal = (96 * h, 48 * h)
+    J = np.ones((n, n), np.float32)
+    T = navfn.navigation(J, goal, h, factored=False)
+    J2 = J.copy()
+    J2[105:115, 115:125] = val
+    full = np.asarray(navfn.navigation(J2, goal, h, factored=False))
+    rep, info = navfn.replan(T, J, J2, goal, h, factored=False)
+    assert 1 in info["stages"] and 2 not in info["stages"] and info["cells"] <= n * n // 2
+    np.testing.assert_allclose(np.asarray(rep), full, rtol=1e-5, atol=1e-6)
+    rep_f = np.asarray(navfn.replan(navfn.navigation(J, goal, h), J, J2, goal, h)[0])
+    np.testing.assert_allclose(rep_f, np.asarray(navfn.navigation(J2, goal, h)), rtol=2e-4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(H=st.integers(2, 25), W=st.integers(2, 25), h=st.floats(0.05, 3.0), k=st.integers(1, 3),
+       u=st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6), snap=st.booleans())
+def test_goal_cells_against_brute_force(H, W, h, k, u, snap):
+    g = np.c_[(np.array(u[:k]) * W - 0.5) * h, (np.array(u[3:3 + k]) * H - 0.5) * h]
+    if snap:
+        g = np.clip(np.round(g / h), 0, [W - 1, H - 1]) * h
+    fixed, dist = navfn.goal_cells((H, W), g, h)
+    rr, cc = np.mgrid[0:H, 0:W]
+    D = np.min([np.hypot(cc - x / h, rr - y / h) * h for x, y in g], axis=0)
+    ref = D <= h * (1 + 1e-6)
+    assert np.array_equal(fixed, ref) and ref.any()
+    np.testing.assert_allclose(dist[ref], D[ref], rtol=1e-12, atol=1e-12)
