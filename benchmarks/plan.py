@@ -1,8 +1,12 @@
-"""Planning benchmark: our navigation function (JAX fast sweeping, factored at the goal) against
-scikit-fmm `travel_time(order=2)` on n² grids of the unit square, in this run, with exact answers:
-(a) a point source in uniform cost (T = distance) and (b) two media with a straight interface
-(refraction, Snell's law; slowness 1 below, 2 above). Errors are mean |T − exact| over all cells
-(max in the table too); the empirical order is the log–log slope of the mean error over n.
+"""Planning benchmark: our navigation function (JAX fast sweeping, factored at the goal; order 1 =
+E*'s update, the default, and order 2) against scikit-fmm `travel_time(order=2)` on n² grids of the
+unit square, in this run, with exact answers: (a) a point source in uniform cost (T = distance),
+(b) two media with a straight interface (refraction, Snell's law; slowness 1 below, 2 above) and
+(c) a smooth medium, speed 1 + 2y (circular rays, closed form). Errors are mean |T − exact| over
+all cells (max in the table too); the empirical order is the log–log slope of the mean error over
+n. The acceptance keys (time_ratio_vs_skfmm: the mean over (a) and (b) per size,
+error_ratio_vs_skfmm, …) are for order 1; time_ratio_linear is (c)'s; `order2` holds the same for
+order 2.
 Replanning: a 10 × 10-cell cost change (raise ×5, new obstacle, lowering ×0.5) beside the goal's
 quadrant (`replan_ratio`: their mean), `navfn.replan` from the previous solution against a full
 solve of the changed map; then the same changes at random places (`replan_random`: median, p90,
@@ -24,13 +28,21 @@ from iartec_jax.plan import analytic, navfn
 
 
 def best_of(fn, reps):
-    fn()
-    ts = []
-    for _ in range(reps):
-        t = time.perf_counter()
+    return best_of_each([fn], reps)[0]
+
+
+def best_of_each(fns, reps):
+    """Best time of each function over `reps` rounds, the functions run in turn within a round (a
+    slow spell of a shared machine then hits all of them, not one)."""
+    for fn in fns:
         fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
+    ts = [[] for _ in fns]
+    for _ in range(reps):
+        for k, fn in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            ts[k].append(time.perf_counter() - t)
+    return [min(t) for t in ts]
 
 
 def cases(n):
@@ -39,9 +51,11 @@ def cases(n):
     gi, gj = n // 4, n // 2                              # goal cell (row, col)
     goal = (gj * h, gi * h)
     yi = (n // 2 - 0.5) * h                              # interface between rows n/2 − 1 and n/2
+    v0 = 1.0 + 2.0 * goal[1]
     return h, gi, gj, goal, {
         "uniform": (np.ones((n, n)), analytic.point_uniform(x, y, *goal)),
         "refraction": (np.where(y < yi, 1.0, 2.0), analytic.refraction(x, y, goal[0], goal[1], yi, 1.0, 2.0)),
+        "linear": (1.0 / (1.0 + 2.0 * y), analytic.linear_velocity(x, y, goal[0], goal[1], v0, 2.0)),
     }
 
 
@@ -60,42 +74,56 @@ def main(argv=None):
                 skfmm=getattr(skfmm, "__version__", "?"), backend=jax.default_backend())
     print(f"machine: {info['machine']}, {info['cpu_count']} cores, jax {info['jax']} ({info['backend']}), "
           f"scikit-fmm {info['skfmm']}")
-    print(f"{'case':<11}{'n':>6}{'ours s':>9}{'skfmm s':>9}{'t ratio':>8}{'ours mean':>11}{'skfmm mean':>11}"
-          f"{'e ratio':>8}{'ours max':>10}{'skfmm max':>10}")
-    time_ratio, err_ratio, max_ratio, errs = {}, {}, {}, {"uniform": {}, "refraction": {}}
-    skerrs = {"uniform": {}, "refraction": {}}
+    print(f"{'case':<11}{'n':>6}{'order':>6}{'ours s':>9}{'skfmm s':>9}{'t ratio':>8}{'ours mean':>11}{'skfmm mean':>11}"
+          f"{'e ratio':>8}{'ours max':>10}{'skfmm max':>10}{'max ratio':>10}")
+    names = ("uniform", "refraction", "linear")
+    res = {o: dict(time={}, time_linear={}, err={}, maxr={}, errs={k: {} for k in names}) for o in (1, 2)}
+    skerrs = {k: {} for k in names}
     for n in sizes:
         h, gi, gj, goal, cs = cases(n)
-        f = jax.jit(lambda J, goal=goal, h=h: navfn.navigation(J, goal, h))
-        tr = []
+        tr = {1: [], 2: []}
         for name, (J, exact) in cs.items():
-            Jj = jax.numpy.asarray(J, jax.numpy.float32)
-            T = np.asarray(f(Jj))
-            t_ours = best_of(lambda: f(Jj).block_until_ready(), reps)
             phi = np.ones((n, n))
             phi[gi, gj] = 0.0
             S = skfmm.travel_time(phi, 1.0 / J, dx=h, order=2)
-            t_sk = best_of(lambda: skfmm.travel_time(phi, 1.0 / J, dx=h, order=2), reps)
-            e_o, e_s = np.abs(T - exact), np.abs(np.asarray(S) - exact)
-            errs[name][n], skerrs[name][n] = float(e_o.mean()), float(e_s.mean())
-            err_ratio[f"{name}_{n}"] = float(e_o.mean() / e_s.mean())
-            max_ratio[f"{name}_{n}"] = float(e_o.max() / e_s.max())
-            tr.append(t_ours / t_sk)
-            print(f"{name:<11}{n:>6}{t_ours:>9.4f}{t_sk:>9.4f}{t_ours / t_sk:>8.2f}{e_o.mean():>11.2e}{e_s.mean():>11.2e}"
-                  f"{e_o.mean() / e_s.mean():>8.3f}{e_o.max():>10.2e}{e_s.max():>10.2e}")
-        time_ratio[str(n)] = float(np.mean(tr))
+            e_s = np.abs(np.asarray(S) - exact)
+            skerrs[name][n] = float(e_s.mean())
+            Jj = jax.numpy.asarray(J, jax.numpy.float32)
+            fs = {o: jax.jit(lambda J, goal=goal, h=h, o=o: navfn.navigation(J, goal, h, order=o)) for o in (1, 2)}
+            t_sk, t1, t2 = best_of_each([lambda: skfmm.travel_time(phi, 1.0 / J, dx=h, order=2),
+                                         lambda: fs[1](Jj).block_until_ready(),
+                                         lambda: fs[2](Jj).block_until_ready()], reps)
+            for order, t_ours in ((1, t1), (2, t2)):
+                T = np.asarray(fs[order](Jj))
+                e_o = np.abs(T - exact)
+                r = res[order]
+                r["errs"][name][n] = float(e_o.mean())
+                r["err"][f"{name}_{n}"] = float(e_o.mean() / e_s.mean())
+                r["maxr"][f"{name}_{n}"] = float(e_o.max() / e_s.max())
+                if name == "linear":
+                    r["time_linear"][str(n)] = t_ours / t_sk
+                else:
+                    tr[order].append(t_ours / t_sk)
+                print(f"{name:<11}{n:>6}{order:>6}{t_ours:>9.4f}{t_sk:>9.4f}{t_ours / t_sk:>8.2f}{e_o.mean():>11.2e}"
+                      f"{e_s.mean():>11.2e}{e_o.mean() / e_s.mean():>8.3f}{e_o.max():>10.2e}{e_s.max():>10.2e}"
+                      f"{e_o.max() / e_s.max():>10.3f}")
+        for o in (1, 2):
+            res[o]["time"][str(n)] = float(np.mean(tr[o]))
 
     def order(d):
         ns = np.array(sorted(d))
         e = np.array([d[k] for k in ns])
         return float(np.polyfit(np.log(1.0 / ns), np.log(e), 1)[0]) if len(ns) > 1 else None
 
-    orders = {k: order(errs[k]) for k in errs}
-    sk_orders = {k: order(skerrs[k]) for k in skerrs}
+    orders = {o: {k: order(res[o]["errs"][k]) for k in names} for o in (1, 2)}
+    sk_orders = {k: order(skerrs[k]) for k in names}
+    errs = res[1]["errs"]
     uniform_exact = max(errs["uniform"].values()) < 1e-6
-    print(f"empirical order (mean error vs h): ours uniform {orders['uniform']:.2f}"
-          f"{' (exact to rounding: error ≤ 1e-6 at every size)' if uniform_exact else ''}, refraction "
-          f"{orders['refraction']:.2f}; scikit-fmm uniform {sk_orders['uniform']:.2f}, refraction {sk_orders['refraction']:.2f}")
+    fmt = lambda d: ", ".join(f"{k} {v:.2f}" for k, v in d.items())     # noqa: E731
+    print(f"empirical order (log–log slope of the mean error over h): ours order 1: {fmt(orders[1])}"
+          f"{' (uniform exact to rounding: error ≤ 1e-6 at every size)' if uniform_exact else ''}; "
+          f"ours order 2: {fmt(orders[2])}; scikit-fmm: {fmt(sk_orders)}")
+    time_ratio, err_ratio, max_ratio = res[1]["time"], res[1]["err"], res[1]["maxr"]
 
     # replanning
     n = sizes[-1]
@@ -109,8 +137,8 @@ def main(argv=None):
         J2 = J.copy()
         J2[r:r + 10, c:c + 10] = val
         T_full = np.asarray(f(J2))
-        t_full = best_of(lambda: f(J2).block_until_ready(), reps)
-        t_rep = best_of(lambda: navfn.replan(T, J, J2, goal, h)[0].block_until_ready(), reps)
+        t_full, t_rep = best_of_each([lambda: f(J2).block_until_ready(),
+                                      lambda: navfn.replan(T, J, J2, goal, h)[0].block_until_ready()], reps)
         T_rep, info_r = navfn.replan(T, J, J2, goal, h)
         fin = np.isfinite(T_full)
         diff = float(np.abs(np.asarray(T_rep)[fin] - T_full[fin]).max())
@@ -128,8 +156,8 @@ def main(argv=None):
             J2 = J.copy()
             J2[r:r + 10, c:c + 10] = val
             T_full = np.asarray(f(J2))
-            t_full = best_of(lambda: f(J2).block_until_ready(), 2)
-            t_rep = best_of(lambda: navfn.replan(T, J, J2, goal, h)[0].block_until_ready(), 2)
+            t_full, t_rep = best_of_each([lambda: f(J2).block_until_ready(),
+                                          lambda: navfn.replan(T, J, J2, goal, h)[0].block_until_ready()], 2)
             fin = np.isfinite(T_full)
             worst = max(worst, float(np.abs(np.asarray(navfn.replan(T, J, J2, goal, h)[0])[fin] - T_full[fin]).max()))
             ratios.append(t_rep / t_full)
@@ -139,11 +167,16 @@ def main(argv=None):
         rand = dict(n=len(ratios), median=float(q[0]), p90=float(q[1]), max=float(q[2]), max_diff=worst)
         print(f"replan at {a.random_changes} random places × 3 kinds, n={n}: ratio median {q[0]:.3f}, p90 {q[1]:.3f}, "
               f"max {q[2]:.3f}; max |ΔT| vs full solve {worst:.1e}")
-    out = dict(time_ratio_vs_skfmm=time_ratio, replan_random=rand, error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
+    out = dict(time_ratio_vs_skfmm=time_ratio, time_ratio_linear=res[1]["time_linear"], replan_random=rand, error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
                replan_ratio=float(np.mean([v["ratio"] for v in rep.values()])), replan=rep,
-               order_uniform=orders["uniform"], order_refraction=orders["refraction"], uniform_exact=uniform_exact,
+               order_uniform=orders[1]["uniform"], order_refraction=orders[1]["refraction"],
+               order_linear=orders[1]["linear"], uniform_exact=uniform_exact,
                skfmm_order_uniform=sk_orders["uniform"], skfmm_order_refraction=sk_orders["refraction"],
-               mean_error=errs, skfmm_mean_error=skerrs, **info)
+               skfmm_order_linear=sk_orders["linear"], mean_error=errs, skfmm_mean_error=skerrs,
+               order2=dict(time_ratio_vs_skfmm=res[2]["time"], time_ratio_linear=res[2]["time_linear"],
+                           error_ratio_vs_skfmm=res[2]["err"],
+                           max_error_ratio_vs_skfmm=res[2]["maxr"], empirical_order=orders[2], mean_error=res[2]["errs"]),
+               **info)
     if a.json:
         print(json.dumps(out, separators=(",", ":")))
     return out

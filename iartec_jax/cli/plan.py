@@ -23,6 +23,9 @@ def add_parser(sub) -> None:
     so.add_argument("--path-from", metavar="X,Y", help="also extract a path from this start [m]")
     so.add_argument("--path-out", metavar="P.csv", help="path CSV (x,y [m]); needs --path-from")
     so.add_argument("--plain", action="store_true", help="plain E* update (no factoring at the goal)")
+    so.add_argument("--order", type=int, default=1, choices=(1, 2),
+                    help="1: E*'s first-order update (default, fastest); 2: second-order update (several times "
+                         "more accurate, about 2–3× the time; see benchmarks/plan.py)")
     so.add_argument("--plot", metavar="PNG", help="figure of T, obstacles and the path")
     so.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
     so.set_defaults(func=cmd_solve)
@@ -119,11 +122,11 @@ def cmd_solve(args) -> dict:
         raise CLIError(str(e)) from None
     print(f"solving {J.shape[1]}×{J.shape[0]} cells of {args.cell:g} m toward ({goal[0]:g}, {goal[1]:g}) m…", file=sys.stderr)
     t0 = time.perf_counter()
-    T = np.asarray(navfn.navigation(J, goal, args.cell, factored=not args.plain))
+    T = np.asarray(navfn.navigation(J, goal, args.cell, factored=not args.plain, order=args.order))
     t = time.perf_counter() - t0
     _save_npy(args.out, T)
     reach = float(np.isfinite(T[np.isfinite(J)]).mean())
-    out = dict(out=args.out, seconds=t, reachable=reach, shape=list(J.shape))
+    out = dict(out=args.out, seconds=t, reachable=reach, shape=list(J.shape), order=args.order)
     P = None
     if args.path_from:
         start = _xy(args.path_from, "--path-from")

@@ -33,3 +33,17 @@ def refraction(X, Y, x0, y0, y_i, s1: float, s2: float, iterations: int = 60):
     p = 0.5 * (lo + hi)
     t_ref = s1 * np.hypot(a, p) + s2 * np.hypot(b, D - p)
     return np.where(Y < y_i, s1 * np.hypot(X - x0, Y - y0), t_ref)
+
+
+def linear_velocity(X, Y, x0, y0, v0: float, g: float):
+    """Exact T at points (X, Y) from a source (x0, y0) in a medium of speed v(y) = v0 + g·(y − y0)
+    [m/cost] (slowness 1/v), v > 0 on the domain: rays are circular arcs and
+    T = arccosh(1 + g²·|x − x0|² / (2·v(y0)·v(y))) / g (g ≠ 0; g → 0 gives |x − x0| / v0)."""
+    X, Y = np.broadcast_arrays(np.asarray(X, np.float64), np.asarray(Y, np.float64))
+    v = v0 + g * (Y - y0)
+    if (v <= 0).any():
+        raise ValueError("linear_velocity: v(y) must stay positive on the domain")
+    r2 = (X - x0) ** 2 + (Y - y0) ** 2
+    if g == 0:
+        return np.sqrt(r2) / v0
+    return np.arccosh(1.0 + g * g * r2 / (2.0 * v0 * v)) / abs(g)

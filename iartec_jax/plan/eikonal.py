@@ -23,6 +23,7 @@ upwind neighbour switches; T is lowered by at most μ log 2 per step. μ = 0 (de
 """
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -30,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 INF = jnp.inf
+TOGETHER = True
 
 
 class Factor(NamedTuple):
@@ -55,9 +57,16 @@ def point_factor(shape, goal_rc, s0, h: float) -> Factor:
     return Factor(s0 * h * d, jnp.where(d > 0, s0 * r / safe, 0.0), jnp.where(d > 0, s0 * c / safe, 0.0))
 
 
-def _axis(Tn_a, Tn_b, T0n_a, T0n_b, T0c, g, h, mu: float = 0.0):
-    """One axis: pick the upwind neighbour (smaller T; a = the −1 side, σ = +1), return (σ, T_n, p, q)
-    with the one-sided derivative of T along the axis = p·τ_c − q (q finite only for finite T_n)."""
+class Scheme(NamedTuple):
+    """Options of the local update (static). mu > 0 [cost units]: soft-min relaxation (plain scheme
+    only); 0 = E*'s update."""
+
+    mu: float = 0.0
+
+
+def _axis(Tn_a, Tn_b, T0n_a, T0n_b, mu: float = 0.0):
+    """One axis: pick the upwind neighbour (smaller T; a = the −1 side, σ = +1); return σ, its T,
+    whether it is finite and its T0."""
     use_a = Tn_a <= Tn_b
     Tn = jnp.where(use_a, Tn_a, Tn_b)
     if mu > 0:                              # soft-min relaxation (plain scheme only: T0 ≡ 1, σ drops out)
@@ -66,27 +75,33 @@ def _axis(Tn_a, Tn_b, T0n_a, T0n_b, T0c, g, h, mu: float = 0.0):
         lo = jnp.minimum(za, zb)
         soft = lo - mu * jnp.log(jnp.exp(-(za - lo) / mu) + jnp.exp(-(zb - lo) / mu))
         Tn = jnp.where(fa & fb, soft, Tn)
-    T0n = jnp.where(use_a, T0n_a, T0n_b)
     sig = jnp.where(use_a, 1.0, -1.0)
-    fin = jnp.isfinite(Tn)
-    tau_n = jnp.where(fin & (T0n > 0), jnp.where(fin, Tn, 0.0) / jnp.where(T0n > 0, T0n, 1.0), 1.0)
-    p = g + sig * T0c / h
-    q = sig * T0c * tau_n / h
-    return sig, Tn, fin, p, q, tau_n
+    return sig, Tn, jnp.isfinite(Tn), jnp.where(use_a, T0n_a, T0n_b)
 
 
-def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, h, mu: float = 0.0):
-    """E*'s upwind update of every cell given its four neighbours' T (vectors of one shape);
-    returns the candidate T (inf where unreachable or obstacle). Thesis Eq 7.4 / E* update."""
-    sy, Ty, fy, py, qy, ty = _axis(up, down, T0u, T0d, T0c, gy, h, mu)
-    sx, Tx, fx, px, qx, tx = _axis(left, right, T0l, T0r, T0c, gx, h, mu)
-    ok = jnp.isfinite(J)
-    s = jnp.where(ok, J, 0.0)
+def _tau(Tn, fin, T0n):
+    return jnp.where(fin & (T0n > 0), jnp.where(fin, Tn, 0.0) / jnp.where(T0n > 0, T0n, 1.0), 1.0)
+
+
+def _solve_local(sy, Ty, fy, T0y, sx, Tx, fx, T0x, s, T0c, gy, gx, h):
+    """The factored upwind solve for τ_c; returns (τ_c or inf, |∂T/∂y|, |∂T/∂x| at the solution;
+    0 along an axis the solution does not use)."""
+    return _solve_local_tau(sy, _tau(Ty, fy, T0y), fy, sx, _tau(Tx, fx, T0x), fx, s, T0c, gy, gx, h, h,
+                            fy & (~fx | (Ty <= Tx)))
+
+
+def _solve_local_tau(sy, ty, fy, sx, tx, fx, s, T0c, gy, gx, hy, hx, ref_y=None):
+    """The solve given the neighbours' τ and per-axis cell sizes hy, hx [m] (the one-sided
+    derivative of T along y is gy·τ_c + σ_y·T0c·(τ_c − t_y)/hy). ref_y: where to expand around t_y
+    rather than t_x (default: the smaller)."""
+    py, px = gy + sy * T0c / hy, gx + sx * T0c / hx
     # unknown τ_c = r + δ around r = the smaller neighbour's τ; derivative along an axis = p·δ + e
-    r = jnp.where(fy & (~fx | (Ty <= Tx)), ty, tx)
+    if ref_y is None:
+        ref_y = fy & (~fx | (ty <= tx))
+    r = jnp.where(ref_y, ty, tx)
     r = jnp.where(fy | fx, r, 0.0)
-    ey = gy * r + sy * T0c * (r - ty) / h
-    ex = gx * r + sx * T0c * (r - tx) / h
+    ey = gy * r + sy * T0c * (r - ty) / hy
+    ex = gx * r + sx * T0c * (r - tx) / hx
     # two-sided: (py δ + ey)² + (px δ + ex)² = s², the larger root in a cancellation-free form
     A = px * px + py * py
     B = px * ex + py * ey
@@ -103,27 +118,45 @@ def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, 
         d = (sig * s - e) / jnp.where(okp, p, 1.0)
         return jnp.where(okp & (r + d >= 0), d, INF)
 
-    d = jnp.where(both, d2, jnp.minimum(one(sy, fy, py, ey), one(sx, fx, px, ex)))
-    good = ok & jnp.isfinite(d)
-    return jnp.where(good, (r + jnp.where(good, d, 0.0)) * T0c, INF)      # no inf·0 in gradients
+    d1y, d1x = one(sy, fy, py, ey), one(sx, fx, px, ex)
+    use_y = d1y <= d1x
+    d = jnp.where(both, d2, jnp.minimum(d1y, d1x))
+    fin = jnp.isfinite(d)
+    dz = jnp.where(fin, d, 0.0)
+    Dy = jnp.where(both | (~both & use_y & fin), jnp.abs(py * dz + ey), 0.0)
+    Dx = jnp.where(both | (~both & ~use_y & fin), jnp.abs(px * dz + ex), 0.0)
+    return jnp.where(fin, r + dz, INF), Dy, Dx
+
+
+def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, h, scheme: Scheme = Scheme()):
+    """E*'s upwind update of every cell given its four neighbours' T (vectors of one shape): with
+    a, b the upwind neighbours' T, (T−a)² + (T−b)² = (hJ)², else min(a, b) + hJ (thesis Eq 7.4),
+    in the factored unknown. Returns the candidate T (inf where unreachable or obstacle)."""
+    sy, Ty, fy, T0y = _axis(up, down, T0u, T0d, scheme.mu)
+    sx, Tx, fx, T0x = _axis(left, right, T0l, T0r, scheme.mu)
+    ok = jnp.isfinite(J)
+    s = jnp.where(ok, J, 0.0)
+    tau = _solve_local(sy, Ty, fy, T0y, sx, Tx, fx, T0x, s, T0c, gy, gx, h)[0]
+    good = ok & jnp.isfinite(tau)
+    return jnp.where(good, jnp.where(good, tau, 0.0) * T0c, INF)      # no inf·0 in gradients
 
 
 # ---- sheared (anti-diagonal) layout ---------------------------------------------------------
 
 def _shear(A, fill):
-    """(H+W−1, H) array S[d, i] = A[i, d−i] (fill outside the grid)."""
+    """(H+W−1, H) array S[d, i] = A[i, d−i] (fill outside the grid). Done by copies, not a gather
+    (1.6× faster solves): each row padded by H fill values, the flat array re-read with rows one
+    shorter, so row i of that (H, W+H−1) view is A[i, k−i], then transposed."""
     H, W = A.shape
-    d = jnp.arange(H + W - 1)[:, None]
-    i = jnp.arange(H)[None, :]
-    j = d - i
-    valid = (j >= 0) & (j < W)
-    return jnp.where(valid, A[i, jnp.clip(j, 0, W - 1)], fill)
+    B = jnp.concatenate([A, jnp.full((H, H), fill, A.dtype)], axis=1).reshape(-1)[:H * (W + H - 1)]
+    return B.reshape(H, W + H - 1).T
 
 
 def _unshear(S, H, W):
-    i = jnp.arange(H)[:, None]
-    j = jnp.arange(W)[None, :]
-    return S[i + j, jnp.broadcast_to(i, (H, W))]
+    """Inverse of `_shear`: A[i, j] = S[i + j, i]."""
+    B = S.T.reshape(-1)
+    B = jnp.concatenate([B, jnp.zeros((H,), S.dtype)]).reshape(H, W + H)
+    return B[:, :W]
 
 
 ORIENTATIONS = ((False, False), (True, False), (True, True), (False, True))   # (+,+) (−,+) (−,−) (+,−)
@@ -151,7 +184,7 @@ def prepare(J, fac: Factor, fixed, orientations=ORIENTATIONS):
     return tuple(out)
 
 
-def _sweep(T, static, h, mu: float = 0.0):
+def _sweep(T, static, h, scheme: Scheme = Scheme()):
     """One Gauss–Seidel sweep in the (+row, +col) order of T, diagonal by diagonal."""
     H, W = T.shape
     Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx = static
@@ -166,7 +199,7 @@ def _sweep(T, static, h, mu: float = 0.0):
         down = jnp.concatenate([tn[1:], infc])
         t0u = jnp.concatenate([onec, t0p[:-1]])
         t0d = jnp.concatenate([t0n[1:], onec])
-        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h, mu)
+        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h, scheme)
         new = jnp.where(fc, tc, jnp.minimum(tc, cand))
         return new, new
 
@@ -174,15 +207,45 @@ def _sweep(T, static, h, mu: float = 0.0):
     return _unshear(out, H, W)
 
 
-def sweep_round(T, prepared, h, mu: float = 0.0, orientations=ORIENTATIONS):
-    """One sweep per orientation (default four: (+,+), (−,+), (−,−), (+,−))."""
+def _sweeps_together(T, prepared, h, scheme, orientations):
+    """The sweeps of all orientations from the same T at once, in one scan over stacked (K, H)
+    diagonals, then the cell-wise min (a parallel fast-sweeping round): K times fewer scan steps,
+    each K times wider."""
+    H, W = T.shape
+    K = len(orientations)
+    st = [jnp.stack(a, axis=1) for a in zip(*prepared)]                       # each (D, K, H)
+    St = jnp.stack([_shear(_flip(T, fr, fc), INF) for fr, fc in orientations], axis=1)
+    nxt_T = jnp.concatenate([St[1:], jnp.full((1, K, H), INF)])
+    infc = jnp.full((K, 1), INF)
+    onec = jnp.ones((K, 1))
+
+    def step(prev, x):
+        tc, tn, jc, fc, t0c, t0p, t0n, gyc, gxc = x
+        up = jnp.concatenate([infc, prev[:, :-1]], axis=1)
+        down = jnp.concatenate([tn[:, 1:], infc], axis=1)
+        t0u = jnp.concatenate([onec, t0p[:, :-1]], axis=1)
+        t0d = jnp.concatenate([t0n[:, 1:], onec], axis=1)
+        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h, scheme)
+        new = jnp.where(fc, tc, jnp.minimum(tc, cand))
+        return new, new
+
+    _, out = jax.lax.scan(step, jnp.full((K, H), INF), (St, nxt_T, *st))
+    Ts = [_flip(_unshear(out[:, k], H, W), fr, fc) for k, (fr, fc) in enumerate(orientations)]
+    return functools.reduce(jnp.minimum, Ts)
+
+
+def sweep_round(T, prepared, h, scheme: Scheme = Scheme(), orientations=ORIENTATIONS):
+    """One sweep per orientation (default four: (+,+), (−,+), (−,−), (+,−)): in turn (Gauss–Seidel
+    across sweeps), or with TOGETHER all from the same T at once (see `_sweeps_together`)."""
+    if TOGETHER and len(orientations) > 1:
+        return _sweeps_together(T, prepared, h, scheme, orientations)
     for (fr, fc), st in zip(orientations, prepared):
-        T = _flip(_sweep(_flip(T, fr, fc), st, h, mu), fr, fc)
+        T = _flip(_sweep(_flip(T, fr, fc), st, h, scheme), fr, fc)
     return T
 
 
 def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
-                mu: float = 0.0, orientations=ORIENTATIONS, with_status: bool = False):
+                scheme: Scheme = Scheme(), orientations=ORIENTATIONS, with_status: bool = False):
     """Rounds of four sweeps from T_init until no cell's local update would lower it by more than
     tol·(1+|T|) (checked by one Jacobi pass, cheaper than a verifying round of sweeps: if no cell
     can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds), and with
@@ -196,21 +259,21 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
 
     def body(c):
         T, k, _, _ = c
-        Tn = sweep_round(T, prepared, h, mu, orientations)
-        lower, higher = gaps(Tn, J, fac, fixed, h, tol, mu)
+        Tn = sweep_round(T, prepared, h, scheme, orientations)
+        lower, higher = gaps(Tn, J, fac, fixed, h, tol, scheme)
         return Tn, k + 1, lower, higher
 
     T, k, lower, higher = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True), jnp.bool_(False)))
     if with_status:
         return T, k, ~lower
-    return polish(T, J, fac, fixed, h, tol, mu, start=higher), k
+    return polish(T, J, fac, fixed, h, tol, scheme, start=higher), k
 
 
-def gaps(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0):
+def gaps(T, J, fac: Factor, fixed, h, tol: float = 1e-6, scheme: Scheme = Scheme()):
     """(lower, higher): whether one Jacobi pass finds a cell its local update would lower by more
     than tol·(1+|T|) (T is not yet converged), and one clearly (1e-4 relative) below its update
     (rounding-level gaps are left alone; see `polish`)."""
-    Tc = jacobi_update(T, J, fac, fixed, h, mu)
+    Tc = jacobi_update(T, J, fac, fixed, h, scheme)
     fin, fn = jnp.isfinite(Tc), jnp.isfinite(T)
     both = fin & fn
     diff = jnp.where(both, Tc - jnp.where(both, T, 0.0), 0.0)
@@ -220,7 +283,7 @@ def gaps(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0):
     return lower, higher
 
 
-def polish(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0, start=True):
+def polish(T, J, fac: Factor, fixed, h, tol: float = 1e-6, scheme: Scheme = Scheme(), start=True):
     """Jacobi passes T ← Φ(T) (no min) from the swept solution until it is a fixed point of the
     local update (the factored update is not monotone: a sweep can keep a value below what its
     final neighbours give; the gradient needs T = Φ(T)). Ends at once when already consistent."""
@@ -232,7 +295,7 @@ def polish(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0, star
 
     def body(c):
         T, k, _ = c
-        Tn = jacobi_update(T, J, fac, fixed, h, mu)
+        Tn = jacobi_update(T, J, fac, fixed, h, scheme)
         Tn = jnp.where(jnp.isfinite(Tn) | ~jnp.isfinite(T), Tn, T)
         both = jnp.isfinite(Tn) & jnp.isfinite(T)
         d = jnp.where(both, jnp.abs(Tn - jnp.where(both, T, 0.0)), 0.0)
@@ -243,12 +306,12 @@ def polish(T, J, fac: Factor, fixed, h, tol: float = 1e-6, mu: float = 0.0, star
     return T
 
 
-def jacobi_update(T, J, fac: Factor, fixed, h, mu: float = 0.0):
+def jacobi_update(T, J, fac: Factor, fixed, h, scheme: Scheme = Scheme()):
     """The local update applied to every cell at once (the fixed-point map of the sweeps)."""
     p = jnp.pad(T, 1, constant_values=INF)
     q = jnp.pad(fac.T0, 1, constant_values=1.0)
     cand = local_update(T, p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:], J, fac.T0,
-                        q[:-2, 1:-1], q[2:, 1:-1], q[1:-1, :-2], q[1:-1, 2:], fac.gy, fac.gx, h, mu)
+                        q[:-2, 1:-1], q[2:, 1:-1], q[1:-1, :-2], q[1:-1, 2:], fac.gy, fac.gx, h, scheme)
     return jnp.where(fixed, T, cand)
 
 

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.plan import eikonal as E
+from iartec_jax.plan import second_order as S2
 
 
 PlanError = E.PlanError
@@ -64,14 +65,18 @@ def _init(J, fixed, dist, statics):
 
 def _phi(T, J, fixed, dist, statics):
     fac = _factor(J, statics)
-    return jnp.where(fixed, _init(J, fixed, dist, statics), E.jacobi_update(T, J, fac, fixed, statics[1], statics[4]))
+    h = statics[1]
+    new = S2.jacobi_update2(T, J, fac, fixed, h) if statics[5] == 2 else E.jacobi_update(T, J, fac, fixed, h, statics[4])
+    return jnp.where(fixed, _init(J, fixed, dist, statics), new)
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
 def _solve(J, fixed, dist, statics, tol, max_rounds):
     T0 = _init(J, fixed, dist, statics)
-    T, _ = E.sweep_solve(T0, J, _factor(J, statics), fixed, statics[1], tol, max_rounds, statics[4])
-    return T
+    fac = _factor(J, statics)
+    if statics[5] == 2:
+        return S2.solve2(T0, J, fac, fixed, statics[1], tol, max_rounds)[0]
+    return E.sweep_solve(T0, J, fac, fixed, statics[1], tol, max_rounds, statics[4])[0]
 
 
 def _solve_fwd(J, fixed, dist, statics, tol, max_rounds):
@@ -104,20 +109,28 @@ _solve_jit = jax.jit(_solve, static_argnums=(3, 4, 5))      # one compile per gr
 
 
 def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256,
-               softness: float = 0.0):
+               softness: float = 0.0, order: int = 1):
     """Navigation function T (H, W) of a cost grid J (H, W) [cost/m, inf = obstacle, ≥ 0] toward
     goal point(s) (x, y) [m] (shape (2,) or (k, 2)), cell size h [m]. Unreachable cells are inf.
     softness > 0 [cost units]: the soft-min relaxation of `eikonal` (plain scheme; smoother
     gradients, T lower by O(softness)); 0 = exact (default).
-    jit-able (goal, h, factored, softness static) and differentiable in `cost`."""
+    order: 1 = E*'s first-order update (default; fastest); 2 = the second-order update of
+    `plan.second_order` (two-cell stencils where the cost is smooth, half-cell charging across
+    cost jumps: 7–50× smaller error than scikit-fmm order 2 in benchmarks/plan.py, about 2× the
+    time of order 1).
+    jit-able (goal, h, factored, softness, order static) and differentiable in `cost`."""
     if softness < 0:
         raise PlanError(f"softness must be ≥ 0, got {softness}")
+    if order not in (1, 2):
+        raise PlanError(f"order must be 1 or 2, got {order}")
+    if softness > 0 and order == 2:
+        raise PlanError("softness needs order=1 (the soft-min relaxation is of the first-order update)")
     if softness > 0:
         factored = False
     goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
     J = jnp.asarray(cost, jnp.float32)
     fixed, dist = goal_cells(J.shape, goals, h)
-    statics = (goals, float(h), bool(factored), tuple(J.shape), float(softness))
+    statics = (goals, float(h), bool(factored), tuple(J.shape), E.Scheme(float(softness)), int(order))
     return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, jnp.float32), statics, float(tol), int(max_rounds))
 
 
@@ -128,6 +141,14 @@ def check_goal(cost, goal, h: float):
         r, k = E.cell_of((x, y), c.shape, h, "goal")
         if not np.isfinite(c[r, k]):
             raise PlanError(f"goal ({x:g}, {y:g}) m lies in an obstacle cell (row {r}, column {k})")
+
+
+@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "factored"))
+def _box_solve2(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, factored):
+    """Second-order rounds over the box from the held values (reset cells at inf)."""
+    T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
+    fac = E.point_factor(J.shape, goal_rc, s0, h) if factored else E.plain_factor(J.shape)
+    return S2.solve2(T_init, J, fac, fixed, h, tol, max_rounds)
 
 
 @functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near", "factored"))
@@ -181,7 +202,7 @@ def _fan(T, J, fac, fixed, h, tol, orientations, near):
         hold = hold.at[:, 0].set(hold[:, 0] | (c0 > 0 and not o[1])).at[:, -1].set(hold[:, -1] | (c1 < W and o[1]))
         sl = (slice(r0, r1), slice(c0, c1))
         sub = E.Factor(*(x[sl] for x in fac))
-        Ts = E.sweep_round(T[sl], E.prepare(J[sl], sub, fixed[sl] | hold, (o,)), h, 0.0, (o,))
+        Ts = E.sweep_round(T[sl], E.prepare(J[sl], sub, fixed[sl] | hold, (o,)), h, E.Scheme(), (o,))
         T = T.at[sl].set(Ts)
     T, _, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
     return T, ok
@@ -216,14 +237,15 @@ def _bucket(lo, hi, n, q=32):
 
 
 def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6,
-           max_rounds: int = 256, margin: int = 8):
+           max_rounds: int = 256, margin: int = 8, order: int = 1):
     """Update the navigation function after a change of costs (E*'s replanning), from the previous
     solution T_prev of cost_prev. Returns (T, info). Cells whose value can depend on a changed cell
     (T_prev ≥ the smallest T_prev of the changed cells) are recomputed inside a box around the
     change, the box's rim held at T_prev; when a value next to the rim moves, the box grows to the
     grid edge on that side and the solve repeats, so the result equals a full solve: exactly (within
     tol) for the plain scheme; for the factored one within ~1e-4 relative, since that update is not
-    monotone and its converged state depends slightly on the sweep order. Not differentiable.
+    monotone and its converged state depends slightly on the sweep order. order: as in
+    `navigation` (order 2: second-order rounds over the box). Not differentiable.
     info: box (r0, r1, c0, c1) cells, rounds, grown (times the box grew), cells, stages (per box
     solve, the stage of `_box_solve` that converged: 0 one-way, 1 fan, 2 full rounds)."""
     Tp = np.asarray(T_prev, np.float32)
@@ -259,11 +281,15 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
         if c1 < W:
             hold[:, -1] = True
         reset = (Tp[sl] >= t_star) | ~np.isfinite(Tp[sl])
-        T_sub, k, stage = _box_solve(jnp.asarray(Tn[sl]), jnp.asarray(Jn[sl]), jnp.asarray(hold | fixed_goal[sl]),
-                              jnp.asarray(reset), jnp.array([gy_ / h - r0, gx_ / h - c0], jnp.float32),
-                              jnp.float32(s0), float(h), float(tol), int(max_rounds),
-                              _orientations((r0, r1, c0, c1), goals, h), _near(rr, cc, (r0, r1, c0, c1), margin),
-                              factored)
+        args = (jnp.asarray(Tn[sl]), jnp.asarray(Jn[sl]), jnp.asarray(hold | fixed_goal[sl]), jnp.asarray(reset),
+                jnp.array([gy_ / h - r0, gx_ / h - c0], jnp.float32), jnp.float32(s0), float(h), float(tol),
+                int(max_rounds))
+        if order == 2:
+            T_sub, k = _box_solve2(*args, factored)
+            stage = 2
+        else:
+            T_sub, k, stage = _box_solve(*args, _orientations((r0, r1, c0, c1), goals, h),
+                                         _near(rr, cc, (r0, r1, c0, c1), margin), factored)
         T_sub = np.asarray(T_sub)
         rounds += int(k)
         stages.append(int(stage))

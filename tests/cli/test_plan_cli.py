@@ -35,17 +35,21 @@ def test_solve_then_follow(tmp_path, capsys):
         assert _last_json(capsys)["final_d"] < 0.02
 
 
-def test_solve_from_classes_and_mtcn(tmp_path, capsys):
+@pytest.mark.parametrize("order,rel", [(1, 0.025), (2, 0.01)])
+def test_solve_from_classes_and_mtcn(tmp_path, capsys, order, rel):
     m = np.zeros((20, 30), np.uint8)
     m[:, 10:20] = 1
     m[5, 5] = 255
     cv2.imwrite(str(tmp_path / "map.png"), m)
     (tmp_path / "m.json").write_text(json.dumps({"classes": {"grass": 1.0, "tile": 0.25}, "unknown": "explore"}))
     rc = main(["plan", "solve", "--classes", str(tmp_path / "map.png"), "--mtcn", str(tmp_path / "m.json"),
-               "--goal", "28,10", "--out", str(tmp_path / "T.npy"), "--path-from", "1,10", "--json"])
+               "--goal", "28,10", "--out", str(tmp_path / "T.npy"), "--path-from", "1,10", "--json",
+               "--order", str(order)])
     assert rc == 0
     s = _last_json(capsys)
-    assert s["T_start"] == pytest.approx(17 + 10 * 4, rel=0.02)        # 17 m of grass, 10 m of tile ×4
+    assert s["order"] == order
+    # 17 m of grass, 10 m of tile ×4 (order 1: −1.9 %, order 2: −0.5 %, both from factoring at the goal)
+    assert s["T_start"] == pytest.approx(17 + 10 * 4, rel=rel)
 
 
 @pytest.mark.parametrize("kind,msg", [

@@ -103,7 +103,7 @@ def test_gradient_matches_finite_differences(factored):
     J = jnp.asarray(rng.uniform(1.0, 3.0, (12, 12)), jnp.float32)
     f = _start_cost((2.0, 3.0), (9, 10), factored=factored)
     g = np.asarray(jax.grad(f)(J))
-    assert np.isfinite(g).all() and (g >= -1e-6).all()
+    assert np.isfinite(g).all() and (g >= -1e-5).all()           # ≥ 0 up to float32 rounding
     for (i, j) in [(9, 10), (6, 7), (4, 4), (3, 2), (10, 2)]:
         e = 2e-2
         fd = (float(f(J.at[i, j].add(e))) - float(f(J.at[i, j].add(-e)))) / (2 * e)
@@ -148,6 +148,7 @@ def test_replan_equals_a_full_solve(val):
     J = rng.uniform(1.0, 2.0, (n, n)).astype(np.float32)
     goal = (30.0, 40.0)
     T = navfn.navigation(J, goal, 1.0)
+    Tp = navfn.navigation(J, goal, 1.0, factored=False)
     for r, c in [(50, 60), (10, 80), (70, 5)]:
         J2 = J.copy()
         J2[r:r + 10, c:c + 10] = val
@@ -156,7 +157,12 @@ def test_replan_equals_a_full_solve(val):
         rep = np.asarray(rep)
         assert np.array_equal(np.isfinite(rep), np.isfinite(full))
         fin = np.isfinite(full)
-        np.testing.assert_allclose(rep[fin], full[fin], rtol=1e-5, atol=1e-5)
+        # factored scheme: its non-monotone update's converged state depends a little on the sweep
+        # order (the full solve sweeps all orientations together, replan one way): 2e-4 relative
+        np.testing.assert_allclose(rep[fin], full[fin], rtol=2e-4, atol=1e-5)
+        rep_p = np.asarray(navfn.replan(Tp, J, J2, goal, 1.0, factored=False)[0])
+        np.testing.assert_allclose(rep_p[fin], np.asarray(navfn.navigation(J2, goal, 1.0, factored=False))[fin],
+                                   rtol=1e-5, atol=1e-5)
     same, info = navfn.replan(T, J, J, goal, 1.0)
     assert info["cells"] == 0 and np.array_equal(np.asarray(same), np.asarray(T))
 
@@ -245,3 +251,24 @@ def test_goal_cells_against_brute_force(H, W, h, k, u, snap):
     ref = D <= h * (1 + 1e-6)
     assert np.array_equal(fixed, ref) and ref.any()
     np.testing.assert_allclose(dist[ref], D[ref], rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(H=st.integers(1, 12), W=st.integers(1, 12), seed=st.integers(0, 100))
+def test_shear_layout_against_loops(H, W, seed):
+    """S[d, i] = A[i, d − i] (the anti-diagonal layout of the sweeps), fill outside; unshear inverts."""
+    A = np.random.default_rng(seed).random((H, W)).astype(np.float32)
+    S = np.asarray(eikonal._shear(jnp.asarray(A), np.inf))
+    ref = np.full((H + W - 1, H), np.inf, np.float32)
+    for i in range(H):
+        for j in range(W):
+            ref[i + j, i] = A[i, j]
+    assert np.array_equal(S, ref)
+    assert np.array_equal(np.asarray(eikonal._unshear(jnp.asarray(S), H, W)), A)
+    M = A > 0.5
+    Sb = np.asarray(eikonal._shear(jnp.asarray(M), True))
+    refb = np.ones((H + W - 1, H), bool)
+    for i in range(H):
+        for j in range(W):
+            refb[i + j, i] = M[i, j]
+    assert np.array_equal(Sb, refb)

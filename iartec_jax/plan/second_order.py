@@ -1,0 +1,194 @@
+"""Second-order navigation function: `navigation(..., order=2)` (thesis §7.2's E* update made
+second-order; an option beside the first-order E* scheme of `plan.eikonal`).
+
+Two changes to the factored upwind update, both local:
+
+- Along each axis, the one-sided derivative of τ = T/T0 is taken over two cells,
+  σ(3τ_c − 4τ_1 + τ_2)/(2h), where the upwind neighbour n1 and the next cell n2 on that side are
+  reached, T(n2) ≤ T(n1) (the stencil follows the flow) and the cost is smooth along c, n1, n2
+  (second difference ≤ SMOOTH·J_c; blended with the first-order step up to twice that, so T is
+  continuous in J). In the solve this is the first-order equation with the neighbour's τ
+  replaced by (4τ_1 − τ_2)/3 and the cell size by 2h/3.
+- Elsewhere the step is first order, and where it crosses a cost jump (J_1 ≠ J_c) it is charged
+  half a cell of each medium: the derivative along the face is continuous, so the normal
+  derivative is √(J_1² − g_t²) in the neighbour's half and g_n in this cell's (g: this cell's
+  gradient). This is exact for a straight interface along the grid, where E*'s rule (the whole
+  step at J_c) overestimates by up to h·J_c/2 and the error then travels with the rays.
+  The correction depends on g, which the corrected solve changes: a fixed point, iterated
+  INTERFACE_ITERATIONS times.
+
+Sweeps replace values by their update (no min: the update is not monotone) and start from the
+goal values alone; rounds end when one Jacobi pass moves no value by more than tol. Measured in
+benchmarks/plan.py against scikit-fmm order 2 and exact solutions.
+
+Grid convention and units as in `plan.eikonal`: T [cost units], J [cost/m], h [m].
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from iartec_jax.plan import eikonal as E
+
+INF = jnp.inf
+# Passes of the interface fixed point. Its error alternates in sign and about halves per pass;
+# on the benchmark's interface (256², slowness 1 | 2) the max error is 0.38 h after one pass,
+# 0.064 h after two and 0.037 h after four, at 1, 1.5 and 2.8 times the solve time of one.
+INTERFACE_ITERATIONS = 2
+# Smoothness scale of the cost along a stencil: the two-cell stencil is used in full where the
+# second difference |J_c − 2J_1 + J_2| ≤ SMOOTH·J_c, the first-order step with the interface
+# correction where it is ≥ 2·SMOOTH·J_c, blended linearly between, so T is continuous in J. The
+# blend's slope bounds ∂T/∂J there; 0.05 made it steep (finite differences over 1 % of J already
+# left the linear range on random maps), 0.25 does not, and a jump by a factor 1.5 or more still
+# gets the interface rule.
+SMOOTH = 0.25
+
+
+def _side(T1a, T2a, T01a, T02a, J1a, J2a, T1b, T2b, T01b, T02b, J1b, J2b, J):
+    """One axis: the upwind side (smaller first-neighbour T; a = the −1 side, σ = +1). Returns σ,
+    whether n1 is reached, the effective neighbour τ and stencil factor k of the blended stencil,
+    the weight of the interface correction (1 − smoothness of the cost) and n1's cost."""
+    use_a = T1a <= T1b
+    pick = lambda x, y: jnp.where(use_a, x, y)                              # noqa: E731
+    T1, T2, T01, T02, J1, J2 = (pick(T1a, T1b), pick(T2a, T2b), pick(T01a, T01b), pick(T02a, T02b),
+                                pick(J1a, J1b), pick(J2a, J2b))
+    sig = jnp.where(use_a, 1.0, -1.0)
+    f1 = jnp.isfinite(T1)
+    t1 = E._tau(T1, f1, T01)
+    # smoothness of the cost along c, n1, n2 (1: smooth; 0: a jump)
+    cj = jnp.isfinite(J1) & jnp.isfinite(J2) & jnp.isfinite(J) & (J > 0)
+    z1, z2, jr = jnp.where(cj, J1, 0.0), jnp.where(cj, J2, 0.0), jnp.where(cj, J, 1.0)
+    smooth = jnp.where(cj, jnp.clip(2.0 - jnp.abs(jr - 2.0 * z1 + z2) / (SMOOTH * jr), 0.0, 1.0), 0.0)
+    avail = f1 & jnp.isfinite(T2) & (T2 <= T1) & cj
+    w = jnp.where(avail, smooth, 0.0)
+    t2 = E._tau(T2, avail, T02)
+    k = 1.0 + 0.5 * w
+    t = ((1.0 - w) * t1 + w * (2.0 * t1 - 0.5 * t2)) / k      # (1−w)(τ−t1) + w(1.5τ − 2t1 + t2/2) = k(τ − t)
+    return sig, f1, t, k, 1.0 - smooth, J1
+
+
+def _half_step(s_n, s, g_t, g_n, h):
+    """Correction [cost units] to an upwind neighbour's T across a face where the cost jumps from
+    s_n (neighbour) to s (this cell), given this cell's derivative along the face g_t and across
+    it g_n: ½h(√(s_n² − g_t²) − g_n); 0 where s_n = s or s_n is inf."""
+    use = jnp.isfinite(s_n) & (s_n != s)
+    sn = jnp.where(use, s_n, 0.0)                     # no inf in the unused branch (NaN-free gradients)
+    k = sn * sn - g_t * g_t
+    root = jnp.sqrt(jnp.where(k > 0, k, 1.0))
+    c = 0.5 * h * (jnp.where(k > 0, root, 0.0) - g_n)
+    return jnp.where(use, c, 0.0)
+
+
+def local_update2(Tc, nb, T0nb, Jnb, J, T0c, gy, gx, h):
+    """Second-order candidate T of every cell (vectors of one shape; inf where unreachable or an
+    obstacle). nb, T0nb, Jnb: T, T0 and cost of the neighbours, each a tuple (up1, up2, down1,
+    down2, left1, left2, right1, right2), up2 being two cells up."""
+    sy, fy, ty, ky, ay, Jy = _side(*nb[0:2], *T0nb[0:2], *Jnb[0:2], *nb[2:4], *T0nb[2:4], *Jnb[2:4], J)
+    sx, fx, tx, kx, ax, Jx = _side(*nb[4:6], *T0nb[4:6], *Jnb[4:6], *nb[6:8], *T0nb[6:8], *Jnb[6:8], J)
+    ok = jnp.isfinite(J)
+    s = jnp.where(ok, J, 0.0)
+    inv = jnp.where(T0c > 0, 1.0 / jnp.where(T0c > 0, T0c, 1.0), 0.0)           # T0c·Δτ = correction
+    tau, Dy, Dx = _solve(sy, ty, fy, ky, sx, tx, fx, kx, s, T0c, gy, gx, h)
+    for _ in range(INTERFACE_ITERATIONS):
+        cy = jnp.where(fy, ay * _half_step(Jy, s, Dx, Dy, h), 0.0)
+        cx = jnp.where(fx, ax * _half_step(Jx, s, Dy, Dx, h), 0.0)
+        tau, Dy, Dx = _solve(sy, ty + cy * inv, fy, ky, sx, tx + cx * inv, fx, kx, s, T0c, gy, gx, h)
+    good = ok & jnp.isfinite(tau)
+    return jnp.where(good, jnp.where(good, tau, 0.0) * T0c, INF)
+
+
+def _solve(sy, ty, fy, ky, sx, tx, fx, kx, s, T0c, gy, gx, h):
+    """`eikonal._solve_local` with per-axis effective cell sizes h/k, given neighbour τ directly."""
+    return E._solve_local_tau(sy, ty, fy, sx, tx, fx, s, T0c, gy, gx, h / ky, h / kx)
+
+
+def jacobi_update2(T, J, fac: E.Factor, fixed, h):
+    """The second-order local update applied to every cell at once."""
+    p = jnp.pad(T, 2, constant_values=INF)
+    q = jnp.pad(fac.T0, 2, constant_values=1.0)
+    j = jnp.pad(J, 2, constant_values=INF)
+    H, W = T.shape
+
+    def nbrs(a):
+        c = lambda dr, dc: a[2 + dr:2 + dr + H, 2 + dc:2 + dc + W]            # noqa: E731
+        return (c(-1, 0), c(-2, 0), c(1, 0), c(2, 0), c(0, -1), c(0, -2), c(0, 1), c(0, 2))
+
+    cand = local_update2(T, nbrs(p), nbrs(q), nbrs(j), J, fac.T0, fac.gy, fac.gx, h)
+    return jnp.where(fixed, T, cand)
+
+
+# ---- sheared sweeps (layout of `eikonal`: S[d, i] = A[i, d − i]) -----------------------------
+
+def _shift(S, k, fill):
+    """S[d + k] along the diagonal axis (fill beyond the ends)."""
+    pad = jnp.full((abs(k), S.shape[1]), fill, S.dtype)
+    return jnp.concatenate([S[k:], pad]) if k > 0 else jnp.concatenate([pad, S[:k]])
+
+
+def prepare2(J, fac: E.Factor, fixed, orientations=E.ORIENTATIONS):
+    """Per orientation, the sheared statics of a second-order sweep: cost, fixed mask, T0,
+    gradient, and T0 and cost on the diagonals d−1, d−2, d+1, d+2."""
+    out = []
+    for fr, fc in orientations:
+        gy = E._flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
+        gx = E._flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
+        S0 = E._shear(E._flip(fac.T0, fr, fc), 1.0)
+        Sj = E._shear(E._flip(J, fr, fc), INF)
+        out.append((Sj, E._shear(E._flip(fixed, fr, fc), True), S0, E._shear(gy, 0.0), E._shear(gx, 0.0))
+                   + tuple(_shift(S0, k, 1.0) for k in (-1, -2, 1, 2))
+                   + tuple(_shift(Sj, k, INF) for k in (-1, -2, 1, 2)))
+    return tuple(out)
+
+
+def _nbrs(m1, m2, p1, p2, fill):
+    """(up1, up2, down1, down2, left1, left2, right1, right2) of a diagonal from the diagonals
+    d−1, d−2 (m) and d+1, d+2 (p): up k = m_k shifted down k places, left k = m_k, and so on."""
+    f1, f2 = jnp.full((1,), fill, m1.dtype), jnp.full((2,), fill, m1.dtype)
+    return (jnp.concatenate([f1, m1[:-1]]), jnp.concatenate([f2, m2[:-2]]),
+            jnp.concatenate([p1[1:], f1]), jnp.concatenate([p2[2:], f2]), m1, m2, p1, p2)
+
+
+def _sweep2(T, static, h):
+    """One second-order Gauss–Seidel sweep in the (+row, +col) order of T. Values are replaced by
+    their update (not min'ed: the second-order update may raise a first-order value)."""
+    H, W = T.shape
+    St = E._shear(T, INF)
+    xs = (St, _shift(St, 1, INF), _shift(St, 2, INF)) + static
+
+    def step(carry, x):
+        m1, m2 = carry
+        tc, p1, p2, jc, fc, t0c, gyc, gxc = x[:8]
+        nb = _nbrs(m1, m2, p1, p2, INF)
+        T0nb = _nbrs(*x[8:12], 1.0)
+        Jnb = _nbrs(*x[12:16], INF)
+        cand = local_update2(tc, nb, T0nb, Jnb, jc, t0c, gyc, gxc, h)
+        new = jnp.where(fc | ~jnp.isfinite(cand), tc, cand)
+        return (new, m1), new
+
+    init = (jnp.full((H,), INF), jnp.full((H,), INF))
+    _, out = jax.lax.scan(step, init, xs)
+    return E._unshear(out, H, W)
+
+
+def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
+           orientations=E.ORIENTATIONS):
+    """Rounds of second-order sweeps (one per orientation) from T_init (the goal values, inf
+    elsewhere; or a previous solution) until one Jacobi pass moves no value by more than
+    tol·(1+|T|). Returns (T, rounds)."""
+    prepared = prepare2(J, fac, fixed, orientations)
+
+    def cond(c):
+        return (c[1] < max_rounds) & c[2]
+
+    def body(c):
+        T, k, _ = c
+        for (fr, fc), st in zip(orientations, prepared):
+            T = E._flip(_sweep2(E._flip(T, fr, fc), st, h), fr, fc)
+        Tj = jacobi_update2(T, J, fac, fixed, h)
+        both = jnp.isfinite(Tj) & jnp.isfinite(T)
+        d = jnp.where(both, jnp.abs(Tj - jnp.where(both, T, 0.0)), 0.0)
+        moved = jnp.any(d > tol * (1.0 + jnp.where(both, jnp.abs(T), 0.0))) | jnp.any(jnp.isfinite(Tj) & ~jnp.isfinite(T))
+        return T, k + 1, moved
+
+    T, k, _ = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True)))
+    return T, k
