@@ -14,8 +14,11 @@ benchmarks/plan.py against scikit-fmm order 2).
 
 Sweeps run along anti-diagonals: in a (+row, +col) Gauss–Seidel sweep the cells of one
 anti-diagonal depend only on the previous one, so each diagonal is one vector update (a parallel
-fast sweeping method, Detrixhe et al. 2013) inside a `lax.scan`; four orientations per round,
-rounds until no value changes by more than `tol`.
+fast sweeping method, Detrixhe et al. 2013) inside a `lax.scan`. A round runs the four
+orientations' sweeps together from the same field, stacked in one scan, and keeps the cell-wise
+min (TOGETHER; measured 1.2–1.6× faster than one after another on the benchmark's maps, about
+even on obstacle fields and mazes, which need more rounds); rounds until a Jacobi pass finds no
+value its update would lower by more than `tol`.
 
 Soft-min relaxation (optional, `mu` > 0 [cost units], plain scheme): each axis's upwind value is
 −μ log(e^(−a/μ) + e^(−b/μ)) instead of min(a, b), so T and its gradient vary smoothly where the

@@ -116,8 +116,8 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     gradients, T lower by O(softness)); 0 = exact (default).
     order: 1 = E*'s first-order update (default; fastest); 2 = the second-order update of
     `plan.second_order` (two-cell stencils where the cost is smooth, half-cell charging across
-    cost jumps: 7–50× smaller error than scikit-fmm order 2 in benchmarks/plan.py, about 2× the
-    time of order 1).
+    cost jumps; in benchmarks/plan.py its mean error is 0.08–0.09× scikit-fmm order 2's at a
+    straight interface and 0.004–0.015× in a smooth medium, at 2–5× scikit-fmm's time).
     jit-able (goal, h, factored, softness, order static) and differentiable in `cost`."""
     if softness < 0:
         raise PlanError(f"softness must be ≥ 0, got {softness}")
