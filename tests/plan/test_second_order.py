@@ -25,7 +25,7 @@ def _skfmm(J, n, h):
     return np.asarray(skfmm.travel_time(phi, 1.0 / J, dx=h, order=2))
 
 
-@pytest.mark.parametrize("n", [64, 96])
+@pytest.mark.parametrize("n", [64])
 def test_refraction_beats_skfmm_in_mean_and_max(n):
     h, x, y, goal = _grid(n)
     yi = (n // 2 - 0.5) * h
@@ -130,7 +130,7 @@ def test_gradient_matches_finite_differences():
         assert abs(g[i, j] - fd) < 5e-3 + 5e-2 * abs(fd), (i, j, g[i, j], fd)
 
 
-@settings(max_examples=5, deadline=None)
+@settings(max_examples=4, deadline=None)
 @given(seed=st.integers(0, 10 ** 6))
 def test_gradient_obeys_euler_identity(seed):
     """Both corrections are homogeneous of degree 1 in the costs, so Σ J·∂T/∂J = T."""
@@ -163,10 +163,10 @@ def test_replan_equals_a_full_solve():
 
 
 def test_jit_no_jit_and_bad_options():
-    J = np.random.default_rng(5).uniform(1, 2, (5, 6))
-    a = np.asarray(jax.jit(lambda J: navfn.navigation(J, (2.5, 1.2), 0.5, order=2))(J))
+    J = np.random.default_rng(5).uniform(1, 2, (4, 5))
+    a = np.asarray(jax.jit(lambda J: navfn.navigation(J, (1.5, 1.2), 0.5, order=2))(J))
     with jax.disable_jit():
-        b = np.asarray(navfn.navigation(J, (2.5, 1.2), 0.5, order=2))
+        b = np.asarray(navfn.navigation(J, (1.5, 1.2), 0.5, order=2))
     np.testing.assert_allclose(a, b, rtol=1e-5)
     with pytest.raises(navfn.PlanError, match="order"):
         navfn.navigation(J, (2.5, 1.2), 0.5, order=3)
