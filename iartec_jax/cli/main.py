@@ -4,18 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from iartec_jax.cli import classify, plan, sim, soil, visual
+from iartec_jax.cli import classify, mission, plan, sim, soil, visual
 from iartec_jax.cli.common import CLIError, emit_json
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="iartec", description="iartec-jax: terrain-aware legged locomotion in JAX")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{demo,soil,sim,classify,camera,plan}")
-    d = sub.add_parser("demo", help="the main job on built-in defaults: experiments, a fit, predictions + figures")
-    d.add_argument("--out", default="iartec-demo", help="output folder (default ./iartec-demo)")
-    d.add_argument("--soil", default="dry_sand", help="reference soil (default dry_sand)")
-    d.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
-    d.set_defaults(func=soil.main_demo)
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{demo,mission,soil,sim,classify,camera,plan}")
+    mission.add_parsers(sub)
     soil.add_parser(sub)
     sim.add_parser(sub)
     classify.add_parser(sub)

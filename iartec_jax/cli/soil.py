@@ -12,7 +12,13 @@ from iartec_jax.cli.common import CLIError, Progress, plot_force_log
 
 def add_parser(sub) -> None:
     p = sub.add_parser("soil", help="foot–soil contact: experiments, fits, predictions")
-    s = p.add_subparsers(dest="soil_cmd", required=True, metavar="{experiment,fit,predict,list}")
+    s = p.add_subparsers(dest="soil_cmd", required=True, metavar="{demo,experiment,fit,predict,list}")
+
+    d = s.add_parser("demo", help="reference experiments on a soil, a PTP fit, predictions of unseen experiments + figures")
+    d.add_argument("--out", default="iartec-soil-demo", help="output folder (default ./iartec-soil-demo)")
+    d.add_argument("--soil", default="dry_sand", help="reference soil (default dry_sand)")
+    d.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
+    d.set_defaults(func=main_demo)
 
     e = s.add_parser("experiment", help="run a reference experiment on a reference soil → force log CSV")
     e.add_argument("name", help="profile name (see `iartec soil list`)")
@@ -180,7 +186,7 @@ def cmd_list(args) -> dict:
 
 
 def main_demo(args) -> dict:
-    """`iartec demo`: reference experiments on dry sand, a fit, predictions of unseen experiments."""
+    """`iartec soil demo`: reference experiments on dry sand, a fit, predictions of unseen experiments."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {}

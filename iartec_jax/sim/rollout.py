@@ -45,9 +45,9 @@ BELLY_R = 0.04    # radius of the four belly contact spheres [m]
 
 
 class SimState(NamedTuple):
-    """Final state of a walk: MJX data, contact states of the 6 feet and 4 belly points (PenaltyState
-    with fields (10, …), and the class each stands in, −1 in the air), winding
-    temperatures (24,) [°C]."""
+    """State of a walk: MJX data d; contact: ((PenaltyState of the 6 feet and 4 belly points with
+    fields (10, …), the PTP bed or None), class each point stands in (10,), −1 in the air);
+    winding temperatures temp (24,) [°C]."""
 
     d: mjx.Data
     contact: PenaltyState
@@ -59,7 +59,8 @@ class WalkLog(NamedTuple):
     t (S,) [s]; channels (S, 215) (sensors.channel_names); body_pos (S, 3) [m]; up_z (S,) body up-axis
     z component; sinkage (S, 6) [m] below the local ground; contact (S, 6) 0/1; foot_force (S, 6, 3)
     [N]; cls (S,) terrain class under the body; cell (S, 2) map cell (ix, iy) under the body;
-    energy (S,) positive mechanical work of the joints since the last sample [J]."""
+    energy (S,) positive mechanical work of the joints since the last sample [J]; foot_pos (S, 6, 3)
+    lowest points of the six foot spheres (the contact points) [m]; body_yaw (S,) heading [rad]."""
 
     t: jax.Array
     channels: jax.Array
@@ -71,6 +72,8 @@ class WalkLog(NamedTuple):
     cls: jax.Array
     cell: jax.Array
     energy: jax.Array
+    foot_pos: jax.Array
+    body_yaw: jax.Array
 
 
 def ptp_class_params(soil: BekkerSoil, hz: float, n_levels: int):
@@ -175,25 +178,14 @@ def _start(sim: Sim, world: World, start, dtype):
     return mjx.forward(sim.mx, d)
 
 
-def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: int, start=(0.0, 0.0, 0.0)):
-    """Walk `n_steps` physics steps (dt = sim.dt) in `world`.
-
-    Args: params: SimParams; world: World; command: (3,) (v_x [m/s], v_y [m/s], ω [rad/s]) in the
-    body frame, or (S, 3) one per log sample; key: PRNG key (sensor noise); n_steps: a multiple of
-    sim.substeps (static); start: (x, y, yaw) [m, m, rad].
-    Returns (SimState, WalkLog). Pure: jit with n_steps static, vmap over any of params, world,
-    command, key (see rollout_batch).
-    """
-    if n_steps <= 0 or n_steps % sim.substeps:
-        raise ValueError(f"n_steps={n_steps} must be a positive multiple of {sim.substeps} (the sensor period)")
-    S, K = n_steps // sim.substeps, sim.substeps
-    dtype = world.soil.k_phi.dtype
-    command = jnp.asarray(command, dtype)
-    cmd = jnp.broadcast_to(command, (S, 3)) if command.ndim == 1 else command
-    if cmd.shape != (S, 3):
-        raise ValueError(f"command must be (3,) or ({S}, 3), got {command.shape}")
+def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32):
+    """(init, sample) of a walk in `world`: `init(start)` → the standing SimState at start (x, y, yaw)
+    [m, m, rad]; `sample(state, command, key)` → (state, WalkLog row): one sensor period
+    (sim.substeps physics steps) under the body-frame command (v_x [m/s], v_y [m/s], ω [rad/s]).
+    Pure jnp: `rollout` scans `sample` over a command sequence; a closed-loop caller (the mission
+    loop) computes each command from the state and scans its own controller around `sample`."""
+    K = sim.substeps
     mx, feet, R, dt = sim.mx, jnp.asarray(sim.feet), sim.radius, sim.dt
-    d0 = _start(sim, world, jnp.asarray(start, dtype), dtype)
     # contact points: the six feet, and four belly spheres under the body box's corners (the body
     # rests on its belly where the feet sink deep, as in snow, instead of passing through the ground)
     bx, by, bz = (v / 2 for v in sim.geometry.body_size)
@@ -254,9 +246,9 @@ def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: in
         pw = jnp.abs(d.actuator_force[sim.idx["act"]] * d.qvel[sim.idx["jv"]])
         return (d, (cs, held), e + jnp.sum(pw) * dt), (f, low, sink)
 
-    def sample(carry, inp):
-        d, cs, temp = carry
-        c, k = inp
+    def sample(state: SimState, c, k):
+        d, cs, temp = state
+        c = jnp.asarray(c, dtype)
         v_feet, v_body = foot_velocity(d), d.qvel[:3]
         (d, cs, e), (f, low, sink) = jax.lax.scan(
             lambda cr, x: physics(cr, x, c), (d, cs, jnp.zeros((), dtype)), None, length=K)
@@ -267,21 +259,46 @@ def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: in
         ch, temp, _ = measure(sim.idx, d, temp, f, low, acc, body_acc, K * dt, k, params.noise)
         body = d.qpos[:3]
         _, cls = ground(world, body[:2])
-        out = WalkLog(t=d.time, channels=ch, body_pos=body, up_z=d.xmat[1, 2, 2], sinkage=sink,
-                      contact=(sink > 0).astype(dtype), foot_force=f, cls=cls, cell=cell_of(world, body[:2]), energy=e)
-        return (d, cs, temp), out
+        xm = d.xmat[1]
+        out = WalkLog(t=d.time, channels=ch, body_pos=body, up_z=xm[2, 2], sinkage=sink,
+                      contact=(sink > 0).astype(dtype), foot_force=f, cls=cls, cell=cell_of(world, body[:2]), energy=e,
+                      foot_pos=low, body_yaw=jnp.arctan2(xm[1, 0], xm[0, 0]))
+        return SimState(d, cs, temp), out
 
-    bed0 = None
-    if use_ptp:
-        st = ptp.init_state(sim.ptp_grid, dtype=jnp.float32)
-        low6 = points(d0)[:6]
-        bed0 = ((st.N, st.zb_prev, st.zs), (low6.astype(jnp.float32), jnp.zeros(6, jnp.float32),
-                                            jnp.zeros((6, 2), jnp.float32), jnp.zeros(6, jnp.float32)))
-    cs0 = ((PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), bed0), jnp.full(10, -1, jnp.int32))
-    temp0 = jnp.full(24, T_AMB, dtype)
+    def init(start) -> SimState:
+        d0 = _start(sim, world, jnp.asarray(start, dtype), dtype)
+        bed0 = None
+        if use_ptp:
+            st = ptp.init_state(sim.ptp_grid, dtype=jnp.float32)
+            low6 = points(d0)[:6]
+            bed0 = ((st.N, st.zb_prev, st.zs), (low6.astype(jnp.float32), jnp.zeros(6, jnp.float32),
+                                                jnp.zeros((6, 2), jnp.float32), jnp.zeros(6, jnp.float32)))
+        cs0 = ((PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), bed0), jnp.full(10, -1, jnp.int32))
+        return SimState(d0, cs0, jnp.full(24, T_AMB, dtype))
+
+    return init, sample
+
+
+def rollout(sim: Sim, params: SimParams, world: World, command, key, n_steps: int, start=(0.0, 0.0, 0.0)):
+    """Walk `n_steps` physics steps (dt = sim.dt) in `world`.
+
+    Args: params: SimParams; world: World; command: (3,) (v_x [m/s], v_y [m/s], ω [rad/s]) in the
+    body frame, or (S, 3) one per log sample; key: PRNG key (sensor noise); n_steps: a multiple of
+    sim.substeps (static); start: (x, y, yaw) [m, m, rad].
+    Returns (SimState, WalkLog). Pure: jit with n_steps static, vmap over any of params, world,
+    command, key (see rollout_batch).
+    """
+    if n_steps <= 0 or n_steps % sim.substeps:
+        raise ValueError(f"n_steps={n_steps} must be a positive multiple of {sim.substeps} (the sensor period)")
+    S = n_steps // sim.substeps
+    dtype = world.soil.k_phi.dtype
+    command = jnp.asarray(command, dtype)
+    cmd = jnp.broadcast_to(command, (S, 3)) if command.ndim == 1 else command
+    if cmd.shape != (S, 3):
+        raise ValueError(f"command must be (3,) or ({S}, 3), got {command.shape}")
+    init, sample = walker(sim, params, world, dtype)
     keys = jax.random.split(key, S)
-    (d, cs, temp), log = jax.lax.scan(sample, (d0, cs0, temp0), (cmd, keys))
-    return SimState(d, cs, temp), log
+    return jax.lax.scan(lambda st, ck: sample(st, *ck), init(start), (cmd, keys))
 
 
 def metrics(sim: Sim, log: WalkLog, start=None) -> dict:

@@ -34,6 +34,10 @@ TERRAINS: dict[str, dict] = {
                  damping=80.0, roughness=0.0, correlation=0.1,
                  source="rigid floor as a very stiff soil (~3 mm under a 60 mm foot at a third of the "
                         "robot's weight); friction of rubber on tile; project choice"),
+    "pavement": dict(soil=dict(k_c=0.0, k_phi=5e7, n=1.0, c=0.0, phi=38 * _DEG, K=2e-3, gamma=2.2e4, k_e=1e10),
+                     damping=80.0, roughness=0.003, correlation=0.05,
+                     source="asphalt or paving stones: a rigid floor slightly less stiff than tile, higher "
+                            "friction, millimetre roughness; project choice"),
     "grass": dict(soil=dict(k_c=5.0e3, k_phi=1.2e6, n=0.7, c=4.0e3, phi=30 * _DEG, K=0.03, gamma=15e3, k_e=1e8),
                   damping=80.0, roughness=0.008, correlation=0.15,
                   source="no published Bekker set for turf: sandy loam (Wong Table 2.3) with root "

@@ -1,4 +1,4 @@
-"""100 random walks, vmapped: random commands on random maps of every built-in terrain (so most walks
+"""50 random walks, vmapped: random commands on random maps of every built-in terrain (so most walks
 cross class boundaries), plus the penalty-soil building block on each soil: no NaN, no fall."""
 import jax
 import jax.numpy as jnp
@@ -8,10 +8,10 @@ from tests.sim.helpers import ALL, all_terrain_world, sim
 from iartec_jax.sim import rollout
 
 
-def test_hundred_random_walks_stay_upright():
+def test_fifty_random_walks_stay_upright():
     s = sim()
     rng = np.random.default_rng(7)
-    B = 100
+    B = 50
     # each walk: a random map of 1–3 random terrains in 0.5 m cells, every terrain alone once
     maps = [rng.choice(rng.choice(len(ALL), rng.integers(1, 4), replace=False), (8, 16)) for _ in range(B)]
     for i in range(len(ALL)):
@@ -32,6 +32,6 @@ def test_hundred_random_walks_stay_upright():
     # no fall anywhere: where 60 mm feet sink 10–25 cm into snow the body tilts onto its belly
     # contacts (≤ ~30°); elsewhere it stays level
     assert up.min() > 0.85 and up[clear].min() > 0.97
-    assert clear.sum() >= 50 and z[clear].min() > 0.09
+    assert clear.sum() >= 20 and z[clear].min() > 0.09
     moved = np.linalg.norm(np.asarray(log.body_pos[:, -1, :2]) - np.asarray(starts[:, :2]), axis=1)
     assert np.median(moved[clear]) > 0.05

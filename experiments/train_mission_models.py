@@ -1,0 +1,155 @@
+"""Train the two classifiers the mission ships with (iartec_jax/data/models/), with provenance.
+
+- visual.{npz,json}: the fused visual pipeline (`vision.terrain`) on the head camera's own
+  inverse-perspective cell patches (`mission.remote.cell_patches`), rendered from every ground
+  photograph of a folder `<class>/<image>` (default ../shared/data/textures) laid on flat ground at
+  random poses, pans, texture scales, lighting, blur and noise; accuracy on photographs held out
+  (half of each class's photographs) is measured first and recorded, then the model is refitted on all.
+- proprio.{npz,json}: the default node chain (`classify.chain`) on simulated walks (`sim.runs`) on
+  each terrain class, with the mission's speeds and turn rates, at the mission's log rate;
+  run-grouped cross-validation accuracy recorded.
+Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 6]
+       [--views-per-photo 8] [--skip-visual] [--skip-proprio] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from iartec_jax.mission import remote, textures
+from iartec_jax.mission.grid import NavGrid
+from iartec_jax.vision import terrain, views
+
+ROOT = Path(__file__).resolve().parent.parent
+PATCH = 40
+VISUAL_SPEC = terrain.VisualSpec(pipeline="fused", size=PATCH, scales=(1.0, 1.5), n_features=(16, 4), words=(32, 16),
+                                 kmeans_iter=30, vocab_sample=20000, C=(0.01, 0.1, 1.0))
+MISSION_TERRAINS = ("tile", "pavement", "grass", "sand", "gravel")
+MISSION_RATE = 50.0
+
+
+def photo_patches(photo, n_views: int, rng, head=remote.HeadCamera(), cell: float = 0.25, per_view: int = 40):
+    """Cell patches (n, PATCH, PATCH, 3) of one photograph laid on flat ground, seen by the head
+    camera from random poses (height, heading, pan, tilt), texture sizes 0.7–1.5 m."""
+    side = 8.0
+    flat = SimpleNamespace(classes=np.zeros((16, 16), int), cell=side / 16, origin=(-side / 2, -side / 2))
+    grid = NavGrid(origin=(-side / 2, -side / 2), cell=cell, shape=(int(side / cell),) * 2)
+    out = []
+    for _ in range(n_views):
+        ground, ext = textures.ground_image(flat, [photo], [rng.uniform(0.7, 1.5)], seed=int(rng.integers(1 << 30)))
+        pose = (rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(0.2, 0.3))
+        cam = remote.head_camera(head, pose, rng.uniform(-np.pi, np.pi), float(rng.choice(head.pans)))
+        img = remote.render(cam, ground, ext, head.size, rng)
+        P = remote.cell_patches(cam, img, grid, PATCH)
+        if len(P.cells):
+            k = rng.choice(len(P.cells), min(per_view, len(P.cells)), replace=False)
+            out.append(P.patches[k])
+    return np.concatenate(out) if out else np.zeros((0, PATCH, PATCH, 3), np.float32)
+
+
+def visual_data(photos, classes, n_views, seed):
+    rng = np.random.default_rng(seed)
+    X, y, g = [], [], []
+    for i, ph in enumerate(photos):
+        P = photo_patches(ph.image, n_views, rng)
+        X.append(P)
+        y += [classes.index(ph.label)] * len(P)
+        g += [i] * len(P)
+        print(f"  {ph.label}/{Path(ph.path).name}: {len(P)} patches", file=sys.stderr, flush=True)
+    return np.concatenate(X), np.asarray(y), np.asarray(g)
+
+
+def train_visual(photo_dir, out, n_views, seed=0) -> dict:
+    from iartec_jax.vision import model as vmodel
+
+    photos, classes = views.load_folder(photo_dir)
+    photos = [views.Photo(p.label, p.path, _shrink(p.image)) for p in photos]
+    X, y, g = visual_data(photos, classes, n_views, seed)
+    # held-out photographs: every other photograph of each class (sorted by name) is tested
+    held = np.zeros(len(photos), bool)
+    for c in classes:
+        idx = [i for i, p in enumerate(photos) if p.label == c]
+        held[idx[1::2]] = True
+    te = held[g]
+    t0 = time.perf_counter()
+    m = terrain.fit(VISUAL_SPEC, X[~te], y[~te], classes, seed, groups=g[~te])
+    acc = float(np.mean(terrain.predict(m, X[te]) == y[te]))
+    per = {c: float(np.mean(terrain.predict(m, X[te & (y == k)]) == k)) for k, c in enumerate(classes) if np.any(te & (y == k))}
+    print(f"visual: held-out photographs, patch accuracy {100 * acc:.1f} % "
+          f"({', '.join(f'{c} {100 * v:.0f} %' for c, v in per.items())}), {time.perf_counter() - t0:.0f} s", flush=True)
+    m = terrain.fit(VISUAL_SPEC, X, y, classes, seed, groups=g)
+    prov = dict(trained_by="experiments/train_mission_models.py", photos=[str(Path(p.path).relative_to(Path(photo_dir).resolve().parent)
+                                                                          if Path(p.path).is_absolute() else p.path) for p in photos],
+                photo_licences="CC0 ground photographs; sources in the photo folder's README", n_patches=int(len(y)),
+                views_per_photo=n_views, seed=seed, held_out_accuracy=acc, held_out_per_class=per,
+                patch=PATCH, head=dataclasses.asdict(remote.HeadCamera()))
+    vmodel.save(m, out / "visual", prov)
+    return prov
+
+
+def _shrink(img, side: int = 256):
+    import cv2
+
+    s = min(img.shape[:2])
+    img = img[:s, :s]
+    return cv2.resize(img, (side, side), interpolation=cv2.INTER_AREA) if s > side else img
+
+
+def train_proprio(out, walks_per_class, seed=0) -> dict:
+    from iartec_jax.classify import chain, datasets, model, spec as cspec
+    from iartec_jax.sim import runs
+
+    plan = runs.batch_plan(walks_per_class * len(MISSION_TERRAINS), list(MISSION_TERRAINS), seed=seed,
+                           speed=(0.12, 0.25), lateral=0.0, turn=0.4)
+    sim = runs.batch_sim(MISSION_RATE, "penalty", plan, 20.0)
+    spec = cspec.load_spec(None)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        runs.run_batch(sim, plan, 20.0, tmp, chunk=10,
+                       progress=lambda i: print(f"  walks {i}/{len(plan)}", file=sys.stderr, flush=True))
+        print(f"proprio: {len(plan)} walks simulated in {time.perf_counter() - t0:.0f} s", flush=True)
+        rs, classes = datasets.load_dataset(tmp, min_seconds=spec["source"]["min_seconds"])
+        data = chain.extract(spec, rs, classes)
+    cv = chain.cross_validate(spec, data)
+    print(f"proprio: run-grouped CV accuracy {100 * cv['accuracy']:.1f} % (balanced {100 * cv['balanced_accuracy']:.1f} %)",
+          flush=True)
+    mdl = chain.fit(spec, data)
+    prov = dict(trained_by="experiments/train_mission_models.py", simulated_walks=len(plan), seconds=20.0,
+                log_rate=MISSION_RATE, terrains=list(MISSION_TERRAINS), seed=seed, cv_accuracy=float(cv["accuracy"]),
+                cv_balanced_accuracy=float(cv["balanced_accuracy"]))
+    model.save(mdl, out / "proprio", prov)
+    return prov
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
+    ap.add_argument("--out", default=str(ROOT / "iartec_jax" / "data" / "models"))
+    ap.add_argument("--walks-per-class", type=int, default=6)
+    ap.add_argument("--views-per-photo", type=int, default=8)
+    ap.add_argument("--skip-visual", action="store_true")
+    ap.add_argument("--skip-proprio", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res = {}
+    if not a.skip_visual:
+        res["visual"] = train_visual(a.photos, out, a.views_per_photo)
+    if not a.skip_proprio:
+        res["proprio"] = train_proprio(out, a.walks_per_class)
+    if a.json:
+        print(json.dumps(res, separators=(",", ":")))
+    return res
+
+
+if __name__ == "__main__":
+    main()

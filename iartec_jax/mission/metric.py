@@ -1,0 +1,90 @@
+"""Λ per terrain class for the planner (thesis §7.5, MTCN), given or learned, and the cost map.
+
+Learned Λ (thesis §9.2, future work there: the robot learns which terrain suits it from its own
+data): each class's embodied cost is the geometric mean, over the chosen metrics (default body
+vibration and energy per metre), of its median per-cell value divided by the best class's; Λ =
+1 / cost, so the best experienced class has Λ = 1 and a class twice as costly Λ = 0.5. A class
+counts as experienced with at least `min_cells` associated cells. Optimism for what has not been
+felt yet: while a class on the current map is unexperienced, it is assumed `1/optimism` times
+better than the best experienced one (Λ = 1 for it, experienced classes scaled by `optimism`), so
+the robot goes to feel it — the exploring first run; once every class on the map is experienced,
+Λ is the embodied ranking alone.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from iartec_jax.plan import mtcn as M
+
+LEARN_METRICS = ("vibration", "energy_per_m")
+OPTIMISM = 0.5
+MIN_CELLS = 3
+
+
+def embodied_costs(experience, metrics=LEARN_METRICS, min_cells: int = MIN_CELLS) -> dict:
+    """{class: dict(n, cost (≥ 1, 1 = best), median per metric)} of the classes with ≥ min_cells cells.
+    experience: [(class, {metric: value})] (store.Store.experience)."""
+    by = {}
+    for c, m in experience:
+        vals = [m.get(k) for k in metrics]
+        if all(v is not None and np.isfinite(v) and v > 0 for v in vals):
+            by.setdefault(c, []).append(vals)
+    med = {c: np.median(np.asarray(v), 0) for c, v in by.items() if len(v) >= min_cells}
+    if not med:
+        return {}
+    best = np.min(np.stack(list(med.values())), 0)
+    return {c: dict(n=len(by[c]), cost=float(np.exp(np.mean(np.log(v / best)))),
+                    **{k: float(x) for k, x in zip(metrics, v)}) for c, v in med.items()}
+
+
+def learned_mtcn(experience, classes, present=(), metrics=LEARN_METRICS, min_cells: int = MIN_CELLS,
+                 optimism: float = OPTIMISM) -> tuple[dict, dict]:
+    """(Λ per class name, embodied_costs) for `classes`; `present`: classes on the current map."""
+    ec = embodied_costs(experience, metrics, min_cells)
+    lam = {c: 1.0 / ec[c]["cost"] for c in ec}
+    untried = [c for c in present if c not in ec]
+    if not ec:
+        return {c: 1.0 for c in classes}, ec
+    scale = optimism if untried else 1.0
+    return {c: scale * lam[c] if c in lam else 1.0 for c in classes}, ec
+
+
+def lambda_vector(mtcn: dict, classes) -> np.ndarray:
+    """Λ (C,) in the order of `classes`; NaN for a class the MTCN does not give (treated as unknown)."""
+    return np.asarray([mtcn.get(c, np.nan) for c in classes], np.float64)
+
+
+def cell_lambda(dist, weight, lam, min_weight: float = 0.2, min_known: float = 0.3) -> np.ndarray:
+    """Λ per cell (H, W), NaN for unknown cells, from the remote map's class distributions (H, W, C),
+    summed confidences (H, W) and Λ per class (C,) (NaN: a class the MTCN does not value).
+
+    Soft class assignment: Λ_cell = Σ_c p(c) Λ_c / Σ_c p(c) over the valued classes, when the cell
+    was seen (weight ≥ min_weight) and the valued classes hold at least `min_known` of its
+    probability; otherwise the cell is unknown. (A near-white tile seen from afar that the camera
+    finds 60 % sand-like and 40 % tile-like is valued as tile when sand has no Λ.)"""
+    lam = np.asarray(lam, np.float64)
+    known = ~np.isnan(lam)
+    p = np.asarray(dist, np.float64)
+    mk = p[..., known].sum(-1)
+    val = (p[..., known] * lam[known]).sum(-1) / np.maximum(mk, 1e-12)
+    ok = (np.asarray(weight) >= min_weight) & (mk >= min_known)
+    return np.where(ok, val, np.nan)
+
+
+def lambda_cost(lam_cells, unknown: str, h: float, footprint: float = 0.25) -> np.ndarray:
+    """J (H, W) [1/m] from Λ per cell (NaN = unknown, treated by the strategy of `plan.mtcn`)."""
+    lc = np.asarray(lam_cells, np.float64)
+    H, W = lc.shape
+    unk = np.isnan(lc)
+    idx = np.where(unk, M.UNKNOWN, np.arange(H * W).reshape(H, W))
+    return np.asarray(M.class_cost(idx, np.nan_to_num(lc, nan=0.0).ravel(), unknown=unknown, footprint=footprint, h=h))
+
+
+def cost_map(class_map, lam, unknown: str, h: float, footprint: float = 0.25) -> np.ndarray:
+    """J (H, W) [1/m] from class indices (UNKNOWN = −1) and Λ per class (NaN: unknown class)."""
+    cm = np.asarray(class_map).copy()
+    lam = np.asarray(lam, np.float64)
+    bad = np.isnan(lam)
+    if bad.any():
+        cm = np.where((cm >= 0) & bad[np.clip(cm, 0, len(lam) - 1)], M.UNKNOWN, cm)
+    return np.asarray(M.class_cost(cm, np.nan_to_num(lam, nan=0.0), unknown=unknown, footprint=footprint, h=h))

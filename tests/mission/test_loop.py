@@ -1,0 +1,140 @@
+"""The iARTEC loop end to end on a small mission world, through the CLI: walk without and with
+iARTEC, the store, the --json line, the HTML report opened in headless Chromium, and the error paths.
+One mission run (one MJX compile) serves every test of this module."""
+import json
+import shutil
+import sqlite3
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from iartec_jax.cli.main import main
+
+pytestmark = pytest.mark.xdist_group("mission")
+
+# 4 m × 2.5 m: tile, a grass band over y ∈ [0.5, 1.5) m; start (0, 0) heading +x, goal 1.6 m ahead
+WORLD = dict(terrains=["tile", "grass"], map=[[0] * 8, [0] * 8, [0] * 8, [1] * 8, [1] * 8], cell=0.5, origin=[-1.0, -1.0],
+             start=[0.0, 0.0, 0.0], goal=[1.6, 0.0], mtcn={"grass": 1.0, "tile": 0.5, "sand": 0.5, "pavement": 0.5,
+                                                          "gravel": 0.5}, seed=1)
+
+
+@pytest.fixture(scope="module")
+def mission_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("mission")
+    (d / "world.json").write_text(json.dumps(WORLD))
+    import io
+    import contextlib
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        rc = main(["mission", "--world", str(d / "world.json"), "--runs", "2", "--max-time", "16", "--store",
+                   str(d / "store.sqlite"), "--report", str(d / "report"), "--json"])
+    return d, rc, out.getvalue()
+
+
+def test_json_line_and_runs(mission_run):
+    d, rc, out = mission_run
+    assert rc == 0
+    s = json.loads(out.strip().splitlines()[-1])
+    for k in ("decision", "alpha", "beta", "map_accuracy", "runs"):
+        assert k in s
+    assert len(s["runs"]) == 4 and [r["iartec"] for r in s["runs"]] == [False, False, True, True]
+    for r in s["runs"]:
+        assert r["reached_goal"], r
+        assert set(r["fraction_on"]) == {"tile", "grass"} and abs(sum(r["fraction_on"].values()) - 1) < 1e-6
+        assert r["path_length_m"] >= 1.2 and r["wall_s"] > 0
+    for r in s["runs"][:2]:                           # uniform map: the straight line over tile
+        assert r["fraction_on"]["tile"] >= 0.9 and r["route"] == "direct"
+    # α = 2, D = 1.6 m, a = 0.5 m → β = 3.2, α* = 2.28: the condition says direct
+    assert s["alpha"] == pytest.approx(2.0) and s["beta"] == pytest.approx(3.2, rel=0.02)
+    assert s["condition"] == "direct"
+    assert 0.0 <= s["map_accuracy"] <= 1.0
+
+
+def test_store_holds_runs_cells_and_associations(mission_run):
+    d, _, _ = mission_run
+    c = sqlite3.connect(d / "store.sqlite")
+    assert c.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    runs = c.execute("SELECT iartec, status, reached_goal FROM runs ORDER BY id").fetchall()
+    assert runs == [(0, "complete", 1), (0, "complete", 1), (1, "complete", 1), (1, "complete", 1)]
+    n_remote = c.execute("SELECT COUNT(*) FROM remote_obs r JOIN runs u ON u.id = r.run_id WHERE u.iartec = 1").fetchone()[0]
+    assert n_remote > 50
+    assert c.execute("SELECT COUNT(*) FROM remote_obs r JOIN runs u ON u.id = r.run_id WHERE u.iartec = 0").fetchone()[0] == 0
+    n_local, n_assoc = (c.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0] for t in ("local_obs", "associations"))
+    assert n_local == n_assoc > 10
+    # the felt cells lie along the walk (start to goal, within the robot's half-width)
+    xy = np.asarray(c.execute("SELECT c.x, c.y FROM local_obs l JOIN cells c ON c.id = l.cell_id").fetchall())
+    assert xy[:, 0].min() > -0.9 and xy[:, 0].max() < 2.5 and np.abs(xy[:, 1]).max() < 0.8
+    m = c.execute("SELECT AVG(vibration), AVG(sinkage), MIN(time_in_cell) FROM local_obs").fetchone()
+    assert m[0] > 0.5 and 0 < m[1] < 0.05 and m[2] >= 0
+    # the proprioceptive classifier labels closed cells of the tile walk mostly as tile
+    lab = c.execute("SELECT l.class FROM local_obs l JOIN runs u ON u.id = l.run_id WHERE u.iartec = 0 AND l.class IS NOT NULL").fetchall()
+    assert len(lab) > 5 and np.mean([x[0] == "tile" for x in lab]) > 0.6
+
+
+def test_report_opens_in_chromium(mission_run, tmp_path):
+    d, _, out = mission_run
+    page = d / "report" / "report.html"
+    assert page.is_file() and {p.name for p in (d / "report").iterdir()} >= {"report.html", "summary.json",
+                                                                               "trajectories.png", "maps.png"}
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("chromium not installed (.ci/run installs it)")
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}"]
+    # the DOM after load: every image decoded (naturalWidth > 0) and the table's cells
+    probe = tmp_path / "probe.html"
+    html = page.read_text().replace("</body>", """<script>
+window.addEventListener('load', () => {
+  const imgs = [...document.images];
+  document.title = JSON.stringify({imgs: imgs.length, ok: imgs.filter(i => i.complete && i.naturalWidth > 0).length,
+    cells: [...document.querySelectorAll('#results td')].map(td => [td.dataset.run, td.dataset.key, td.textContent])});
+});</script></body>""")
+    probe.write_text(html)
+    r = subprocess.run([browser, *flags, "--dump-dom", probe.as_uri()], capture_output=True, text=True, timeout=120)
+    title = r.stdout.split("<title>", 1)[1].split("</title>", 1)[0]
+    import html as H
+
+    info = json.loads(H.unescape(title))
+    assert info["imgs"] >= 3 and info["ok"] == info["imgs"]
+    s = json.loads(out.strip().splitlines()[-1])
+    cells = {(int(a), b): c for a, b, c in info["cells"]}
+    for i, run in enumerate(s["runs"]):
+        assert float(cells[(i, "path_length_m")]) == pytest.approx(run["path_length_m"], abs=1e-3)
+        assert float(cells[(i, "on_grass")]) == pytest.approx(run["fraction_on"]["grass"], abs=1e-3)
+        assert cells[(i, "iartec")] == ("yes" if run["iartec"] else "no")
+        assert cells[(i, "reached_goal")] == ("yes" if run["reached_goal"] else "no")
+    shot = tmp_path / "report.png"
+    subprocess.run([browser, *flags, f"--screenshot={shot}", "--window-size=1200,1600", page.as_uri()],
+                   capture_output=True, timeout=120)
+    assert shot.is_file() and shot.stat().st_size > 10000
+
+
+@pytest.mark.parametrize("change, msg", [
+    (dict(start=[9.0, 0.0, 0.0]), "start"),
+    (dict(mtcn={"grass": 0.0, "tile": 0.0}), "obstacle"),
+    (dict(goal=[1.6, 1.2], mtcn={"grass": 0.0, "tile": 1.0}), "goal"),
+    (dict(terrains=["tile", "mud"]), "mud"),
+])
+def test_bad_worlds_fail_in_one_line_without_output(tmp_path, capsys, change, msg):
+    w = dict(WORLD, **change)
+    (tmp_path / "w.json").write_text(json.dumps(w))
+    rc = main(["mission", "--world", str(tmp_path / "w.json"), "--runs", "1", "--store", str(tmp_path / "s.sqlite"),
+               "--report", str(tmp_path / "rep"), "--json"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err[-1].startswith("iartec: error:") and msg in err[-1]
+    assert not (tmp_path / "rep").exists() and not (tmp_path / "s.sqlite").exists()   # checked before any output
+
+
+def test_bad_arguments(tmp_path, capsys):
+    (tmp_path / "w.json").write_text(json.dumps(WORLD))
+    (tmp_path / "afile").write_text("x")
+    assert main(["mission", "--world", str(tmp_path / "w.json"), "--runs", "0"]) == 2
+    assert main(["mission", "--world", str(tmp_path / "w.json"), "--report", str(tmp_path / "afile")]) == 2
+    assert main(["mission", "--world", str(tmp_path / "w.json"), "--store", str(tmp_path / "no" / "s.sqlite")]) == 2
+    assert main(["mission", "--world", str(tmp_path / "nope.json")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("iartec: error:") == 4
