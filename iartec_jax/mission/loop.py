@@ -41,13 +41,15 @@ class MissionRunError(RuntimeError):
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Loop settings: runs per batch; image period [s]; log/control rate [Hz]; forward speed
-    [m/s]; turn-rate limit [rad/s]; heading error [rad] beyond which the chained-form laws first
-    turn toward the path (`plan.follow.Gains.te_max`: the law alone corrects a heading error over
-    about 1/k3 metres of travel, which would walk half a metre off a path that turns at the start); controller (`plan.follow.CONTROLLERS`); time limit [s]; stop
-    radius and reached radius [m]; a cell closes after this long untouched [s]; summed confidence
-    for a cell to count as seen; sensor-noise scale; footprint [m²] (unknown strategy
-    "intermediate"); metrics Λ is learned from; head camera and image effects; planner order; standard deviation of the start position error [m] (heading 0.03 rad)."""
+    """Loop settings: runs per batch; image period [s]; log/control rate [Hz]; forward speed [m/s];
+    turn-rate limit [rad/s]; heading error [rad] beyond which the chained-form laws first turn toward
+    the path (`plan.follow.Gains.te_max`; the law alone corrects a heading error over about 1/k3
+    metres of travel: half a metre off a path that turns at the start); controller
+    (`plan.follow.CONTROLLERS`); time limit [s]; stop and reached radii [m]; a cell closes after
+    this long untouched [s]; summed confidence for a cell to count as seen; sensor-noise scale;
+    footprint [m²] (unknown strategy "intermediate"); metrics Λ is learned from; head camera and
+    image effects; planner order; standard deviation of the start position error [m] (heading:
+    0.03 rad), which with the sensor noise and the camera images makes the runs of a batch differ."""
 
     runs: int = 3
     image_every: float = 2.0

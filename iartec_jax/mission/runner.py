@@ -27,6 +27,11 @@ def validate(mission, models) -> None:
             raise MissionError(str(e)) from None
 
 
+def _finish(store, trace, cfg, vis, wall_s) -> None:
+    r = loop.summarize(trace, cfg, vis, None, wall_s)
+    store.finish_run(trace.run_id, r["path_length_m"], r["reached_goal"], wall_s)
+
+
 def _decision(summaries, better):
     alt = [s["route"] == "alternative" for s in summaries if s["iartec"]]
     if not alt:
@@ -50,6 +55,7 @@ def run_mission(mission, models, cfg: loop.LoopConfig, store, *, iartec=(False, 
             dt = time.perf_counter() - t0
             for x in tr:
                 wall[id(x)] = dt / len(grp)
+                _finish(store, x, cfg, vis, wall[id(x)])      # complete: later runs learn from it
             traces += tr
     # Λ the condition is judged by: the mission's, or what the store learned by the end
     if mission.mtcn is not None:
@@ -58,8 +64,6 @@ def run_mission(mission, models, cfg: loop.LoopConfig, store, *, iartec=(False, 
         lam, _ = metric.learned_mtcn(store.experience([t.run_id for t in traces]), vis, (), cfg.learn_metrics)
     ab = analysis.alpha_beta_of(mission.world, mission.names, mission.start, mission.goal, lam)
     runs = [loop.summarize(t, cfg, vis, ab["better"], wall[id(t)]) for t in traces]
-    for t, r in zip(traces, runs):
-        store.finish_run(t.run_id, r["path_length_m"], r["reached_goal"], r["wall_s"])
     decision = _decision(runs, ab["better"])
     accs = [r["map_accuracy"] for r in runs if r["map_accuracy"] is not None]
     agr = [r["remote_local_agreement"] for r in runs if r["remote_local_agreement"] is not None]
@@ -85,7 +89,7 @@ def run_random(missions, models, cfg: loop.LoopConfig, store, seed: int = 0, pro
         r = loop.summarize(t, cfg, vis, ab["better"], dt)
         r["world"] = m.source
         runs.append(r)
-        store.finish_run(t.run_id, r["path_length_m"], r["reached_goal"], r["wall_s"])
+        _finish(store, t, cfg, vis, dt)
     accs = [r["map_accuracy"] for r in runs if r["map_accuracy"] is not None]
     return dict(world="random", decision=None, alpha=None, beta=None, map_accuracy=float(np.mean(accs)) if accs else None,
                 runs=runs), traces

@@ -30,15 +30,7 @@ def fixed_path(points, n: int = PATH_POINTS, smooth: int = 3) -> follow.Path:
     p = np.asarray(points, np.float64).reshape(-1, 2)
     if len(p) < 2 or np.sum(np.hypot(*np.diff(p, axis=0).T)) < 1e-2:
         p = np.stack([p[0], p[0] + [1e-2, 0.0]])
-    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
-    keep = np.r_[True, np.diff(s) > 1e-9]
-    p, s = p[keep], s[keep]
-    t = np.linspace(0.0, s[-1], n)
-    q = np.c_[np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])]
-    if smooth > 0 and n > 2 * smooth + 2:
-        k = np.ones(2 * smooth + 1) / (2 * smooth + 1)
-        pad = np.pad(q, ((smooth, smooth), (0, 0)), mode="reflect", reflect_type="odd")
-        q[1:-1] = np.c_[np.convolve(pad[:, 0], k, "valid"), np.convolve(pad[:, 1], k, "valid")][1:-1]
+    q = follow.resample(p, None, smooth, n=n)
     return follow.make_path(q, smooth=2)
 
 

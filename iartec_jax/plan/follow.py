@@ -48,12 +48,15 @@ class Gains(NamedTuple):
     i_band: float = 0.1        # the integral law integrates d only while |d| < i_band [m] (anti-windup)
 
 
-def resample(points, ds: float, smooth: int = 0) -> np.ndarray:
-    """Polyline resampled at arc-length spacing ds [m], then (smooth > 0) its interior points averaged
-    over ±smooth neighbours (ends kept): removes the grid steps of an extracted path."""
+def resample(points, ds: float | None, smooth: int = 0, n: int | None = None) -> np.ndarray:
+    """Polyline resampled at arc-length spacing ds [m] (or at exactly n evenly spaced points), then
+    (smooth > 0) its interior points averaged over ±smooth neighbours (ends kept): removes the grid
+    steps of an extracted path."""
     p = np.asarray(points, np.float64)
     s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(p, axis=0).T))]
-    n = max(2, int(np.ceil(s[-1] / ds)) + 1)
+    keep = np.r_[True, np.diff(s) > 1e-12]
+    p, s = p[keep], s[keep]
+    n = max(2, int(np.ceil(s[-1] / ds)) + 1) if n is None else int(n)
     t = np.linspace(0.0, s[-1], n)
     q = np.c_[np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])]
     if smooth > 0 and n > 2 * smooth + 2:

@@ -55,7 +55,8 @@ def test_bad_input_one_line_error_no_output(tmp_path, capsys, argv, needle):
 
 def test_help_for_every_command(capsys):
     for argv in (["--help"], ["soil", "--help"], ["soil", "experiment", "--help"], ["soil", "fit", "--help"],
-                 ["soil", "predict", "--help"], ["demo", "--help"]):
+                 ["soil", "predict", "--help"], ["demo", "--help"], ["soil", "demo", "--help"],
+                 ["mission", "--help"]):
         with pytest.raises(SystemExit) as e:
             main(argv)
         assert e.value.code == 0
