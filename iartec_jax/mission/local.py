@@ -8,6 +8,9 @@ cell, and the cell's interaction metrics are recorded:
 - sinkage [m]: mean sinkage of the feet in contact in the cell;
 - slip [m/s]: mean horizontal speed of those contact points (0 for a foot that grips);
 - vibration [m/s²]: RMS of the body accelerometers (mean removed) over the span;
+- foot_vibration [m/s²]: RMS of the foot accelerometers of the feet in contact in the cell, at
+  those contacts (mean removed): what this cell's ground does to the feet, touchdown impacts on
+  rigid ground included (the body's vibration mixes every foot's ground);
 - energy_per_m [J/m]: positive joint work over the span / distance the body moved in it;
 - time_in_cell [s]: the span (first to last touch).
 Logs are numpy arrays of one run (the concatenated walk segments). Units: SI.
@@ -21,8 +24,10 @@ import numpy as np
 from iartec_jax.mission.grid import NavGrid, cell_index
 from iartec_jax.sim import sensors
 
-METRICS = ("sinkage", "slip", "vibration", "energy_per_m", "time_in_cell")
+METRICS = ("sinkage", "slip", "vibration", "foot_vibration", "energy_per_m", "time_in_cell")
 _ACC = [sensors.channel_names().index(f"body_acc_{a}") for a in "xyz"]
+_FOOT_ACC = np.array([[sensors.channel_names().index(f"{leg}_foot_acc_{a}") for a in "xyz"]
+                      for leg in ("lf", "lm", "lr", "rf", "rm", "rr")])
 
 
 @dataclass
@@ -95,11 +100,13 @@ def cell_metrics(log: dict, touches) -> tuple[dict, float, float]:
     span = slice(i0, i1 + 1)
     acc = np.asarray(log["channels"])[span][:, _ACC]
     vib = float(np.sqrt(np.mean(np.sum((acc - acc.mean(0)) ** 2, 1)))) if len(acc) > 1 else 0.0
+    fa = np.asarray(log["channels"])[s[:, None], _FOOT_ACC[f]]                  # (n, 3)
+    fvib = float(np.sqrt(np.mean(np.sum((fa - fa.mean(0)) ** 2, 1)))) if len(fa) > 1 else 0.0
     bp = np.asarray(log["body_pos"])[span, :2]
     dist = float(np.sum(np.hypot(*np.diff(bp, axis=0).T))) if len(bp) > 1 else 0.0
     energy = float(np.sum(np.asarray(log["energy"])[i0 + 1: i1 + 1]))
     epm = energy / dist if dist > 1e-3 else float("nan")
-    return dict(sinkage=sink, slip=slip, vibration=vib, energy_per_m=epm, time_in_cell=t1 - t0), t0, t1
+    return dict(sinkage=sink, slip=slip, vibration=vib, foot_vibration=fvib, energy_per_m=epm, time_in_cell=t1 - t0), t0, t1
 
 
 def classify_spans(model, log: dict, spans) -> list[tuple[int, float]]:

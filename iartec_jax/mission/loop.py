@@ -111,12 +111,15 @@ def world_key(mission) -> str:
     return f"{mission.source}|cell={g.cell:g}|origin={g.origin[0]:g},{g.origin[1]:g}|shape={g.shape[0]}x{g.shape[1]}"
 
 
-def _lam_for(trace: RunTrace, store, vis, cfg: LoopConfig, present) -> dict:
+def _lam_for(trace: RunTrace, store, vis, cfg: LoopConfig, present) -> tuple[dict, float | None]:
+    """(Λ per class, Λ of unseen cells or None for the strategy's own): the mission's, or learned
+    from the store (exploring only in the world's first iARTEC runs, `metric.EXPLORE_RUNS`)."""
     m = trace.mission
     if m.mtcn is not None:
-        return dict(m.mtcn)
-    lam, _ = metric.learned_mtcn(store.experience([trace.run_id]), vis, present, cfg.learn_metrics)
-    return lam
+        return dict(m.mtcn), None
+    explore = store.complete_runs(world_key(m), iartec=True) < metric.EXPLORE_RUNS
+    lam, ec = metric.learned_mtcn(store.experience([trace.run_id]), vis, present if explore else (), cfg.learn_metrics)
+    return lam, (metric.explore_lambda(lam, ec) if m.unknown == "explore" else None)
 
 
 def check_reachable(mission, lam_by_name, unknown=None) -> None:
@@ -228,9 +231,11 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
                 store.record(tr.run_id, world_key(m), remote=rows)
                 cm = remote.map_classes(tr.remote, cfg.min_weight)
                 present = sorted({vis[c] for c in np.unique(cm) if c >= 0})
-                tr.lam = _lam_for(tr, store, vis, cfg, present)
+                tr.lam, unseen = _lam_for(tr, store, vis, cfg, present)
                 lc = metric.cell_lambda(remote.distribution(tr.remote), tr.remote.weight, metric.lambda_vector(tr.lam, vis),
                                         cfg.min_weight)
+                if unseen is not None:
+                    lc = np.where(np.isnan(lc), unseen, lc)
                 J = metric.lambda_cost(lc, m.unknown, g.cell, cfg.footprint)
             else:
                 tr.lam = {}

@@ -1,14 +1,19 @@
 """Λ per terrain class for the planner (thesis §7.5, MTCN), given or learned, and the cost map.
 
 Learned Λ (thesis §9.2, future work there: the robot learns which terrain suits it from its own
-data): each class's embodied cost is the geometric mean, over the chosen metrics (default body
-vibration and energy per metre), of its median per-cell value divided by the best class's; Λ =
+data): each class's embodied cost is the geometric mean, over the chosen metrics (default the
+vibration of the feet in the cell alone: the energy per metre of a cell is dominated by what the
+robot was doing there — turning toward a new path costs more per metre than walking straight —
+so it ranked grass below tile in the learned scenario; it stays available), of its median per-cell value divided by the best class's; Λ =
 1 / cost, so the best experienced class has Λ = 1 and a class twice as costly Λ = 0.5. A class
 counts as experienced with at least `min_cells` associated cells. Optimism for what has not been
-felt yet: while a class on the current map is unexperienced, it is assumed `1/optimism` times
+felt yet: while a class on the current map is unexperienced, it is assumed `1/optimism` (4) times
 better than the best experienced one (Λ = 1 for it, experienced classes scaled by `optimism`), so
 the robot goes to feel it — the exploring first run; once every class on the map is experienced,
-Λ is the embodied ranking alone.
+Λ is the embodied ranking alone. The mission loop explores so only in a world's first iARTEC
+run (`EXPLORE_RUNS`): later runs use what was learned. Unseen cells under the "explore" strategy
+take the Λ of the best felt class (`explore_lambda`), not 1: unseen ground is assumed as good as
+the best ground felt, so exploration goes to classes seen but not felt, not anywhere unseen.
 """
 from __future__ import annotations
 
@@ -16,9 +21,10 @@ import numpy as np
 
 from iartec_jax.plan import mtcn as M
 
-LEARN_METRICS = ("vibration", "energy_per_m")
-OPTIMISM = 0.5
+LEARN_METRICS = ("foot_vibration",)
+OPTIMISM = 0.25
 MIN_CELLS = 3
+EXPLORE_RUNS = 1
 
 
 def embodied_costs(experience, metrics=LEARN_METRICS, min_cells: int = MIN_CELLS) -> dict:
@@ -47,6 +53,12 @@ def learned_mtcn(experience, classes, present=(), metrics=LEARN_METRICS, min_cel
         return {c: 1.0 for c in classes}, ec
     scale = optimism if untried else 1.0
     return {c: scale * lam[c] if c in lam else 1.0 for c in classes}, ec
+
+
+def explore_lambda(lam: dict, ec: dict) -> float:
+    """Λ of unseen cells under "explore" with learned Λ: that of the best felt class (1 if none)."""
+    felt = [lam[c] for c in ec if c in lam]
+    return max(felt) if felt else 1.0
 
 
 def lambda_vector(mtcn: dict, classes) -> np.ndarray:

@@ -135,11 +135,10 @@ def load_mission(path) -> Mission:
         raise MissionError(f"{p}: unknown field '{extra[0]}' (known: {', '.join(sorted(known))})")
     if not isinstance(d["terrains"], list) or not d["terrains"]:
         raise MissionError(f"{p}: field 'terrains' must be a non-empty list")
-    rows = d["map"]
-    if (not isinstance(rows, list) or not rows or not all(isinstance(r, list) for r in rows)
-            or len({len(r) for r in rows}) != 1
-            or not all(isinstance(v, int) and not isinstance(v, bool) for r in rows for v in r)):
-        raise MissionError(f"{p}: field 'map' must be a non-empty list of equal-length rows of integers")
+    try:
+        rows = W.map_rows(d["map"], str(p))
+    except W.WorldError as e:
+        raise MissionError(str(e)) from None
     cell = _num(d["cell"], f"{p}: field 'cell'", 1e-3)
     origin = _point(d["origin"], 2, f"{p}: field 'origin'") if "origin" in d else None
     start = _point(d["start"], 3, f"{p}: field 'start'")

@@ -10,7 +10,8 @@ Schema (format `iartec-mission-store/1`, in table `meta`):
 - `remote_obs`(id, run_id, cell_id, t [s], class, confidence, distribution JSON {class: p}) — one
   per camera view of a cell;
 - `local_obs`(id, run_id, cell_id, t0, t1 [s], n_contacts, class (NULL: not classified),
-  confidence, sinkage [m], slip [m/s], vibration [m/s²], energy_per_m [J/m], time_in_cell [s]);
+  confidence, sinkage [m], slip [m/s], vibration [m/s²] (body), foot_vibration [m/s²] (feet in the cell),
+  energy_per_m [J/m], time_in_cell [s]);
 - `associations`(id, run_id, cell_id, local_obs_id, remote_class (NULL: never seen), remote_confidence,
   local_class, agree 0/1/NULL) — remote ↔ local per traversed cell.
 Every batch of writes is one transaction (WAL journal): a run killed at any point leaves the store
@@ -42,7 +43,7 @@ CREATE TABLE IF NOT EXISTS remote_obs(
 CREATE TABLE IF NOT EXISTS local_obs(
   id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id), cell_id INTEGER NOT NULL REFERENCES cells(id),
   t0 REAL NOT NULL, t1 REAL NOT NULL, n_contacts INTEGER NOT NULL, class TEXT, confidence REAL,
-  sinkage REAL, slip REAL, vibration REAL, energy_per_m REAL, time_in_cell REAL);
+  sinkage REAL, slip REAL, vibration REAL, foot_vibration REAL, energy_per_m REAL, time_in_cell REAL);
 CREATE TABLE IF NOT EXISTS associations(
   id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id), cell_id INTEGER NOT NULL REFERENCES cells(id),
   local_obs_id INTEGER NOT NULL REFERENCES local_obs(id), remote_class TEXT, remote_confidence REAL,
@@ -50,7 +51,7 @@ CREATE TABLE IF NOT EXISTS associations(
 CREATE INDEX IF NOT EXISTS remote_by_cell ON remote_obs(cell_id);
 CREATE INDEX IF NOT EXISTS local_by_cell ON local_obs(cell_id);
 """
-METRIC_COLUMNS = ("sinkage", "slip", "vibration", "energy_per_m", "time_in_cell")
+METRIC_COLUMNS = ("sinkage", "slip", "vibration", "foot_vibration", "energy_per_m", "time_in_cell")
 
 
 class StoreError(ValueError):
@@ -115,7 +116,7 @@ class Store:
                 vals = [None if v != v else float(v) for v in (o.metrics[k] for k in METRIC_COLUMNS)]  # NaN → NULL
                 cur = self.conn.execute(
                     "INSERT INTO local_obs(run_id, cell_id, t0, t1, n_contacts, class, confidence, sinkage, slip, vibration,"
-                    " energy_per_m, time_in_cell) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    " foot_vibration, energy_per_m, time_in_cell) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, cid, o.t0, o.t1, o.n_contacts, c["local_class"], o.local_confidence, *vals))
                 agree = None if c["remote_class"] is None or c["local_class"] is None else int(c["remote_class"] == c["local_class"])
                 self.conn.execute("INSERT INTO associations(run_id, cell_id, local_obs_id, remote_class, remote_confidence,"
@@ -130,16 +131,25 @@ class Store:
                                                           float(wall_s), run_id))
 
     # -- reading ---------------------------------------------------------------------------------
-    def experience(self, run_ids=(), min_confidence: float = 0.0):
-        """[(class label, {metric: value})] of the associated cells of complete runs and of `run_ids`:
-        the label is the cell's remote (visual) class where it was seen, else its local class."""
+    def experience(self, run_ids=(), min_confidence: float = 0.0, min_time: float = 1.0):
+        """[(class label, {metric: value})] of the associated cells of complete runs and of `run_ids`
+        that the feet were in for at least `min_time` [s] (a gait cycle: a cell grazed by one
+        swing says little): the label is the cell's remote (visual) class where it was seen, else
+        its local class."""
         ids = ",".join(str(int(i)) for i in run_ids) or "-1"
         rows = self.conn.execute(
-            "SELECT COALESCE(a.remote_class, a.local_class), l.sinkage, l.slip, l.vibration, l.energy_per_m, l.time_in_cell"
+            "SELECT COALESCE(a.remote_class, a.local_class), l.sinkage, l.slip, l.vibration, l.foot_vibration,"
+            " l.energy_per_m, l.time_in_cell"
             " FROM associations a JOIN local_obs l ON l.id = a.local_obs_id JOIN runs r ON r.id = a.run_id"
             f" WHERE (r.status = 'complete' OR r.id IN ({ids})) AND COALESCE(a.remote_class, a.local_class) IS NOT NULL"
-            " AND COALESCE(a.remote_confidence, l.confidence, 0) >= ?", (float(min_confidence),)).fetchall()
+            " AND COALESCE(a.remote_confidence, l.confidence, 0) >= ? AND l.time_in_cell >= ?",
+            (float(min_confidence), float(min_time))).fetchall()
         return [(r[0], dict(zip(METRIC_COLUMNS, r[1:]))) for r in rows]
+
+    def complete_runs(self, world: str, iartec: bool) -> int:
+        """Number of complete runs in `world` with iARTEC on (or off)."""
+        return int(self.conn.execute("SELECT COUNT(*) FROM runs WHERE world = ? AND iartec = ? AND status = 'complete'",
+                                     (world, int(iartec))).fetchone()[0])
 
     def counts(self) -> dict:
         return {t: int(self.conn.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0])

@@ -214,14 +214,20 @@ def load_world(path, seed: int | None = None):
             raise WorldError(f"{p}: missing field '{f}'")
     if not isinstance(d["terrains"], list):
         raise WorldError(f"{p}: field 'terrains' must be a list")
-    rows = d["map"]
+    rows = map_rows(d["map"], str(p))
+    return make_world(d["terrains"], rows, d["cell"], d.get("origin"),
+                      height_cell=float(d.get("height_cell", 0.02)),
+                      seed=int(d.get("seed", 0) if seed is None else seed), where=str(p))
+
+
+def map_rows(rows, where: str) -> np.ndarray:
+    """The class map of a world file's field 'map' (a non-empty list of equal-length rows of
+    integers) as an (H, W) int array; WorldError naming `where` otherwise."""
     if (not isinstance(rows, list) or not rows or not all(isinstance(r, list) for r in rows)
             or len({len(r) for r in rows}) != 1
             or not all(isinstance(v, int) and not isinstance(v, bool) for r in rows for v in r)):
-        raise WorldError(f"{p}: field 'map' must be a non-empty list of equal-length rows of integers")
-    return make_world(d["terrains"], np.asarray(rows, int), d["cell"], d.get("origin"),
-                      height_cell=float(d.get("height_cell", 0.02)),
-                      seed=int(d.get("seed", 0) if seed is None else seed), where=str(p))
+        raise WorldError(f"{where}: field 'map' must be a non-empty list of equal-length rows of integers")
+    return np.asarray(rows, int)
 
 
 def ground(world: World, xy):

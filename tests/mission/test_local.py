@@ -23,8 +23,11 @@ def _log(S=200, rate=50.0):
     acc = rng.normal(0, 1.0, (S, 3))
     for k, a in enumerate("xyz"):
         ch[:, sensors.channel_names().index(f"body_acc_{a}")] = acc[:, k] + 9.81 * (a == "z")
+    fac = rng.normal(0, 3.0, (S, 3))                          # foot 0's accelerometer
+    for k, a in enumerate("xyz"):
+        ch[:, sensors.channel_names().index(f"lf_foot_acc_{a}")] = fac[:, k]
     return dict(t=t, foot_pos=fp, contact=contact, sinkage=contact * 0.01, channels=ch,
-                body_pos=np.c_[0.2 * t, np.zeros(S), np.full(S, 0.25)], energy=np.full(S, 0.5)), acc
+                body_pos=np.c_[0.2 * t, np.zeros(S), np.full(S, 0.25)], energy=np.full(S, 0.5)), (acc, fac)
 
 
 def test_cells_close_after_the_feet_leave():
@@ -42,7 +45,7 @@ def test_cells_close_after_the_feet_leave():
 
 
 def test_cell_metrics_against_hand_computation():
-    lg, acc = _log()
+    lg, (acc, fac) = _log()
     g = NavGrid(origin=(0.0, 0.0), cell=0.25, shape=(4, 8))
     (cell, touches), = local.update(local.Tracker(), g, {k: v[:100] for k, v in lg.items()}, 0.5)
     m, t0, t1 = local.cell_metrics(lg, touches)
@@ -50,6 +53,8 @@ def test_cell_metrics_against_hand_computation():
     span = slice(0, 50)
     a = acc[span] - acc[span].mean(0)
     assert m["vibration"] == pytest.approx(np.sqrt(np.mean(np.sum(a ** 2, 1))), rel=1e-9)
+    f = fac[span] - fac[span].mean(0)                         # foot 0 touched the cell in samples 0–49
+    assert m["foot_vibration"] == pytest.approx(np.sqrt(np.mean(np.sum(f ** 2, 1))), rel=1e-9)
     assert m["sinkage"] == pytest.approx(0.01)
     assert m["slip"] == pytest.approx(0.0, abs=1e-9)           # a planted foot does not slip
     assert m["energy_per_m"] == pytest.approx(49 * 0.5 / (0.2 * 0.98), rel=1e-6)

@@ -6,12 +6,13 @@ from iartec_jax.plan import mtcn as M
 
 
 def _exp(c, vib, epm, n):
-    return [(c, dict(vibration=vib * (1 + 0.01 * i), energy_per_m=epm, sinkage=0.0)) for i in range(n)]
+    return [(c, dict(foot_vibration=vib * (1 + 0.01 * i), energy_per_m=epm, sinkage=0.0)) for i in range(n)]
 
 
 def test_learned_ranking_follows_embodied_cost():
     exp = _exp("tile", 6.0, 2000.0, 5) + _exp("grass", 3.0, 1000.0, 5) + _exp("sand", 4.5, 3000.0, 5)
-    lam, ec = metric.learned_mtcn(exp, ["tile", "grass", "sand"], present=["tile", "grass", "sand"])
+    lam, ec = metric.learned_mtcn(exp, ["tile", "grass", "sand"], present=["tile", "grass", "sand"],
+                                  metrics=("foot_vibration", "energy_per_m"))
     assert lam["grass"] == pytest.approx(1.0)
     # geometric mean of the per-metric ratios to the best class (medians)
     assert lam["tile"] == pytest.approx(1 / np.sqrt((6.06 / 3.03) * 2.0), rel=1e-6)
@@ -25,8 +26,10 @@ def test_optimism_for_unfelt_classes_on_the_map():
     assert lam == {"tile": metric.OPTIMISM, "grass": 1.0}
     lam, _ = metric.learned_mtcn(exp, ["tile", "grass"], present=["tile"])      # grass not on the map: no optimism
     assert lam["tile"] == 1.0
-    lam, _ = metric.learned_mtcn(_exp("tile", 6.0, 2000.0, 2), ["tile", "grass"])   # too few cells: nothing learned
-    assert lam == {"tile": 1.0, "grass": 1.0}
+    lam, ec = metric.learned_mtcn(_exp("tile", 6.0, 2000.0, 2), ["tile", "grass"])   # too few cells: nothing learned
+    assert lam == {"tile": 1.0, "grass": 1.0} and metric.explore_lambda(lam, ec) == 1.0
+    lam, ec = metric.learned_mtcn(exp + _exp("grass", 3.0, 1000.0, 4), ["tile", "grass", "sand"], present=["sand"])
+    assert metric.explore_lambda(lam, ec) == pytest.approx(metric.OPTIMISM)     # unseen: as the best felt class
 
 
 def test_cell_lambda_soft_assignment():

@@ -15,7 +15,7 @@ def _rows(n, t=0.0):
     obs = [dict(cell=(i, 0), xy=(i + 0.5, 0.5), true_class="tile", local_class="tile", remote_class="tile" if i % 2 else None,
                 remote_confidence=0.5 if i % 2 else None,
                 obs=local.CellObs(cell=(i, 0), t0=t, t1=t + 2, n_contacts=10, local_confidence=0.9,
-                                  metrics=dict(sinkage=0.01, slip=0.0, vibration=5.0 + i, energy_per_m=float("nan"),
+                                  metrics=dict(sinkage=0.01, slip=0.0, vibration=5.0 + i, foot_vibration=20.0, energy_per_m=float("nan"),
                                                time_in_cell=2.0))) for i in range(n)]
     return remote, obs
 
@@ -30,7 +30,9 @@ def test_schema_records_and_experience(tmp_path):
         exp = st.experience([rid])
         assert len(exp) == 4 and {c for c, _ in exp} == {"tile"}
         assert exp[0][1]["energy_per_m"] is None                 # NaN stored as NULL
+        assert st.complete_runs("w", True) == 0
         st.finish_run(rid, 5.0, True, 1.0)
+        assert st.complete_runs("w", True) == 1 and st.complete_runs("w", False) == 0
     with store.open_store(p) as st:                               # reused across runs
         assert st.conn.execute("SELECT status FROM runs").fetchone()[0] == "complete"
         assert len(st.experience()) == 4
