@@ -25,12 +25,13 @@ def test_walk_writes_log_metrics_and_figure(tmp_path, capsys):
 
 def test_batch_writes_a_dataset_folder_and_index(tmp_path, capsys):
     out = tmp_path / "ds"
-    assert main(["sim", "batch", "--n", "3", "--terrains", "tile,sand", "--seconds", "0.5", "--chunk", "2",
+    # two chunks of the same size: one compile
+    assert main(["sim", "batch", "--n", "4", "--terrains", "tile,sand", "--seconds", "0.5", "--chunk", "2",
                  "--out", str(out), "--json"]) == 0
     s = last_json(capsys)
-    assert s["n_walks"] == 3
+    assert s["n_walks"] == 4
     index = list(csv.DictReader((out / "index.csv").open()))
-    assert [r["terrain"] for r in index] == ["tile", "sand", "tile"]
+    assert [r["terrain"] for r in index] == ["tile", "sand", "tile", "sand"]
     for r in index:
         assert (out / r["file"]).exists() and r["file"].startswith(r["terrain"] + "/")
         assert float(r["mean_sinkage_m"]) > 0
