@@ -229,8 +229,7 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
             if iartec:
                 rows = _look(tr, models, cfg, grounds[id(m)], poses[i], zs[i], t, k, true_names[i], rngs[i])
                 store.record(tr.run_id, world_key(m), remote=rows)
-                cm = remote.map_classes(tr.remote, cfg.min_weight)
-                present = sorted({vis[c] for c in np.unique(cm) if c >= 0})
+                present = metric.present_classes(remote.distribution(tr.remote), tr.remote.weight, vis, cfg.min_weight)
                 tr.lam, unseen = _lam_for(tr, store, vis, cfg, present)
                 lc = metric.cell_lambda(remote.distribution(tr.remote), tr.remote.weight, metric.lambda_vector(tr.lam, vis),
                                         cfg.min_weight)

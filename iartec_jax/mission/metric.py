@@ -7,10 +7,11 @@ robot was doing there — turning toward a new path costs more per metre than wa
 so it ranked grass below tile in the learned scenario; it stays available), of its median per-cell value divided by the best class's; Λ =
 1 / cost, so the best experienced class has Λ = 1 and a class twice as costly Λ = 0.5. A class
 counts as experienced with at least `min_cells` associated cells. Optimism for what has not been
-felt yet: while a class on the current map is unexperienced, it is assumed `1/optimism` (4) times
+felt yet: while a class the camera sees confidently (`present_classes`) is unexperienced, it is assumed `1/optimism` (4) times
 better than the best experienced one (Λ = 1 for it, experienced classes scaled by `optimism`), so
 the robot goes to feel it — the exploring first run; once every class on the map is experienced,
-Λ is the embodied ranking alone. The mission loop explores so only in a world's first iARTEC
+Λ is the embodied ranking alone; a class not felt and not confidently seen is valued as the best
+felt one. The mission loop explores so only in a world's first iARTEC
 run (`EXPLORE_RUNS`): later runs use what was learned. Unseen cells under the "explore" strategy
 take the Λ of the best felt class (`explore_lambda`), not 1: unseen ground is assumed as good as
 the best ground felt, so exploration goes to classes seen but not felt, not anywhere unseen.
@@ -24,6 +25,7 @@ from iartec_jax.plan import mtcn as M
 LEARN_METRICS = ("foot_vibration",)
 OPTIMISM = 0.25
 MIN_CELLS = 3
+PRESENT_P = 0.8
 EXPLORE_RUNS = 1
 
 
@@ -52,7 +54,20 @@ def learned_mtcn(experience, classes, present=(), metrics=LEARN_METRICS, min_cel
     if not ec:
         return {c: 1.0 for c in classes}, ec
     scale = optimism if untried else 1.0
-    return {c: scale * lam[c] if c in lam else 1.0 for c in classes}, ec
+    best = max(lam.values())
+    # unfelt: optimistic where confidently seen, else as good as the best felt ground
+    return {c: scale * lam[c] if c in lam else (1.0 if c in untried else scale * best) for c in classes}, ec
+
+
+def present_classes(dist, weight, classes, min_weight: float = 0.2, p_min: float = PRESENT_P,
+                    min_cells: int = MIN_CELLS) -> list:
+    """Classes the camera sees confidently: the fused class probability ≥ p_min on at least
+    `min_cells` seen cells (a tile cell that looks 60 % sand-like does not make sand a terrain to
+    go and feel)."""
+    p = np.asarray(dist)
+    ok = (np.asarray(weight) >= min_weight) & (p.max(-1) >= p_min)
+    top = np.argmax(p, -1)[ok]
+    return [c for k, c in enumerate(classes) if np.sum(top == k) >= min_cells]
 
 
 def explore_lambda(lam: dict, ec: dict) -> float:

@@ -32,6 +32,19 @@ def test_optimism_for_unfelt_classes_on_the_map():
     assert metric.explore_lambda(lam, ec) == pytest.approx(metric.OPTIMISM)     # unseen: as the best felt class
 
 
+def test_unfelt_classes_not_confidently_seen_count_as_the_best_felt():
+    exp = _exp("tile", 6.0, 2000.0, 4) + _exp("grass", 3.0, 1000.0, 4)
+    lam, _ = metric.learned_mtcn(exp, ["tile", "grass", "sand", "gravel"], present=["gravel"])
+    assert lam == pytest.approx({"tile": 0.25 * 0.5, "grass": 0.25, "sand": 0.25, "gravel": 1.0}, rel=0.03)
+    dist = np.zeros((4, 5, 3))
+    dist[:2, :, 0] = 0.95                                   # 10 confident class-0 cells
+    dist[2:, :, 1], dist[2:, :, 2] = 0.6, 0.4               # 10 ambiguous class-1 cells
+    dist[0, 0] = [0.0, 0.0, 0.9]                            # a single confident class-2 cell
+    w = np.ones((4, 5))
+    assert metric.present_classes(dist, w, ["a", "b", "c"]) == ["a"]
+    assert metric.present_classes(dist, w * 0.1, ["a", "b", "c"]) == []          # not seen enough
+
+
 def test_cell_lambda_soft_assignment():
     dist = np.array([[[0.6, 0.3, 0.1], [0.9, 0.05, 0.05]], [[0.1, 0.1, 0.8], [0.2, 0.2, 0.6]]])
     w = np.array([[1.0, 1.0], [1.0, 0.05]])
