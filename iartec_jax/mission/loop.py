@@ -177,11 +177,9 @@ def _look(trace: RunTrace, models, cfg, ground, pose, z, t, k, true_names, rng):
         probs = remote.classify_patches(models.visual, pt.patches)
         trace.remote = remote.fuse(trace.remote, pt.cells, probs, pt.confidence)
         for (ix, iy), p, c in zip(pt.cells, probs, pt.confidence):
-            rows.append(dict(cell=(ix, iy), xy=cc[iy, ix], true_class=true_names[iy, ix], t=t, class_=None,
+            rows.append(dict(cell=(ix, iy), xy=cc[iy, ix], true_class=true_names[iy, ix], t=t,
                              **{"class": vis[int(np.argmax(p))]}, confidence=float(c),
                              distribution={v: round(float(q), 4) for v, q in zip(vis, p)}))
-    for r in rows:
-        r.pop("class_")
     return rows
 
 
