@@ -57,18 +57,22 @@ def read_stream(path) -> tuple[np.ndarray, np.ndarray, list]:
         raise DatasetError(f"{path}: cannot read ({e.strerror})") from None
     except UnicodeDecodeError:
         raise DatasetError(f"{path}: not a text CSV file") from None
+    skip = 0                                           # leading `#` lines (a walk log's settings)
+    while skip < len(rows) and rows[skip] and rows[skip][0].lstrip().startswith("#"):
+        skip += 1
+    rows = rows[skip:]
     if not rows or not rows[0]:
         raise DatasetError(f"{path}: empty file (need a header line)")
     header = [h.strip() for h in rows[0]]
     tcol = next((i for i, h in enumerate(header) if h in ("t", "time")), None)
     if tcol is None:
-        raise DatasetError(f"{path}: line 1: no time column ('t' or 'time') in the header")
+        raise DatasetError(f"{path}: line {skip + 1}: no time column ('t' or 'time') in the header")
     body = [r for r in rows[1:] if r and any(c.strip() for c in r)]
     if len(body) < 2:
         raise DatasetError(f"{path}: fewer than 2 data rows")
     for k, r in enumerate(body):
         if len(r) != len(header):
-            raise DatasetError(f"{path}: line {k + 2}: {len(r)} fields, header has {len(header)}")
+            raise DatasetError(f"{path}: line {k + skip + 2}: {len(r)} fields, header has {len(header)}")
 
     def num(v):
         try:
@@ -88,12 +92,12 @@ def read_stream(path) -> tuple[np.ndarray, np.ndarray, list]:
     for k, r in enumerate(body):
         v = num(r[tcol])
         if v is None or not math.isfinite(v):
-            raise DatasetError(f"{path}: line {k + 2}: time {r[tcol]!r} is not a number")
+            raise DatasetError(f"{path}: line {k + skip + 2}: time {r[tcol]!r} is not a number")
         t.append(v)
     t = np.asarray(t)
     bad = np.where(np.diff(t) <= 0)[0]
     if bad.size:
-        raise DatasetError(f"{path}: line {bad[0] + 3}: time does not increase ({t[bad[0]]} → {t[bad[0] + 1]})")
+        raise DatasetError(f"{path}: line {bad[0] + skip + 3}: time does not increase ({t[bad[0]]} → {t[bad[0] + 1]})")
     names = list(cols)
     X = np.stack([cols[n] for n in names], 1) if names else np.zeros((len(t), 0))
     return t, X, names

@@ -4,19 +4,20 @@ from __future__ import annotations
 import argparse
 import sys
 
-from iartec_jax.cli import classify, mission, plan, sim, soil, visual
+from iartec_jax.cli import classify, mission, plan, sim, soil, tune, visual
 from iartec_jax.cli.common import CLIError, emit_json
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="iartec", description="iartec-jax: terrain-aware legged locomotion in JAX")
-    sub = p.add_subparsers(dest="cmd", required=True, metavar="{demo,mission,soil,sim,classify,camera,plan}")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="{demo,mission,soil,sim,classify,camera,plan,tune}")
     mission.add_parsers(sub)
     soil.add_parser(sub)
     sim.add_parser(sub)
     classify.add_parser(sub)
     visual.add_camera_parser(sub)
     plan.add_parser(sub)
+    tune.add_parser(sub)
     return p
 
 

@@ -15,6 +15,8 @@ def _common(p, runs_default=3):
     p.add_argument("--seed", type=int, default=0, help="seed of the runs' noise (default 0)")
     p.add_argument("--image-every", type=float, default=2.0, help="seconds between camera looks (default 2)")
     p.add_argument("--max-time", type=float, default=90.0, help="time limit of a run [s] (default 90)")
+    p.add_argument("--gaits", metavar="FILE", help="a gait per terrain class (`iartec tune gait`): each segment walks the "
+                                                   "gait of the class the camera map reports under the robot")
     p.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
 
 
@@ -32,6 +34,8 @@ def add_parsers(sub) -> None:
     m.add_argument("--worlds", type=int, default=3, help="random scenario: number of worlds, batched (default 3)")
     m.add_argument("--no-iartec", action="store_true", help="only runs with iARTEC disabled (uniform map)")
     m.add_argument("--report", metavar="DIR", help="write an HTML report (figures, table) to this folder")
+    m.add_argument("--mtcn", metavar="FILE", help="Λ per class from a JSON {\"mtcn\": {class: Λ}} (`iartec tune lambda`) "
+                                                  "instead of the world's own")
     _common(m)
     m.set_defaults(func=cmd_mission)
 
@@ -78,7 +82,7 @@ def _run(mission, args, report_dir, iartec=(False, True), random_missions=None):
         mdl = models.load_models()
     except ValueError as e:
         raise CLIError(str(e)) from None
-    cfg = loop.LoopConfig(runs=args.runs, image_every=args.image_every, max_time=args.max_time)
+    cfg = loop.LoopConfig(runs=args.runs, image_every=args.image_every, max_time=args.max_time, gaits=_gaits(args))
     try:                                  # a mission that cannot be run fails before anything is written
         for m in (random_missions or [mission]):
             runner.validate(m, mdl)
@@ -110,6 +114,32 @@ def _run(mission, args, report_dir, iartec=(False, True), random_missions=None):
         summary["report"] = str(page)
         print(f"report → {page}")
     return summary
+
+
+def _gaits(args):
+    if not getattr(args, "gaits", None):
+        return None
+    from iartec_jax.tune import gait_tune
+
+    try:
+        name, g = gait_tune.read_gaits(args.gaits)
+    except gait_tune.GaitError as e:
+        raise CLIError(str(e)) from None
+    return tuple((c, gait_tune.gait_for(name, f)) for c, f in sorted(g.items()))
+
+
+def _with_mtcn(m, path):
+    """The mission with Λ from an mtcn file (validated against its classes)."""
+    import dataclasses
+
+    from iartec_jax.io import read_json
+    from iartec_jax.mission import scenario
+
+    d = read_json(path, scenario.MissionError, "mtcn file")
+    if not isinstance(d, dict) or not isinstance(d.get("mtcn"), dict):
+        raise CLIError(f"{path}: expected a JSON object with a field 'mtcn' ({{class: Λ}})")
+    lam = scenario.check_mtcn(d["mtcn"], m.names, f"{path}: field 'mtcn'")
+    return dataclasses.replace(m, mtcn=lam)
 
 
 def _print(s):
@@ -153,6 +183,8 @@ def cmd_mission(args) -> dict:
                                                                    for i in range(args.worlds)])
         else:
             m = scenario.default_mission(mtcn=args.scenario == "default")
+        if args.mtcn:
+            m = _with_mtcn(m, args.mtcn)
     except scenario.MissionError as e:
         raise CLIError(str(e)) from None
     return _run(m, args, args.report, iartec=(False,) if args.no_iartec else (False, True))

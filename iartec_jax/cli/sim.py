@@ -17,7 +17,10 @@ def add_parser(sub) -> None:
     g.add_argument("--terrain", help="terrain name (see `iartec sim terrains`)")
     g.add_argument("--world", help="world JSON file (terrains, class map, cell size)")
     w.add_argument("--seconds", type=float, required=True, help="walk duration [s]")
+    w.add_argument("--soil", help="soil of the --terrain walk instead of the terrain's own: a built-in soil name, a soil "
+                                  "JSON (SI fields, as `iartec tune soil` writes) or a fit file")
     w.add_argument("--gait", default="tripod", choices=("tripod", "ripple", "wave"), help="walking pattern (default tripod)")
+    w.add_argument("--gaits", metavar="FILE", help="tuned gaits per class (`iartec tune gait`): walk the --terrain's")
     w.add_argument("--speed", type=float, default=0.1, help="forward speed command [m/s] (default 0.1)")
     w.add_argument("--lateral", type=float, default=0.0, help="lateral speed command [m/s]")
     w.add_argument("--turn", type=float, default=0.0, help="turn-rate command [rad/s]")
@@ -76,17 +79,34 @@ def cmd_walk(args) -> dict:
     if not out.parent.exists():
         raise CLIError(f"{out.parent}: output folder does not exist")
     try:
+        if args.soil is not None and args.terrain is None:
+            raise CLIError("--soil replaces the soil of a --terrain walk (a --world file names its own soils)")
         if args.terrain is not None:
             world.terrain_spec(args.terrain, "--terrain")
+            if args.soil is not None:
+                world.terrain_spec(dict(like=args.terrain, name=args.terrain, soil=args.soil), "--soil")
         else:
             world.load_world(args.world)           # validate before the (long) run
     except world.WorldError as e:
         raise CLIError(str(e)) from None
     _rate(args.rate)
+    fields, gait = None, args.gait
+    if args.gaits:
+        from iartec_jax.tune import gait_tune
+
+        if args.terrain is None:
+            raise CLIError("--gaits chooses the gait of a --terrain walk (one class)")
+        try:
+            gait, table = gait_tune.read_gaits(args.gaits)
+        except gait_tune.GaitError as e:
+            raise CLIError(str(e)) from None
+        if args.terrain not in table:
+            raise CLIError(f"{args.gaits}: no gait for terrain '{args.terrain}' (it has: {', '.join(table)})")
+        fields = table[args.terrain]
     print(f"walking {args.seconds:g} s on {args.terrain or args.world} (compiling the rollout first)…", file=sys.stderr)
     t0 = time.perf_counter()
-    res = runs.walk(args.rate, args.terrain, args.seconds, gait=args.gait, command=(args.speed, args.lateral, args.turn),
-                    seed=args.seed, noise=args.noise, world_file=args.world, contact=args.contact)
+    res = runs.walk(args.rate, args.terrain, args.seconds, gait=gait, gait_fields=fields, command=(args.speed, args.lateral, args.turn),
+                    seed=args.seed, noise=args.noise, world_file=args.world, contact=args.contact, soil=args.soil)
     wall = time.perf_counter() - t0
     runs.write_walk(out, res)
     if args.plot:

@@ -1,6 +1,6 @@
 """The iARTEC loop (thesis ch. 3, §8.7): navigation grid, remote (camera) and local (feet)
 acquisition, the SQLite association store, Λ given or learned, the closed-loop walk, scenarios,
-analysis and the HTML report. Uses every other room; only `cli` (and later `tune`) use it."""
+analysis and the HTML report. Uses every other room; only `cli` and `tune` use it."""
 from iartec_jax.mission.analysis import alpha_beta_of, fraction_on, map_accuracy, path_length, route_of
 from iartec_jax.mission.grid import GridError, NavGrid, cell_centres, cell_index, from_plan, nav_grid, to_plan, true_classes
 from iartec_jax.mission.local import CellObs, Tracker, cell_metrics, classify_spans

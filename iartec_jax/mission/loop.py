@@ -49,7 +49,10 @@ class LoopConfig:
     this long untouched [s]; summed confidence for a cell to count as seen; sensor-noise scale;
     footprint [m²] (unknown strategy "intermediate"); metrics Λ is learned from; head camera and
     image effects; planner order; standard deviation of the start position error [m] (heading:
-    0.03 rad), which with the sensor noise and the camera images makes the runs of a batch differ."""
+    0.03 rad), which with the sensor noise and the camera images makes the runs of a batch differ.
+    gaits: a gait per terrain class ((class name, GaitParams) pairs, e.g. from `iartec tune gait`):
+    each segment walks the gait of the class the remote map reports under the robot (the tripod
+    default where it reports none, or without iARTEC)."""
 
     runs: int = 3
     image_every: float = 2.0
@@ -70,6 +73,7 @@ class LoopConfig:
     degradation: remote.Degradation = remote.Degradation()
     order: int = 1
     start_error: float = 0.02
+    gaits: tuple | None = None
 
 
 @dataclass
@@ -103,6 +107,14 @@ def _sim(rate: float):
 @functools.lru_cache(maxsize=4)
 def _params(noise: float):
     return walk.Static(rollout.sim_params("tripod", noise=noise))
+
+
+def _class_under(tr: RunTrace, g, pose, vis, cfg: LoopConfig):
+    """The class the remote map reports in the robot's cell (None where it is not seen enough)."""
+    c = G.cell_index(g, pose[:2])
+    if c[0] < 0 or tr.remote.weight[c[1], c[0]] < cfg.min_weight:
+        return None
+    return vis[int(np.argmax(remote.distribution(tr.remote)[c[1], c[0]]))]
 
 
 def world_key(mission) -> str:
@@ -211,7 +223,8 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
     z0 = jnp.zeros(R, jnp.float32)
     n_samples = max(1, int(round(cfg.image_every * cfg.rate)))
     gains = follow.Gains(v=cfg.speed, w_max=cfg.w_max, te_max=cfg.te_max)
-    seg = walk.segment_fn(sim, params, n_samples, gains, cfg.controller, float(cfg.goal_tol))
+    seg = walk.segment_fn(sim, params, n_samples, gains, cfg.controller, float(cfg.goal_tol), cfg.gaits is not None)
+    by_class = dict(cfg.gaits or ())
     traces = [RunTrace(m, int(s), iartec, store.begin_run(world_key(m), m.source, iartec, int(s), m.nav_cell, m.grid.origin),
                        remote.empty_map(g, len(vis))) for m, s, g in zip(missions, seeds, gs)]
     rngs = [np.random.default_rng([int(s), 7, int(iartec)]) for s in seeds]
@@ -241,7 +254,11 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
             tr.plans.append((t, pts))
             paths.append(walk.fixed_path(pts))
         keys, sub = jax.vmap(lambda kk: tuple(jax.random.split(kk)))(keys)
-        states, z0, rows, cmds = seg(worlds, states, z0, rollout.stack(paths), goals, sub)
+        extra = ()
+        if cfg.gaits is not None:
+            extra = (rollout.stack([by_class.get(_class_under(tr, gs[i], poses[i], vis, cfg) if iartec else None,
+                                                 params.value.gait) for i, tr in enumerate(traces)]),)
+        states, z0, rows, cmds = seg(worlds, states, z0, rollout.stack(paths), goals, sub, *extra)
         rows = jax.tree_util.tree_map(np.asarray, rows)
         t += n_samples / cfg.rate
         for i, tr in enumerate(traces):

@@ -82,7 +82,8 @@ def _texture_of(entry, where: str, base: Path | None):
         raise MissionError(f"{e} (give the terrain a 'texture' field)") from None
 
 
-def _mtcn(v, names, where):
+def check_mtcn(v, names, where):
+    """Λ per class name of a mission's `mtcn` (None stays None); MissionError naming `where`."""
     if v is None:
         return None
     if not isinstance(v, dict) or not v:
@@ -116,7 +117,7 @@ def build(terrains, class_map, cell, origin, start, goal, *, mtcn=None, unknown=
     if math.hypot(goal[0] - start[0], goal[1] - start[1]) < 2 * nav_cell:
         raise MissionError(f"{where}.goal: lies within two cells of the start")
     return Mission(world=world, names=tuple(names), start=tuple(start), goal=tuple(goal),
-                   mtcn=_mtcn(mtcn, names, f"{where}.mtcn"), unknown=unknown, textures=tuple(str(p) for p, _ in tex),
+                   mtcn=check_mtcn(mtcn, names, f"{where}.mtcn"), unknown=unknown, textures=tuple(str(p) for p, _ in tex),
                    texture_sizes=tuple(s for _, s in tex), nav_cell=nav_cell, source=str(where), seed=int(seed))
 
 
@@ -161,26 +162,30 @@ def default_mission(mtcn: bool = True, seed: int = 0) -> Mission:
                  mtcn=dict(DEFAULT_MTCN) if mtcn else None, unknown="explore", seed=seed, where="default mission")
 
 
-def random_mission(seed: int, size=(8.0, 6.0), n_patches: int = 9, cell: float = 0.5) -> Mission:
-    """A random world of Voronoi patches of tile, pavement, grass, sand and gravel (every class present),
-    start and goal at least 4.5 m apart, Λ from DEFAULT_MTCN."""
+def random_mission(seed: int, size=(8.0, 6.0), n_patches: int = 9, cell: float = 0.5, terrains=None,
+                   min_distance: float = 4.5, margin: float = 0.8) -> Mission:
+    """A random world of Voronoi patches of `terrains` (default tile, pavement, grass, sand and
+    gravel; every class present), start and goal at least `min_distance` [m] apart and `margin` [m]
+    from the edges, Λ from DEFAULT_MTCN."""
+    terrains = tuple(RANDOM_TERRAINS if terrains is None else terrains)
     rng = np.random.default_rng(seed)
     Lx, Ly = size
     H, Wc = int(round(Ly / cell)), int(round(Lx / cell))
     for _ in range(100):
         seeds = rng.uniform([0, 0], [Wc, H], (n_patches, 2))
-        lab = rng.permutation(np.arange(n_patches) % len(RANDOM_TERRAINS))
+        lab = rng.permutation(np.arange(n_patches) % len(terrains))
         yy, xx = np.mgrid[0:H, 0:Wc] + 0.5
         region = np.argmin((xx[..., None] - seeds[:, 0]) ** 2 + (yy[..., None] - seeds[:, 1]) ** 2, 2)
         cm = lab[region]
-        if len(np.unique(cm)) == len(RANDOM_TERRAINS):
+        if len(np.unique(cm)) == len(terrains):
             break
-    m = 0.8
+    m = margin
     while True:
         s = rng.uniform([m, m], [Lx - m, Ly - m])
         g = rng.uniform([m, m], [Lx - m, Ly - m])
-        if np.hypot(*(g - s)) >= 4.5:
+        if np.hypot(*(g - s)) >= min_distance:
             break
     yaw = float(np.arctan2(g[1] - s[1], g[0] - s[0]) + rng.uniform(-0.3, 0.3))
-    return build(list(RANDOM_TERRAINS), cm, cell, (0.0, 0.0), (float(s[0]), float(s[1]), yaw), (float(g[0]), float(g[1])),
-                 mtcn=dict(DEFAULT_MTCN), unknown="explore", seed=seed, where=f"random mission {seed}")
+    mtcn = {t: DEFAULT_MTCN[t] for t in terrains} if all(t in DEFAULT_MTCN for t in terrains) else None
+    return build(list(terrains), cm, cell, (0.0, 0.0), (float(s[0]), float(s[1]), yaw), (float(g[0]), float(g[1])),
+                 mtcn=mtcn, unknown="explore", seed=seed, where=f"random mission {seed}")

@@ -40,37 +40,47 @@ def body_pose(d):
     return jnp.stack([d.qpos[0], d.qpos[1], jnp.arctan2(xm[1, 0], xm[0, 0])])
 
 
+def loop_command(controller: str, gains: follow.Gains, path: follow.Path, goal, goal_tol: float, pose, z):
+    """(command (3,) (v, 0, ω) [m/s, m/s, rad/s], ż0) of the closed loop at body pose (x, y, yaw):
+    the path-following law, and on the last APPROACH metres the head-for-the-goal rule; zero within
+    goal_tol [m] of the goal. jnp, differentiable in the gains, the path and the pose."""
+    v, w, zdot, _ = follow.command(controller, gains, path, pose, z)
+    dist = jnp.sqrt((goal[0] - pose[0]) ** 2 + (goal[1] - pose[1]) ** 2 + 1e-12)
+    near = dist < goal_tol
+    # the last APPROACH metres: head for the goal point itself, slowing down, turning on the spot
+    # where it lies to the side (a legged robot can), so the goal is not circled
+    e = follow.wrap(jnp.arctan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2])
+    slow = jnp.clip(dist / APPROACH, 0.3, 1.0)
+    va = gains.v * slow * jnp.maximum(jnp.cos(e), 0.0)
+    wa = jnp.clip(2.0 * e, -gains.w_max, gains.w_max)
+    final = dist < APPROACH
+    cmd = jnp.stack([jnp.where(final, va, v), 0.0 * v, jnp.where(final, wa, w)])
+    return jnp.where(near, 0.0, cmd), jnp.where(near, 0.0, zdot)
+
+
 @functools.lru_cache(maxsize=8)
-def segment_fn(sim: rollout.Sim, params, n_samples: int, gains: follow.Gains, controller: str, goal_tol: float):
+def segment_fn(sim: rollout.Sim, params, n_samples: int, gains: follow.Gains, controller: str, goal_tol: float,
+               gait_arg: bool = False):
     """Jitted, vmapped closed-loop walk of n_samples sensor samples (see the module docstring).
-    `params` must be hashable by identity (build it once per mission)."""
+    `params` must be hashable by identity (build it once per mission). gait_arg: the function
+    takes a last argument, the GaitParams each run walks this segment (its phase continuous)."""
     dt_s = sim.dt * sim.substeps
 
-    def run(world, state, z0, path, goal, key):
+    def run(world, state, z0, path, goal, key, gait=None):
         _, sample = rollout.walker(sim, params.value, world)
 
         def step(carry, k):
             st, z = carry
-            pose = body_pose(st.d)
-            v, w, zdot, _ = follow.command(controller, gains, path, pose, z)
-            dist = jnp.hypot(goal[0] - pose[0], goal[1] - pose[1])
-            near = dist < goal_tol
-            # the last APPROACH metres: head for the goal point itself, slowing down, turning on the
-            # spot where it lies to the side (a legged robot can), so the goal is not circled
-            e = follow.wrap(jnp.arctan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2])
-            slow = jnp.clip(dist / APPROACH, 0.3, 1.0)
-            va = gains.v * slow * jnp.maximum(jnp.cos(e), 0.0)
-            wa = jnp.clip(2.0 * e, -gains.w_max, gains.w_max)
-            final = dist < APPROACH
-            cmd = jnp.stack([jnp.where(final, va, v), 0.0 * v, jnp.where(final, wa, w)])
-            cmd = jnp.where(near, 0.0, cmd)
-            st, row = sample(st, cmd, k)
-            return (st, z + dt_s * jnp.where(near, 0.0, zdot)), (row, cmd)
+            cmd, zdot = loop_command(controller, gains, path, goal, goal_tol, body_pose(st.d), z)
+            st, row = sample(st, cmd, k, gait)
+            return (st, z + dt_s * zdot), (row, cmd)
 
         (state, z0), (rows, cmds) = jax.lax.scan(step, (state, z0), jax.random.split(key, n_samples))
         return state, z0, rows, cmds
 
-    return jax.jit(jax.vmap(run))
+    if gait_arg:
+        return jax.jit(jax.vmap(run))
+    return jax.jit(jax.vmap(lambda w, s, z, p, g, k: run(w, s, z, p, g, k)))
 
 
 class Static:

@@ -128,10 +128,12 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     if softness > 0:
         factored = False
     goals = tuple(map(tuple, np.asarray(goal, np.float64).reshape(-1, 2).tolist()))
-    J = jnp.asarray(cost, jnp.float32)
+    J = jnp.asarray(cost)
+    if J.dtype != jnp.float64:                       # float64 stays float64 (gradient checks); else float32
+        J = J.astype(jnp.float32)
     fixed, dist = goal_cells(J.shape, goals, h)
     statics = (goals, float(h), bool(factored), tuple(J.shape), E.Scheme(float(softness)), int(order))
-    return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, jnp.float32), statics, float(tol), int(max_rounds))
+    return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, J.dtype), statics, float(tol), int(max_rounds))
 
 
 def check_goal(cost, goal, h: float):

@@ -21,8 +21,9 @@ from iartec_jax.plan.eikonal import cell_of
 _NB = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]])
 
 
-def _sample(T, p, h):
-    """Bilinear T at p = (x, y) [m] and its gradient; ok = all four corners finite."""
+def bilinear(T, p, h):
+    """(value, gradient (2,), ok) of the bilinear interpolant of T at p = (x, y) [m] (planner frame; infinite
+    corners count as 0); ok = all four corners finite."""
     H, W = T.shape
     x, y = p[0] / h, p[1] / h
     j0 = jnp.clip(jnp.floor(x), 0, W - 2).astype(jnp.int32)
@@ -71,10 +72,10 @@ def descend(T, start, goals, h: float, step: float = 0.5, max_steps: int = 4096)
 
     def body(c):
         p, k, pts, _ = c
-        val, g, ok = _sample(T, p, h)
+        val, g, ok = bilinear(T, p, h)
         gn = jnp.sqrt(jnp.sum(g * g))
         q = p - step * h * g / jnp.where(gn > 0, gn, 1.0)
-        vq, _, okq = _sample(T, q, h)
+        vq, _, okq = bilinear(T, q, h)
         good = ok & okq & (gn > 1e-12) & (vq < val)
         centre, vbest, vhere = _lowest_neighbour(T, p, h)
         dn = jnp.sqrt(jnp.sum((centre - p) ** 2))

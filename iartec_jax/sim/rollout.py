@@ -22,7 +22,7 @@ from iartec_jax.sim.crex import (JOINTS, LEG_NAMES, CrexGeometry, foot_body_ids,
                                  stand_ctrl, stand_qpos)
 from iartec_jax.sim.gait import GaitParams, actuator_index, ctrl_vector, foot_targets, gait_params, leg_ik
 from iartec_jax.sim.sensors import T_AMB, measure
-from iartec_jax.sim.world import World, cell_of, ground, soil_at
+from iartec_jax.sim.world import World, cell_of, ground, soft_soil_at, soil_at
 from iartec_jax.soil.bekker import BekkerSoil
 from iartec_jax.soil.penalty import PenaltyState, penalty_step
 
@@ -47,11 +47,13 @@ BELLY_R = 0.04    # radius of the four belly contact spheres [m]
 class SimState(NamedTuple):
     """State of a walk: MJX data d; contact: ((PenaltyState of the 6 feet and 4 belly points with
     fields (10, …), the PTP bed or None), class each point stands in (10,), −1 in the air);
-    winding temperatures temp (24,) [°C]."""
+    winding temperatures temp (24,) [°C]; clock: gait cycles walked () (the integrated 1/cycle, so
+    a gait whose cycle changes during the walk keeps a continuous phase)."""
 
     d: mjx.Data
     contact: PenaltyState
     temp: jax.Array
+    clock: jax.Array
 
 
 class WalkLog(NamedTuple):
@@ -178,12 +180,18 @@ def _start(sim: Sim, world: World, start, dtype):
     return mjx.forward(sim.mx, d)
 
 
-def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32):
+def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_edges: float = 0.0):
     """(init, sample) of a walk in `world`: `init(start)` → the standing SimState at start (x, y, yaw)
-    [m, m, rad]; `sample(state, command, key)` → (state, WalkLog row): one sensor period
-    (sim.substeps physics steps) under the body-frame command (v_x [m/s], v_y [m/s], ω [rad/s]).
+    [m, m, rad]; `sample(state, command, key, gait=None)` → (state, WalkLog row): one sensor period
+    (sim.substeps physics steps) under the body-frame command (v_x [m/s], v_y [m/s], ω [rad/s]);
+    `gait` (GaitParams) replaces params.gait for this sample, its phase taken from the state's gait
+    clock (a gait chosen per terrain class as the robot walks; differentiable in its fields).
     Pure jnp: `rollout` scans `sample` over a command sequence; a closed-loop caller (the mission
-    loop) computes each command from the state and scans its own controller around `sample`."""
+    loop) computes each command from the state and scans its own controller around `sample`.
+    soft_edges > 0 [world cells]: the soil under each contact point is a Gaussian blend of the
+    classes around it (`world.soft_soil_at`, the relaxation of the class edges, so a walk's cost is
+    differentiable in where it crosses them; feet then take the soil where they stand, without the
+    hold to lift-off); 0 = the exact class lookup."""
     K = sim.substeps
     mx, feet, R, dt = sim.mx, jnp.asarray(sim.feet), sim.radius, sim.dt
     # contact points: the six feet, and four belly spheres under the body box's corners (the body
@@ -219,7 +227,10 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32):
         low = points(d)
         h, cls_now = ground(world, low[:, :2])
         cls = jnp.where(held >= 0, held, cls_now)
-        soil, damp = soil_at(world, cls)
+        if soft_edges > 0:
+            soil, damp = soft_soil_at(world, low[:, :2], soft_edges)
+        else:
+            soil, damp = soil_at(world, cls)
         rel = low - jnp.stack([jnp.zeros(10), jnp.zeros(10), h], 1).astype(dtype)
         pen, f = contact_step(soil, pen, rel, damp, radii)
         sink = jnp.maximum(-rel[:, 2], 0.0)
@@ -235,23 +246,25 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32):
         xfrc = d.xfrc_applied.at[feet].set(w_feet).at[1].set(w_body)
         return (pen, bed), xfrc, f[:6], low[:6], sink[:6], jnp.where(sink > 0, cls, -1)
 
-    def physics(carry, _, c):
-        d, (cs, held), e = carry
+    def physics(carry, _, c, g):
+        d, (cs, held), e, clk = carry
         cs, xfrc, f, low, sink, held = foot_contact(d, cs, held)
         scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
-        target = leg_ik(foot_targets(params.gait, d.time, c * scale, sim.geometry), sim.geometry)
+        gp = params.gait if g is None else g
+        t_gait = d.time if g is None else clk * gp.cycle
+        target = leg_ik(foot_targets(gp, t_gait, c * scale, sim.geometry), sim.geometry)
         ctrl = ctrl_vector(target, sim.act_index).astype(dtype)
         d = d.replace(xfrc_applied=xfrc, ctrl=ctrl)
         d = mjx.step(mx, d)
         pw = jnp.abs(d.actuator_force[sim.idx["act"]] * d.qvel[sim.idx["jv"]])
-        return (d, (cs, held), e + jnp.sum(pw) * dt), (f, low, sink)
+        return (d, (cs, held), e + jnp.sum(pw) * dt, clk + dt / gp.cycle), (f, low, sink)
 
-    def sample(state: SimState, c, k):
-        d, cs, temp = state
+    def sample(state: SimState, c, k, gait=None):
+        d, cs, temp, clk = state
         c = jnp.asarray(c, dtype)
         v_feet, v_body = foot_velocity(d), d.qvel[:3]
-        (d, cs, e), (f, low, sink) = jax.lax.scan(
-            lambda cr, x: physics(cr, x, c), (d, cs, jnp.zeros((), dtype)), None, length=K)
+        (d, cs, e, clk), (f, low, sink) = jax.lax.scan(
+            lambda cr, x: physics(cr, x, c, gait), (d, cs, jnp.zeros((), dtype), clk), None, length=K)
         f, low, sink = f[-1], low[-1], sink[-1]
         # accelerometers read the mean acceleration over the sample period (anti-aliased)
         acc = (foot_velocity(d) - v_feet) / (K * dt)
@@ -263,7 +276,7 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32):
         out = WalkLog(t=d.time, channels=ch, body_pos=body, up_z=xm[2, 2], sinkage=sink,
                       contact=(sink > 0).astype(dtype), foot_force=f, cls=cls, cell=cell_of(world, body[:2]), energy=e,
                       foot_pos=low, body_yaw=jnp.arctan2(xm[1, 0], xm[0, 0]))
-        return SimState(d, cs, temp), out
+        return SimState(d, cs, temp, clk), out
 
     def init(start) -> SimState:
         d0 = _start(sim, world, jnp.asarray(start, dtype), dtype)
@@ -274,7 +287,7 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32):
             bed0 = ((st.N, st.zb_prev, st.zs), (low6.astype(jnp.float32), jnp.zeros(6, jnp.float32),
                                                 jnp.zeros((6, 2), jnp.float32), jnp.zeros(6, jnp.float32)))
         cs0 = ((PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), bed0), jnp.full(10, -1, jnp.int32))
-        return SimState(d0, cs0, jnp.full(24, T_AMB, dtype))
+        return SimState(d0, cs0, jnp.full(24, T_AMB, dtype), jnp.zeros((), dtype))
 
     return init, sample
 

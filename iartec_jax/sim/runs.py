@@ -22,7 +22,8 @@ from iartec_jax.sim import rollout, sensors, world
 
 @dataclass
 class WalkResult:
-    """One walk: its labels and metrics (floats) and the numpy log."""
+    """One walk: its labels and metrics (floats), the numpy log, and `meta`: the settings it was run
+    with (written as the log's first line, see `walk_meta`)."""
 
     terrain: str
     command: tuple
@@ -31,6 +32,7 @@ class WalkResult:
     metrics: dict
     log: object
     names: tuple
+    meta: dict | None = None
 
 
 def n_steps_for(sim: rollout.Sim, seconds: float) -> int:
@@ -40,12 +42,20 @@ def n_steps_for(sim: rollout.Sim, seconds: float) -> int:
     return int(math.ceil(seconds / (sim.dt * sim.substeps) - 1e-9)) * sim.substeps
 
 
-def world_for(terrain: str | None, seconds: float, speed: float, world_file=None, seed: int = 0):
-    """The world of a walk: the world file, or a square of one terrain centred on the start, big
-    enough for `seconds` at `speed` [m/s] in any direction (at least 6 m)."""
+def world_layout(terrain: str | None, seconds: float, speed: float, world_file=None, seed: int = 0, soil=None):
+    """(layout, terrain entries) of a walk's world (see world.layout): the world file, or a square
+    of one terrain centred on the start, big enough for `seconds` at `speed` [m/s] in any direction
+    (at least 6 m). `soil` (a soil name, soil JSON or fit file) replaces the terrain's soil."""
     if world_file is not None:
-        return world.load_world(world_file, seed=seed)
-    return square_world([terrain], 0, _cells(speed, seconds), seed)
+        d = world.read_world_file(world_file)
+        entries, cm, cell, origin, hc = d["terrains"], d["map"], d["cell"], d["origin"], d["height_cell"]
+        seed = d["seed"] if seed is None else seed
+    else:
+        cells = _cells(speed, seconds)
+        entries = [terrain if soil is None else dict(like=terrain, name=terrain, soil=soil)]
+        cm, cell, origin, hc = np.zeros((cells, cells), int), 0.5, (-cells * 0.25, -cells * 0.25), 0.02
+    where = str(world_file) if world_file is not None else "--soil" if soil is not None else "terrain"
+    return world.layout(entries, cm, cell, origin, height_cell=hc, seed=seed, where=where), entries
 
 
 def _cells(speed: float, seconds: float) -> int:
@@ -77,20 +87,34 @@ def metrics_of(sim, log, start=None) -> dict:
     return {k: float(v) for k, v in rollout.metrics(sim, log, start).items()}
 
 
+def walk_meta(sim: rollout.Sim, params: rollout.SimParams, gait: str, command, seed: int, n_steps: int,
+              lay: dict, start=(0.0, 0.0, 0.0)) -> dict:
+    """What a walk was run with, JSON-ready: enough to replay it (its world without the soils)."""
+    g = {k: np.asarray(v).tolist() for k, v in params.gait.items()}
+    return dict(rate=sim.rate, contact=sim.contact, ramp_time=sim.ramp_time, gait=gait, gait_params=g,
+                noise=float(params.noise), command=[float(c) for c in command], start=[float(v) for v in start],
+                seed=int(seed), n_steps=int(n_steps), world=lay)
+
+
 def walk(rate: float, terrain: str | None, seconds: float, *, gait: str = "tripod", command=(0.1, 0.0, 0.0),
-         seed: int = 0, noise: float = 1.0, world_file=None, contact: str = "penalty") -> WalkResult:
-    """One walk (jitted) logged at `rate` [Hz] with `contact` "penalty" or "ptp"; returns a
-    WalkResult (log as numpy)."""
-    w, names = world_for(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed)
+         seed: int = 0, noise: float = 1.0, world_file=None, contact: str = "penalty", soil=None,
+         gait_fields: dict | None = None) -> WalkResult:
+    """One walk (jitted) logged at `rate` [Hz] with `contact` "penalty" or "ptp"; `soil` replaces the
+    terrain's soil; `gait_fields` (cycle, lift, body_height, duty …) override the gait's defaults;
+    returns a WalkResult (log as numpy, settings in `meta`)."""
+    lay, entries = world_layout(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed, soil)
+    w, names = world.make_world(entries, np.asarray(lay["map"]), lay["cell"], lay["origin"],
+                                height_cell=lay["height_cell"], seed=lay["seed"], where=str(world_file or "terrain"))
     sim = sim_for(rate, contact, w)
     n_steps = n_steps_for(sim, seconds)
-    params = rollout.sim_params(gait, noise=noise)
+    params = rollout.sim_params(gait, noise=noise, **(gait_fields or {}))
     run = jax.jit(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps))
     _, log = run(params, w, jnp.asarray(command, jnp.float32), jax.random.PRNGKey(seed))
     m = metrics_of(sim, log)
     log = jax.tree_util.tree_map(np.asarray, log)
     label = terrain if world_file is None else Path(world_file).stem
-    return WalkResult(label, tuple(float(c) for c in command), gait, seed, m, log, names)
+    meta = walk_meta(sim, params, gait, command, seed, n_steps, lay)
+    return WalkResult(label, tuple(float(c) for c in command), gait, seed, m, log, names, meta)
 
 
 def batch_sim(rate: float, contact: str, plan, seconds: float) -> rollout.Sim:
@@ -107,7 +131,7 @@ def _batch_cells(plan, seconds):
 def write_walk(path, res: WalkResult) -> None:
     """The walk's CSV log (sensors.write_csv) with per-sample terrain labels and map cells."""
     labels = [res.names[int(c)] for c in res.log.cls]
-    sensors.write_csv(path, res.log.t, res.log.channels, labels, res.log.cell)
+    sensors.write_csv(path, res.log.t, res.log.channels, labels, res.log.cell, meta=res.meta)
 
 
 def batch_plan(n: int, terrains, seed: int = 0, gaits=("tripod",), speed=(0.05, 0.12), lateral=0.03, turn=0.2):
@@ -154,7 +178,11 @@ def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 1
             i = lo + j
             rel = f"{p['terrain']}/walk_{i:04d}.csv"
             (out / p["terrain"]).mkdir(parents=True, exist_ok=True)
-            write_walk(out / rel, WalkResult(p["terrain"], p["command"], p["gait"], p["seed"], m, lg, names))
+            idx = names.index(p["terrain"])
+            lay = world.layout(names, np.full((cells, cells), idx), 0.5, (-cells * 0.25, -cells * 0.25), seed=p["seed"])
+            meta = walk_meta(sim, rollout.sim_params(p["gait"], noise=noise), p["gait"], p["command"], p["seed"],
+                             n_steps, lay)
+            write_walk(out / rel, WalkResult(p["terrain"], p["command"], p["gait"], p["seed"], m, lg, names, meta))
             rows.append(dict(file=rel, terrain=p["terrain"], gait=p["gait"], v_x=p["command"][0], v_y=p["command"][1],
                              omega=p["command"][2], seed=p["seed"], **m))
         if progress:

@@ -44,6 +44,8 @@ BODY_FIELDS = ("roll", "pitch", "yaw", "gyro_x", "gyro_y", "gyro_z", "acc_x", "a
                "voltage", "current")
 
 # noise standard deviations per field at noise = 1 (SI units)
+META_TAG = "# iartec-walk/1"   # first line of a walk log: the walk's settings as JSON
+
 _SIGMA = dict(pos=1e-3, vel=0.02, torque=0.05, current=0.03, temp=0.05, acc=0.3, spring=1e-4,
               f=0.5, t=0.05, p=0.3, rpy=2e-3, gyro=5e-3, body_acc=0.05, voltage=0.02, body_current=0.05)
 
@@ -115,18 +117,43 @@ def measure(idx, d, temp, foot_force, contact_pt, foot_acc, body_acc, dt_sample,
     return ch, temp, i_tot
 
 
-def write_csv(path, t, channels, labels, cells, names=None) -> None:
+def write_csv(path, t, channels, labels, cells, names=None, meta: dict | None = None) -> None:
     """Write one walk as CSV (atomically): header `t`, the channels, `terrain`, `cell_x`, `cell_y`.
 
-    Args: t (S,) [s]; channels (S, C); labels: S terrain names; cells (S, 2) ints (ix, iy)."""
+    Args: t (S,) [s]; channels (S, C); labels: S terrain names; cells (S, 2) ints (ix, iy); meta: what
+    the walk was run with (see `read_meta`), written as a first line `# iartec-walk/1 {json}` so that
+    the log alone can be replayed (dataset readers skip `#` lines)."""
+    import json
+
     names = channel_names() if names is None else list(names)
     ch = np.asarray(channels)
     if ch.ndim != 2 or ch.shape[1] != len(names) or ch.shape[0] != len(t):
         raise ValueError(f"{path}: channels of shape {ch.shape} do not match {len(t)} samples × {len(names)} names")
     buf = io.StringIO()
+    if meta is not None:
+        buf.write(f"{META_TAG} {json.dumps(meta, separators=(',', ':'))}\n")
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["t", *names, "terrain", "cell_x", "cell_y"])
     cells = np.asarray(cells)
     for k in range(len(t)):
         w.writerow([f"{float(t[k]):.4f}", *(f"{v:.6g}" for v in ch[k]), labels[k], int(cells[k, 0]), int(cells[k, 1])])
     atomic_write_text(path, buf.getvalue())
+
+
+def read_meta(path) -> dict | None:
+    """The settings line of a walk log written by `write_csv` (a dict), or None when the file has
+    none. Raises ValueError naming the file when the line is there but is not a JSON object."""
+    import json
+
+    with open(path, encoding="utf-8", errors="replace") as f:
+        first = f.readline().rstrip("\n")
+    if not first.startswith(META_TAG):
+        return None
+    try:
+        d = json.loads(first[len(META_TAG):])
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: line 1: the walk settings are not valid JSON ({e.msg})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: line 1: the walk settings must be a JSON object")
+    return d
+

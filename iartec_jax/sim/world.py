@@ -202,9 +202,37 @@ def uniform_world(terrain, length: float = 8.0, width: float = 4.0, cell: float 
     return make_world([terrain], np.zeros((H, W), int), cell, seed=seed)
 
 
-def load_world(path, seed: int | None = None):
-    """A world from JSON: {"terrains": [...], "map": [[class index, ...], ...] (rows = y),
-    "cell": m, optional "origin": [x, y], "height_cell": m, "seed": int}."""
+def layout(terrains, class_map, cell: float, origin=None, *, height_cell: float = 0.02, seed: int = 0,
+           where: str = "world") -> dict:
+    """The soil-free description of a world (JSON-ready): terrains as {name, damping, roughness,
+    correlation}, map, cell, origin, height_cell, seed. `from_layout` rebuilds the same world (the
+    same roughness heightfield) with any soils: what a walk log records so that its walk can be
+    replayed on other soils (soil identification)."""
+    specs = [terrain_spec(t, f"{where}.terrains[{i}]") for i, t in enumerate(terrains)]
+    cm = np.asarray(class_map)
+    if origin is None:
+        origin = (-2.0, -cm.shape[0] * cell / 2)
+    return dict(terrains=[{k: sp[k] for k in ("name", "damping", "roughness", "correlation")} for sp in specs],
+                map=cm.astype(int).tolist(), cell=float(cell), origin=[float(v) for v in origin],
+                height_cell=float(height_cell), seed=int(seed))
+
+
+def from_layout(lay: dict, class_soils, where: str = "layout"):
+    """(World, names) of a `layout` with `class_soils[i]` (a soil name or dict of SI fields) for
+    class i."""
+    try:
+        terrains = [dict(t, soil=s) for t, s in zip(lay["terrains"], class_soils, strict=True)]
+        return make_world(terrains, np.asarray(lay["map"], int), float(lay["cell"]), lay["origin"],
+                          height_cell=float(lay["height_cell"]), seed=int(lay["seed"]), where=where)
+    except (KeyError, TypeError, ValueError) as e:
+        if isinstance(e, WorldError):
+            raise
+        raise WorldError(f"{where}: not a world layout ({e})") from None
+
+
+def read_world_file(path) -> dict:
+    """The validated top-level fields of a world JSON file (terrains, map rows, cell, origin,
+    height_cell, seed)."""
     p = Path(path)
     d = read_json(p, WorldError, "world file")
     if not isinstance(d, dict):
@@ -214,10 +242,16 @@ def load_world(path, seed: int | None = None):
             raise WorldError(f"{p}: missing field '{f}'")
     if not isinstance(d["terrains"], list):
         raise WorldError(f"{p}: field 'terrains' must be a list")
-    rows = map_rows(d["map"], str(p))
-    return make_world(d["terrains"], rows, d["cell"], d.get("origin"),
-                      height_cell=float(d.get("height_cell", 0.02)),
-                      seed=int(d.get("seed", 0) if seed is None else seed), where=str(p))
+    return dict(terrains=d["terrains"], map=map_rows(d["map"], str(p)), cell=d["cell"], origin=d.get("origin"),
+                height_cell=float(d.get("height_cell", 0.02)), seed=int(d.get("seed", 0)))
+
+
+def load_world(path, seed: int | None = None):
+    """A world from JSON: {"terrains": [...], "map": [[class index, ...], ...] (rows = y),
+    "cell": m, optional "origin": [x, y], "height_cell": m, "seed": int}."""
+    d = read_world_file(path)
+    return make_world(d["terrains"], d["map"], d["cell"], d["origin"], height_cell=d["height_cell"],
+                      seed=d["seed"] if seed is None else int(seed), where=str(path))
 
 
 def map_rows(rows, where: str) -> np.ndarray:
@@ -255,3 +289,30 @@ def cell_of(world: World, xy):
 def soil_at(world: World, cls):
     """The class's BekkerSoil and damping (fields indexed by the int array cls)."""
     return jax.tree_util.tree_map(lambda v: v[cls], world.soil), world.damping[cls]
+
+
+def soft_cell_lookup(P, origin, h, xy, tau: float):
+    """Cell values P (H, W, C) "at" a point xy (2,) [m] on cells of h [m] from `origin` (x, y) [m]:
+    the Gaussian-weighted mix of the 3 × 3 cells around it, weights ∝ exp(−|xy − centre|² /
+    (2 (τ h)²)); τ = 0 is the containing cell's value (points off the grid take the nearest edge
+    cells). Smooth in xy for τ > 0 (the relaxation of a class lookup)."""
+    H, W = P.shape[:2]
+    u = (jnp.asarray(xy) - jnp.asarray(origin)) / h - 0.5            # in cell-centre units
+    i0 = jnp.clip(jnp.round(u[1]), 0, H - 1).astype(jnp.int32)
+    j0 = jnp.clip(jnp.round(u[0]), 0, W - 1).astype(jnp.int32)
+    if tau <= 0:
+        return P[i0, j0]
+    off = jnp.asarray([[di, dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)])
+    ii, jj = jnp.clip(i0 + off[:, 0], 0, H - 1), jnp.clip(j0 + off[:, 1], 0, W - 1)
+    d2 = (u[0] - jj) ** 2 + (u[1] - ii) ** 2
+    w = jax.nn.softmax(-d2 / (2 * tau**2))
+    return jnp.tensordot(w, P[ii, jj], axes=1)
+
+
+def soft_soil_at(world: World, xy, tau: float):
+    """The soil and damping under points xy (N, 2) [m] with class edges relaxed over τ cells
+    (`soft_cell_lookup` of the class map one-hot; τ = 0 is `soil_at` of the class under each point)."""
+    C = world.damping.shape[0]
+    onehot = jax.nn.one_hot(world.classes, C, dtype=world.damping.dtype)
+    w = jax.vmap(lambda p: soft_cell_lookup(onehot, world.origin, world.cell, p, tau))(xy)      # (N, C)
+    return jax.tree_util.tree_map(lambda v: w @ v, world.soil), w @ world.damping

@@ -102,3 +102,16 @@ def get_soil(name_or_path: str) -> BekkerSoil:
 def soil_to_dict(soil: BekkerSoil) -> dict:
     """Plain-float dict of a BekkerSoil (SI units), JSON-serialisable."""
     return {f: float(getattr(soil, f)) for f in FIELDS}
+
+
+def write_soil(path, fields: dict, extra: dict | None = None) -> None:
+    """A soil JSON file (atomically) that `get_soil` reads: the FIELDS in SI units, phi_deg beside
+    phi for people, and `extra` (provenance) keys."""
+    import json
+
+    from iartec_jax.io import atomic_write_text
+
+    soil_from_dict(fields, where="soil to write")          # the file must read back
+    d = {f: float(fields[f]) for f in FIELDS}
+    d["phi_deg"] = d["phi"] / _DEG
+    atomic_write_text(path, json.dumps({**d, **(extra or {})}, indent=1))

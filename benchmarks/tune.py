@@ -1,0 +1,90 @@
+"""Tuning benchmark: compile time and per-rollout cost of the gradients the tuning uses, against the
+forward rollout measured in the same run: the full mission cost (planner → path → controller → MJX
+walk; reverse mode), a walk's cost of transport w.r.t. gait and soil (reverse mode, and forward
+mode with 1 and 4 tangents), the soil identification's 6-column Jacobian (forward mode), and the
+route cost of the Λ tuning (navfn adjoint). Batch 1 and a vmapped batch.
+Usage: python benchmarks/tune.py [--seconds 2] [--batch 4] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from iartec_jax import tune
+from iartec_jax.sim import rollout, world
+from iartec_jax.tune import lambda_tune as LT
+
+
+def _time(fn, *args, reps: int = 3):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    compile_s = time.perf_counter() - t0
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return compile_s, min(ts)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=2.0, help="walk length [s] (default 2)")
+    ap.add_argument("--batch", type=int, default=4, help="vmapped batch of walks (default 4)")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    rows = []
+
+    def add(name, fwd, grad, batch=1):
+        (cf, tf), (cg, tg) = fwd, grad
+        rows.append(dict(case=name, batch=batch, fwd_compile_s=cf, fwd_s=tf / batch, grad_compile_s=cg,
+                         grad_s=tg / batch, ratio=tg / tf))
+        print(f"{name:44s} batch {batch:3d}  forward {tf / batch * 1e3:8.1f} ms/rollout (compile {cf:5.1f} s)  "
+              f"gradient {tg / batch * 1e3:8.1f} ms/rollout (compile {cg:5.1f} s)  ratio {tg / tf:5.2f}", flush=True)
+
+    sim = rollout.make_sim(rate=50.0, ramp_time=0.5)
+    n_steps = int(round(a.seconds / sim.dt / sim.substeps)) * sim.substeps
+    w = world.uniform_world("sand", seed=0)[0]
+    p0 = rollout.sim_params(noise=0.0, cycle=0.97)
+
+    def cot(th):
+        p = p0.replace(gait=p0.gait.replace(lift=th[0], cycle=th[1], body_height=th[2]))
+        ww = w.replace(soil=w.soil.replace(k_phi=w.soil.k_phi * th[3]))
+        _, log = rollout.rollout(sim, p, ww, jnp.array([0.15, 0.0, 0.0]), jax.random.PRNGKey(0), n_steps)
+        return rollout.metrics(sim, log)["cost_of_transport"]
+
+    th = jnp.array([0.085, 0.97, 0.225, 1.0])
+    fwd = _time(jax.jit(cot), th)
+    add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jax.jit(jax.grad(cot)), th))
+    add(f"walk CoT, forward mode 1 tangent", fwd, _time(jax.jit(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
+    add(f"walk CoT, forward mode 4 tangents (jacfwd)", fwd, _time(jax.jit(jax.jacfwd(cot)), th))
+    B = a.batch
+    thb = jnp.stack([th * (1 + 0.01 * i) for i in range(B)])
+    add("walk CoT, reverse, vmapped", _time(jax.jit(jax.vmap(cot)), thb),
+        _time(jax.jit(jax.vmap(jax.grad(cot))), thb), batch=B)
+
+    m = tune.tune_world(0)
+    pb = dataclasses.replace(tune.problem_of(m, sim), n_samples=int(round(a.seconds * sim.rate)))
+    p = tune.default_params(pb, [1.0, 1.0, 1.0])
+    temps = tune.Temps(path=0.3, cls=0.3, edges=0.3, arrive=0.05)
+    add(f"mission cost, reverse (all TuneParams)", _time(tune.cost_fn(pb, temps), p),
+        _time(tune.cost_fn(pb, temps, grad=True), p))
+
+    pbs = [tune.problem_of(tune.tune_world(s), sim) for s in range(4)]
+    f, vg = LT.mean_route_cost_fn(pbs, np.array([6.3, 4.4, 7.5]))
+    add("route cost (4 worlds), navfn adjoint", _time(f, jnp.zeros(3)), _time(vg, jnp.zeros(3)), batch=4)
+
+    summary = dict(machine=platform.processor() or platform.machine(), devices=str(jax.devices()), rows=rows)
+    if a.json:
+        print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
