@@ -4,6 +4,7 @@ import json
 import pytest
 
 from iartec_jax.cli.main import main
+from iartec_jax.sim import sensors
 
 
 def last_json(capsys):
@@ -17,7 +18,10 @@ def test_walk_writes_log_metrics_and_figure(tmp_path, capsys):
     s = last_json(capsys)
     assert set(s) >= {"distance_m", "speed_m_s", "mean_sinkage_m", "cost_of_transport"}
     assert s["samples"] == 150 and s["channels"] >= 150 and 0 < s["mean_sinkage_m"] < 0.02
-    rows = list(csv.reader(out.open()))
+    meta = sensors.read_meta(out)                     # the settings line: enough to replay the walk
+    assert meta["gait"] == "tripod" and meta["n_steps"] == 750 and meta["world"]["terrains"][0]["name"] == "gravel"
+    assert "soil" not in meta["world"]["terrains"][0]
+    rows = list(csv.reader(out.open()))[1:]
     assert rows[0][0] == "t" and rows[0][-3:] == ["terrain", "cell_x", "cell_y"] and len(rows) == 151
     assert {r[-3] for r in rows[1:]} == {"gravel"}
     assert png.read_bytes()[:4] == b"\x89PNG"
