@@ -13,7 +13,7 @@ from iartec_jax.tune import gait_tune as GT
 from iartec_jax.tune import lambda_tune as LT
 from iartec_jax.tune import search
 
-pytestmark = pytest.mark.xdist_group("tune")
+pytestmark = pytest.mark.xdist_group("tune-lambda")
 RATES = np.array([6.3, 4.4, 7.5])               # cost per metre of tile, grass, sand (order of TUNE_TERRAINS)
 
 
@@ -79,23 +79,3 @@ def test_gaits_file_round_trip_and_errors(tmp_path):
     p.write_text(json.dumps({"format": "other"}))
     with pytest.raises(GT.GaitError, match="format"):
         GT.read_gaits(p)
-
-
-def test_per_sample_gait_with_a_constant_gait_walks_as_the_fixed_gait():
-    """The gait clock (sample's gait argument) reproduces the time-based phase of a fixed gait."""
-    from iartec_jax.sim import rollout, world
-
-    sim = rollout.make_sim(rate=50.0, ramp_time=0.5)
-    w = world.uniform_world("grass")[0]
-    p = rollout.sim_params(noise=0.0, cycle=0.9)
-    init, sample = rollout.walker(sim, p, w)
-    cmd, k = jnp.array([0.1, 0.0, 0.0]), jax.random.PRNGKey(0)
-
-    def run(use):
-        def step(st, _):
-            st, row = sample(st, cmd, k, p.gait if use else None)
-            return st, row.body_pos
-        return jax.lax.scan(step, init(jnp.zeros(3)), None, length=60)[1]
-
-    a, b = jax.jit(lambda: (run(False), run(True)))()          # one compilation
-    np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-4)

@@ -13,7 +13,7 @@ from iartec_jax import tune
 from iartec_jax.mission import scenario
 from iartec_jax.plan import navfn, path as ppath
 
-pytestmark = pytest.mark.xdist_group("tune")
+pytestmark = pytest.mark.xdist_group("tune-cost")
 
 # (name, getter, setter) of the checked parameters
 NAMES = ("lam.grass", "lam.sand", "soil.k_phi.sand", "soil.phi.grass", "gains.k2", "gains.k3", "gains.v",

@@ -9,7 +9,7 @@ import pytest
 from iartec_jax.cli.main import main
 from iartec_jax.soil import soils
 
-pytestmark = pytest.mark.xdist_group("tune")
+pytestmark = pytest.mark.xdist_group("tune-soil")
 
 
 def _last_json(capsys):
