@@ -41,7 +41,7 @@ class BekkerSoil:
     k_e: chex.Array
 
 
-def _safe_pow(z, n):
+def safe_pow(z, n):
     """z**n for z >= 0 with finite gradients at z = 0 (value 0 there)."""
     zp = jnp.maximum(z, 0.0)
     safe = jnp.where(zp > _TINY, zp, 1.0)
@@ -58,7 +58,7 @@ def bekker_pressure(z, b, k_c, k_phi, n):
     Returns:
       pressure [Pa], broadcast shape.
     """
-    return (k_c / b + k_phi) * _safe_pow(z, n)
+    return (k_c / b + k_phi) * safe_pow(z, n)
 
 
 def reece_pressure(z, b, c, gamma, k_c_prime, k_phi_prime, n):
@@ -69,7 +69,7 @@ def reece_pressure(z, b, c, gamma, k_c_prime, k_phi_prime, n):
       k_c_prime, k_phi_prime: dimensionless Reece moduli; n: exponent.
     Returns: pressure [Pa].
     """
-    return (c * k_c_prime + gamma * b * k_phi_prime) * _safe_pow(z / b, n)
+    return (c * k_c_prime + gamma * b * k_phi_prime) * safe_pow(z / b, n)
 
 
 def shear_strength(sigma, c, phi):
@@ -91,7 +91,7 @@ def janosi_shear(j, sigma, c, phi, K):
 def plate_sinkage(load, area, b, k_c, k_phi, n):
     """Static sinkage of a flat plate of given area under a normal load (inverse of Eq 4.14) [m]."""
     p = jnp.maximum(load, 0.0) / area
-    return _safe_pow(p / (k_c / b + k_phi), 1.0 / n)
+    return safe_pow(p / (k_c / b + k_phi), 1.0 / n)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -133,9 +133,9 @@ def wheel_normal_stress(theta, z, r, b, soil: BekkerSoil, slip, c1=0.43, c2=0.32
     """
     theta1, theta_m, theta2 = wheel_angles(z, r, slip, c1, c2, c3)
     k = soil.k_c / b + soil.k_phi
-    front = k * r**soil.n * _safe_pow(jnp.cos(theta) - jnp.cos(theta1), soil.n)
+    front = k * r**soil.n * safe_pow(jnp.cos(theta) - jnp.cos(theta1), soil.n)
     theta_eq = theta1 - (theta - theta2) / jnp.maximum(theta_m - theta2, _TINY) * (theta1 - theta_m)
-    rear = k * r**soil.n * _safe_pow(jnp.cos(theta_eq) - jnp.cos(theta1), soil.n)
+    rear = k * r**soil.n * safe_pow(jnp.cos(theta_eq) - jnp.cos(theta1), soil.n)
     return jnp.where(theta >= theta_m, front, rear)
 
 

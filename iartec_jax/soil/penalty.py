@@ -15,7 +15,7 @@ from __future__ import annotations
 import chex
 import jax.numpy as jnp
 
-from iartec_jax.soil.bekker import BekkerSoil, _safe_pow
+from iartec_jax.soil.bekker import BekkerSoil, safe_pow
 
 
 @chex.dataclass(frozen=True)
@@ -42,8 +42,8 @@ def sphere_normal_force(z, R, soil: BekkerSoil):
     k = soil.k_c / b + soil.k_phi
     n = soil.n
     w_lo = jnp.maximum(z - R, 0.0)
-    return 2 * jnp.pi * k * ((R - z) * (_safe_pow(z, n + 1) - _safe_pow(w_lo, n + 1)) / (n + 1)
-                             + (_safe_pow(z, n + 2) - _safe_pow(w_lo, n + 2)) / (n + 2))
+    return 2 * jnp.pi * k * ((R - z) * (safe_pow(z, n + 1) - safe_pow(w_lo, n + 1)) / (n + 1)
+                             + (safe_pow(z, n + 2) - safe_pow(w_lo, n + 2)) / (n + 2))
 
 
 def penalty_step(soil: BekkerSoil, state: PenaltyState, pos, dt, *, R: float, damping: float = 0.0):

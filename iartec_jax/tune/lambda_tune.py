@@ -66,7 +66,7 @@ def class_rates(sim: rollout.Sim, world, gaits=None, speed: float = 0.15, second
 
 def route_cost(lam, problem: MissionProblem, cost_per_m, temps: Temps = Temps(cls=0.3, path=0.3), miss: float = 5.0):
     """(R (), path points) of the route the planner takes with Λ = lam (C,) (see the module docstring)."""
-    _, pts, _ = plan_path_lam(lam, problem, temps)
+    _, pts, _ = plan_path(lam, problem, temps)
     mid = 0.5 * (pts[1:] + pts[:-1])
     ds = jnp.sqrt(jnp.sum(jnp.diff(pts, axis=0) ** 2, 1) + 1e-12) - 1e-6
     P = jnp.asarray(problem.class_prob, lam.dtype)
@@ -74,15 +74,6 @@ def route_cost(lam, problem: MissionProblem, cost_per_m, temps: Temps = Temps(cl
     r = jnp.sum(ds * (q @ jnp.asarray(cost_per_m, lam.dtype)))
     goal = jnp.asarray(problem.goal, lam.dtype)
     return r + miss * jnp.sqrt(jnp.sum((pts[-1] - goal) ** 2) + 1e-12), pts
-
-
-def plan_path_lam(lam, problem: MissionProblem, temps: Temps):
-    """plan_path with only Λ (the rest of TuneParams is not used by the planner)."""
-
-    class _P(NamedTuple):
-        lam: jax.Array
-
-    return plan_path(_P(lam), problem, temps)
 
 
 def mean_route_cost_fn(problems, cost_per_m, temps: Temps = Temps(cls=0.3, path=0.3)):

@@ -115,10 +115,10 @@ def default_params(problem: MissionProblem, lam, gait_name: str = "tripod", gain
                       gait=gait)
 
 
-def plan_path(params: TuneParams, problem: MissionProblem, temps: Temps):
-    """(T (H, W), path points (n_path + 1, 2) world [m], reached) of the planner on Λ."""
-    P = jnp.asarray(problem.class_prob, params.lam.dtype)
-    lam_cell = jnp.sum(P * params.lam, -1)
+def plan_path(lam, problem: MissionProblem, temps: Temps):
+    """(T (H, W), path points (n_path + 1, 2) world [m], reached) of the planner on Λ = lam (C,)."""
+    P = jnp.asarray(problem.class_prob, lam.dtype)
+    lam_cell = jnp.sum(P * lam, -1)
     J = 1.0 / lam_cell
     o = jnp.asarray(problem.origin, J.dtype) + problem.h / 2                  # planner frame offset
     goal_p = tuple(float(v) for v in np.asarray(problem.goal) - np.asarray(problem.origin) - problem.h / 2)
@@ -137,7 +137,7 @@ def mission_cost(params: TuneParams, problem: MissionProblem, temps: Temps = Tem
     (measured: ~10¹⁹ after 14 s on tile, grass and sand, overflowing by 26 s), so tuning over whole
     missions uses the route cost of `tune.lambda_tune` and short walks (`tune.gait_tune`)."""
     sim, W = problem.sim, problem.weights
-    T, pts, reached = plan_path(params, problem, temps)
+    T, pts, reached = plan_path(params.lam, problem, temps)
     path = relax.path_of(pts, problem.path_points)
     world = problem.world.replace(soil=params.soil)
     dtype = params.lam.dtype

@@ -210,7 +210,7 @@ def _residuals(sim, n_steps: int, theta, command, y, inv, params, world, cls):
 
 
 @functools.lru_cache(maxsize=4)
-def _compiled(sim, n_steps: int):
+def compiled(sim, n_steps: int):
     """(loss, batched loss, (residuals, Jacobian)) jitted for one (Sim, n_steps): logs of the same
     rate and length share one compilation."""
     r = functools.partial(_residuals, sim, n_steps)
@@ -248,7 +248,7 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
     m = rec.meta
     command = _field(m, "command", rec.path, lambda v: [float(c) for c in v][:3])
     _, args = residual_fn(rp, rec.channels, command)
-    loss_c, batch_c, jac_c = _compiled(rp.sim, rp.n_steps)
+    loss_c, batch_c, jac_c = compiled(rp.sim, rp.n_steps)
     loss = lambda th: loss_c(th, *args)          # noqa: E731
     jac = lambda th: jac_c(th, *args)            # noqa: E731
     base = dict(START if start is None else start)

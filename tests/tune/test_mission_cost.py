@@ -81,14 +81,14 @@ def test_exact_soft_path_is_the_descent_of_plan_path():
     m = _mission()
     pb = tune.problem_of(m, tune.tune_sim())
     p = tune.default_params(pb, [1.0, 0.4])
-    T, pts, reached = tune.plan_path(p, pb, tune.Temps())
+    T, pts, reached = tune.plan_path(p.lam, pb, tune.Temps())
     o = np.asarray(pb.origin) + pb.h / 2
     ref = ppath.extract(np.asarray(T), np.asarray(pb.start[:2]) - o, np.asarray(pb.goal) - o, pb.h)
     n = len(ref)
     assert bool(reached)
     np.testing.assert_allclose(np.asarray(pts[:n]) - o, ref, atol=1e-5)
     # relaxed paths approach it as the ring radius falls
-    errs = [float(np.max(np.abs(np.asarray(tune.plan_path(p, pb, tune.Temps(path=t))[1][:n]) - o - ref)))
+    errs = [float(np.max(np.abs(np.asarray(tune.plan_path(p.lam, pb, tune.Temps(path=t))[1][:n]) - o - ref)))
             for t in (0.4, 0.1, 1e-3)]
     assert errs[2] < errs[0] and errs[2] < 1e-4, errs
 
