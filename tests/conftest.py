@@ -3,12 +3,34 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
+import tempfile
 
 import jax
 import pytest
 from hypothesis import HealthCheck, settings
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+
+def pytest_configure(config):
+    """One persistent XLA compilation cache per test session, shared by the xdist workers and the
+    subprocesses tests start (through the environment) and removed at the end: the suite compiles
+    the same walker in many tests and processes. A cache reuses executables, never results."""
+    if not hasattr(config, "workerinput") and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+        config._iartec_jax_cache = tempfile.mkdtemp(prefix="iartec-test-xla-cache-")
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = config._iartec_jax_cache
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")))
+
+
+def pytest_unconfigure(config):
+    d = getattr(config, "_iartec_jax_cache", None)
+    if d:
+        shutil.rmtree(d, ignore_errors=True)
 
 settings.register_profile("ci", max_examples=15, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])

@@ -83,9 +83,9 @@ def cmd_soil(args) -> dict:
     soils.write_soil(out, s, dict(source=f"iartec tune soil {Path(args.log).name}", identified=list(res.identified),
                                   not_identified=["gamma", "k_e"], stderr=res.stderr, loss=res.history[-1]))
     print(f"k_phi {s['k_phi']:.4g} Pa/m^n, n {s['n']:.3f}, phi {math.degrees(s['phi']):.2f}°, k_c {s['k_c']:.4g}, "
-          f"c {s['c']:.4g} Pa, K {s['K'] * 1e3:.2f} mm; loss {res.history[0]:.3g} → {res.history[-1]:.3g} "
+          f"c {s['c']:.4g} Pa, K {s['K'] * 1e3:.2f} mm; loss {res.start_loss:.3g} (starting soil) → {res.history[-1]:.3g} "
           f"(1 = the sensor noise) in {res.rollouts} rollouts → {out} ({wall:.0f} s)")
-    return dict(out=str(out), initial_cost=res.history[0], final_cost=res.history[-1], rollouts=res.rollouts,
+    return dict(out=str(out), initial_cost=res.start_loss, final_cost=res.history[-1], rollouts=res.rollouts,
                 wall_s=wall, k_phi=s["k_phi"], n=s["n"], phi_deg=math.degrees(s["phi"]), k_c=s["k_c"], c=s["c"],
                 K=s["K"], stderr=res.stderr)
 

@@ -67,14 +67,16 @@ class Replay(NamedTuple):
 
 class SoilId(NamedTuple):
     """Result: soil (dict of the 8 BekkerSoil fields, SI), identified field names, the loss (mean
-    squared normalised residual; ≈ 1 at the noise level) per iteration, rollouts used, and the
-    standard error of each identified field from the Gauss–Newton covariance (SI)."""
+    squared normalised residual; ≈ 1 at the noise level) per iteration of the final LM run, rollouts
+    used, the standard error of each identified field from the Gauss–Newton covariance (SI), and
+    the loss at the starting soil."""
 
     soil: dict
     identified: tuple
     history: list
     rollouts: int
     stderr: dict
+    start_loss: float
 
 
 def read_walk(path) -> WalkRecord:
@@ -211,13 +213,21 @@ def _residuals(sim, n_steps: int, theta, command, y, inv, params, world, cls):
 
 @functools.lru_cache(maxsize=4)
 def compiled(sim, n_steps: int):
-    """(loss, batched loss, (residuals, Jacobian)) jitted for one (Sim, n_steps): logs of the same
-    rate and length share one compilation."""
+    """(loss, (residuals, Jacobian)) jitted for one (Sim, n_steps): logs of the same rate and
+    length share one compilation. `identify` evaluates its search points one after another with
+    `loss`: on a CPU a vmapped batch runs ~3× faster per point but costs its own compilation,
+    longer than all of identification's forward replays together."""
     r = functools.partial(_residuals, sim, n_steps)
     loss = jax.jit(lambda th, *a: jnp.mean(r(th, *a) ** 2))
-    batch = jax.jit(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 6))
     jac = jax.jit(lambda th, *a: (r(th, *a), jax.jacfwd(lambda q: r(q, *a))(th)))
-    return loss, batch, jac
+    return loss, jac
+
+
+@functools.lru_cache(maxsize=4)
+def compiled_batch(sim, n_steps: int):
+    """The loss vmapped over a batch of θ (B, 6) for population searches (CMA-ES, random search)."""
+    r = functools.partial(_residuals, sim, n_steps)
+    return jax.jit(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 6))
 
 
 @functools.lru_cache(maxsize=4)
@@ -248,13 +258,16 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
     m = rec.meta
     command = _field(m, "command", rec.path, lambda v: [float(c) for c in v][:3])
     _, args = residual_fn(rp, rec.channels, command)
-    loss_c, batch_c, jac_c = compiled(rp.sim, rp.n_steps)
+    loss_c, jac_c = compiled(rp.sim, rp.n_steps)
     loss = lambda th: loss_c(th, *args)          # noqa: E731
     jac = lambda th: jac_c(th, *args)            # noqa: E731
+    losses_of = lambda X: np.array([float(loss(jnp.asarray(x, jnp.float32))) for x in X])   # noqa: E731
     base = dict(START if start is None else start)
     rollouts = 0
     R = rp.sim.radius
     theta = soil_to_theta(base, R)
+    start_loss = float(loss(jnp.asarray(theta, jnp.float32)))
+    rollouts += 1
     if start is None:               # coarse search: the sinkage law sets the walk's posture first
         # k_c share, F_ref [N], n: LM from one start can end on the share's bound 0 (k_c and k_phi
         # trade off), so the coarse search spans it
@@ -262,7 +275,7 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
         ths = np.stack([theta] * len(grid))
         for i, (r, f, n) in enumerate(grid):
             ths[i, 0], ths[i, 1], ths[i, 2] = r, math.log(f), n
-        losses = np.asarray(batch_c(jnp.asarray(ths, jnp.float32), *args))
+        losses = losses_of(ths)
         rollouts += len(grid)
         theta = ths[int(np.nanargmin(losses))]
     counter = [rollouts]
@@ -323,7 +336,7 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
         if f0 <= FIT_LOSS:
             break
         X = np.clip(theta + rng.normal(0.0, 1.0, (24, len(theta))) * HOP, LO, HI)
-        fx = np.asarray(batch_c(jnp.asarray(X, jnp.float32), *args))
+        fx = losses_of(X)
         counter[0] += len(X)
         k = int(np.nanargmin(fx))
         if not fx[k] < f0:
@@ -340,4 +353,4 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
     stderr = {f: float(sd[i]) for i, f in enumerate(IDENTIFIED)}
     for f, (lo, hi) in soils.RANGES.items():
         soil[f] = float(min(max(soil[f], lo), hi))
-    return SoilId(soil, IDENTIFIED, history, rollouts, stderr)
+    return SoilId(soil, IDENTIFIED, history, rollouts, stderr, start_loss)

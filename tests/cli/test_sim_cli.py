@@ -11,6 +11,7 @@ def last_json(capsys):
     return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_walk_writes_log_metrics_and_figure(tmp_path, capsys):
     out, png = tmp_path / "run.csv", tmp_path / "run.png"
     assert main(["sim", "walk", "--terrain", "gravel", "--seconds", "1.5", "--out", str(out), "--plot", str(png),
@@ -27,6 +28,7 @@ def test_walk_writes_log_metrics_and_figure(tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_batch_writes_a_dataset_folder_and_index(tmp_path, capsys):
     out = tmp_path / "ds"
     # two chunks of the same size: one compile

@@ -12,7 +12,6 @@ import pytest
 
 from iartec_jax.cli.main import main
 
-pytestmark = pytest.mark.xdist_group("mission")
 
 # 4 m × 2.5 m: tile, a grass band over y ∈ [0.5, 1.5) m; start (0, 0) heading +x, goal 1.6 m ahead
 WORLD = dict(terrains=["tile", "grass"], map=[[0] * 8, [0] * 8, [0] * 8, [1] * 8, [1] * 8], cell=0.5, origin=[-1.0, -1.0],
@@ -34,6 +33,7 @@ def mission_run(tmp_path_factory):
     return d, rc, out.getvalue()
 
 
+@pytest.mark.slow
 def test_json_line_and_runs(mission_run):
     d, rc, out = mission_run
     assert rc == 0
@@ -53,6 +53,7 @@ def test_json_line_and_runs(mission_run):
     assert 0.0 <= s["map_accuracy"] <= 1.0
 
 
+@pytest.mark.slow
 def test_store_holds_runs_cells_and_associations(mission_run):
     d, _, _ = mission_run
     c = sqlite3.connect(d / "store.sqlite")
@@ -74,6 +75,7 @@ def test_store_holds_runs_cells_and_associations(mission_run):
     assert len(lab) > 5 and np.mean([x[0] == "tile" for x in lab]) > 0.6
 
 
+@pytest.mark.slow
 def test_report_opens_in_chromium(mission_run, tmp_path):
     d, _, out = mission_run
     page = d / "report" / "report.html"

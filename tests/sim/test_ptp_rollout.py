@@ -12,7 +12,7 @@ from iartec_jax.sim import blocks, crex
 from iartec_jax.soil import fit, lookup, objects, ptp
 
 # one worker runs this module, so its module fixture (a batched walk and its compile) runs once
-pytestmark = pytest.mark.xdist_group("test_ptp_rollout")
+pytestmark = pytest.mark.slow
 
 FITS = Path(__file__).resolve().parents[2] / "fits"
 GRID = ptp.make_grid((-0.6, 0.6), (-0.7, 0.7), 0.08, 0.01)

@@ -9,7 +9,7 @@ from iartec_jax.sim import rollout, world
 from iartec_jax.soil import ptp
 
 # one worker runs this module, so its module fixture (a batched walk and its compile) runs once
-pytestmark = pytest.mark.xdist_group("test_ptp_world")
+pytestmark = pytest.mark.slow
 
 GRID = ptp.make_grid((-0.7, 1.0), (-0.7, 0.7), 0.12, 0.01)
 NAMES = ["sand", "lete_sand"]

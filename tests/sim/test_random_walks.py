@@ -3,11 +3,13 @@ cross class boundaries), plus the penalty-soil building block on each soil: no N
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from tests.sim.helpers import ALL, all_terrain_world, sim
 from iartec_jax.sim import rollout
 
 
+@pytest.mark.slow
 def test_fifty_random_walks_stay_upright():
     s = sim()
     rng = np.random.default_rng(7)

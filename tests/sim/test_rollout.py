@@ -8,7 +8,6 @@ from iartec_jax.sim import blocks, crex
 from iartec_jax.soil import soils
 
 # one worker runs this module, so its module fixture (a batched walk and its compile) runs once
-pytestmark = pytest.mark.xdist_group("test_rollout")
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = r"""
 import json, jax, jax.numpy as jnp, numpy as np
 from iartec_jax.sim import rollout, sensors, world
@@ -26,6 +28,7 @@ print(json.dumps(dict(
 """
 
 
+@pytest.mark.slow
 def test_batch_shards_over_two_devices():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     root = Path(__file__).resolve().parents[2]

@@ -10,7 +10,7 @@ from tests.sim.helpers import sim, uniform
 from iartec_jax.sim import rollout, sensors
 
 # one worker runs this module, so its module fixture (a batched walk and its compile) runs once
-pytestmark = pytest.mark.xdist_group("test_walk")
+pytestmark = pytest.mark.slow
 
 N_STEPS = 2000                       # 4 s at 500 Hz, logged at 100 Hz
 CASES = [("tile", 0.1, 1.0), ("sand", 0.1, 1.0), ("grass", 0.1, 1.0), ("gravel", 0.1, 1.0), ("tile", 0.0, 0.0)]

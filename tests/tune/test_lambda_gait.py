@@ -13,7 +13,6 @@ from iartec_jax.tune import gait_tune as GT
 from iartec_jax.tune import lambda_tune as LT
 from iartec_jax.tune import search
 
-pytestmark = pytest.mark.xdist_group("tune-lambda")
 RATES = np.array([6.3, 4.4, 7.5])               # cost per metre of tile, grass, sand (order of TUNE_TERRAINS)
 
 
@@ -23,6 +22,7 @@ def problems():
     return [tune.problem_of(tune.tune_world(s), sim) for s in range(3)]
 
 
+@pytest.mark.slow
 def test_route_cost_gradient_matches_finite_differences(problems):
     """float64, planner converged to 1e-12: AD (navfn adjoint + relaxed path) = central differences.
     (At steps of 1e-2 in log Λ the route cost is not smooth: upwind choices of the planner switch.)"""
@@ -45,6 +45,7 @@ def test_route_cost_gradient_matches_finite_differences(problems):
         assert float(jnp.max(jnp.abs(g))) > 0.05
 
 
+@pytest.mark.slow
 def test_adam_lowers_the_route_cost(problems):
     f, _ = LT.mean_route_cost_fn(problems, RATES)
     res = LT.tune_lambda(problems, RATES, np.ones(3), iters=15)

@@ -13,7 +13,6 @@ from iartec_jax import tune
 from iartec_jax.mission import scenario
 from iartec_jax.plan import navfn, path as ppath
 
-pytestmark = pytest.mark.xdist_group("tune-cost")
 
 # (name, getter, setter) of the checked parameters
 NAMES = ("lam.grass", "lam.sand", "soil.k_phi.sand", "soil.phi.grass", "gains.k2", "gains.k3", "gains.v",
@@ -41,6 +40,7 @@ def _with(p, th):
                                     cycle=g.cycle.at[0].set(th[9]), duty=g.duty.at[1].set(th[10])))
 
 
+@pytest.mark.slow
 def test_mission_cost_partials_match_finite_differences():
     with enable_x64():
         sim = tune.tune_sim()
@@ -67,6 +67,7 @@ def test_mission_cost_partials_match_finite_differences():
         assert abs(g[0]) > 1e-4 and abs(g[6]) > 1e-3          # Λ moves the path, v the robot
 
 
+@pytest.mark.slow
 def test_relaxed_mission_cost_converges_to_the_exact_one():
     sim = tune.tune_sim()
     pb = dataclasses.replace(tune.problem_of(_mission(), sim, speed=0.15), n_samples=200)

@@ -9,7 +9,7 @@ import pytest
 from iartec_jax.cli.main import main
 from iartec_jax.soil import soils
 
-pytestmark = pytest.mark.xdist_group("tune-soil")
+pytestmark = pytest.mark.slow
 
 
 def _last_json(capsys):
@@ -19,7 +19,7 @@ def _last_json(capsys):
 @pytest.fixture(scope="module")
 def walk_log(tmp_path_factory):
     d = tmp_path_factory.mktemp("walk")
-    assert main(["sim", "walk", "--terrain", "sand", "--soil", "sandy_loam", "--seconds", "2.5",
+    assert main(["sim", "walk", "--terrain", "sand", "--soil", "sandy_loam", "--seconds", "1.5",
                  "--out", str(d / "run.csv")]) == 0
     return d / "run.csv"
 
@@ -27,7 +27,7 @@ def walk_log(tmp_path_factory):
 def test_tune_soil_recovers_an_unseen_soil(walk_log, tmp_path, capsys):
     capsys.readouterr()
     out = tmp_path / "soil.json"
-    assert main(["tune", "soil", str(walk_log), "--out", str(out), "--seconds", "2.5", "--iters", "8", "--json"]) == 0
+    assert main(["tune", "soil", str(walk_log), "--out", str(out), "--seconds", "1.5", "--iters", "8", "--json"]) == 0
     s = _last_json(capsys)
     true = soils.SOILS["sandy_loam"]
     assert abs(s["k_phi"] - true["k_phi"]) / true["k_phi"] < 0.10, s
