@@ -62,7 +62,7 @@ def cases(n):
 def main(argv=None):
     import skfmm
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--quick", action="store_true", help="sizes 128, 256; one repetition")
     ap.add_argument("--sizes", default=None)
@@ -119,7 +119,8 @@ def main(argv=None):
     sk_orders = {k: order(skerrs[k]) for k in names}
     errs = res[1]["errs"]
     uniform_exact = max(errs["uniform"].values()) < 1e-6
-    fmt = lambda d: ", ".join(f"{k} {v:.2f}" for k, v in d.items())     # noqa: E731
+    # one grid size has no slope: n/a (issue 17, item 2)
+    fmt = lambda d: ", ".join(f"{k} {v:.2f}" if v is not None else f"{k} n/a (one size)" for k, v in d.items())  # noqa: E731
     print(f"empirical order (log–log slope of the mean error over h): ours order 1: {fmt(orders[1])}"
           f"{' (uniform exact to rounding: error ≤ 1e-6 at every size)' if uniform_exact else ''}; "
           f"ours order 2: {fmt(orders[2])}; scikit-fmm: {fmt(sk_orders)}")
@@ -167,7 +168,8 @@ def main(argv=None):
         rand = dict(n=len(ratios), median=float(q[0]), p90=float(q[1]), max=float(q[2]), max_diff=worst)
         print(f"replan at {a.random_changes} random places × 3 kinds, n={n}: ratio median {q[0]:.3f}, p90 {q[1]:.3f}, "
               f"max {q[2]:.3f}; max |ΔT| vs full solve {worst:.1e}")
-    out = dict(time_ratio_vs_skfmm=time_ratio, time_ratio_linear=res[1]["time_linear"], replan_random=rand, error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
+    out = dict(time_ratio_vs_skfmm=time_ratio, time_ratio_linear=res[1]["time_linear"], replan_random=rand,
+               error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
                replan_ratio=float(np.mean([v["ratio"] for v in rep.values()])), replan=rep,
                order_uniform=orders[1]["uniform"], order_refraction=orders[1]["refraction"],
                order_linear=orders[1]["linear"], uniform_exact=uniform_exact,

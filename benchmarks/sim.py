@@ -97,10 +97,12 @@ def peer_rollout_rigid(batch: int, n_steps: int, nthread: int) -> float:
 
     xml = crex.crex_mjcf()
     xml = xml.replace('<flag contact="disable"/>', "").replace('iterations="1" ls_iterations="1" ', "")
-    xml = xml.replace("<worldbody>", '<worldbody>\n    <geom name="floor" type="plane" size="0 0 1" contype="1" conaffinity="1"/>')
+    floor = '<geom name="floor" type="plane" size="0 0 1" contype="1" conaffinity="1"/>'
+    xml = xml.replace("<worldbody>", "<worldbody>\n    " + floor)
     xml = xml.replace('<geom name="{}_foot"', "")
     for leg in crex.LEG_NAMES:
-        xml = xml.replace(f'<geom name="{leg}_foot" type="sphere"', f'<geom name="{leg}_foot" contype="1" conaffinity="1" type="sphere"')
+        xml = xml.replace(f'<geom name="{leg}_foot" type="sphere"',
+                          f'<geom name="{leg}_foot" contype="1" conaffinity="1" type="sphere"')
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     d.qpos[:] = crex.stand_qpos(m, clearance=0.005)

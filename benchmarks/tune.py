@@ -1,8 +1,8 @@
 """Tuning benchmark: compile time and per-rollout cost of the gradients the tuning uses, against the
 forward rollout measured in the same run: the full mission cost (planner → path → controller → MJX
 walk; reverse mode), a walk's cost of transport w.r.t. gait and soil (reverse mode, and forward
-mode with 1 and 4 tangents), the soil identification's 6-column Jacobian (forward mode), and the
-route cost of the Λ tuning (navfn adjoint). Batch 1 and a vmapped batch.
+mode with 1 and 4 tangents: the soil identification's Jacobian is forward mode), and the route
+cost of the Λ tuning (navfn adjoint). Batch 1 and a vmapped batch.
 Usage: python benchmarks/tune.py [--seconds 2] [--batch 4] [--json]
 """
 from __future__ import annotations
@@ -35,7 +35,8 @@ def _time(fn, *args, reps: int = 3):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description="Compile time and per-rollout cost of the tuning's gradients "
+                                             "against the forward rollout.")
     ap.add_argument("--seconds", type=float, default=2.0, help="walk length [s] (default 2)")
     ap.add_argument("--batch", type=int, default=4, help="vmapped batch of walks (default 4)")
     ap.add_argument("--json", action="store_true")
@@ -63,8 +64,8 @@ def main(argv=None):
     th = jnp.array([0.085, 0.97, 0.225, 1.0])
     fwd = _time(jax.jit(cot), th)
     add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jax.jit(jax.grad(cot)), th))
-    add(f"walk CoT, forward mode 1 tangent", fwd, _time(jax.jit(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
-    add(f"walk CoT, forward mode 4 tangents (jacfwd)", fwd, _time(jax.jit(jax.jacfwd(cot)), th))
+    add("walk CoT, forward mode 1 tangent", fwd, _time(jax.jit(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
+    add("walk CoT, forward mode 4 tangents (jacfwd)", fwd, _time(jax.jit(jax.jacfwd(cot)), th))
     B = a.batch
     thb = jnp.stack([th * (1 + 0.01 * i) for i in range(B)])
     add("walk CoT, reverse, vmapped", _time(jax.jit(jax.vmap(cot)), thb),
@@ -74,7 +75,7 @@ def main(argv=None):
     pb = dataclasses.replace(tune.problem_of(m, sim), n_samples=int(round(a.seconds * sim.rate)))
     p = tune.default_params(pb, [1.0, 1.0, 1.0])
     temps = tune.Temps(path=0.3, cls=0.3, edges=0.3, arrive=0.05)
-    add(f"mission cost, reverse (all TuneParams)", _time(tune.cost_fn(pb, temps), p),
+    add("mission cost, reverse (all TuneParams)", _time(tune.cost_fn(pb, temps), p),
         _time(tune.cost_fn(pb, temps, grad=True), p))
 
     pbs = [tune.problem_of(tune.tune_world(s), sim) for s in range(4)]

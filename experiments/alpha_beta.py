@@ -17,7 +17,7 @@ from iartec_jax.plan import alpha_beta as AB
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--band", type=float, default=0.05, help="relative band around the boundary left out of the score")

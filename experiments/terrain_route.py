@@ -33,7 +33,7 @@ def layout(cell: float):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--cell", type=float, default=0.1, help="cell size [m]")
     ap.add_argument("--out", default="terrain_route_out")
     ap.add_argument("--json", action="store_true")

@@ -86,8 +86,9 @@ def train_visual(photo_dir, out, n_views, seed=0) -> dict:
     print(f"visual: held-out photographs, patch accuracy {100 * acc:.1f} % "
           f"({', '.join(f'{c} {100 * v:.0f} %' for c, v in per.items())}), {time.perf_counter() - t0:.0f} s", flush=True)
     m = terrain.fit(VISUAL_SPEC, X, y, classes, seed, groups=g)
-    prov = dict(trained_by="experiments/train_mission_models.py", photos=[str(Path(p.path).relative_to(Path(photo_dir).resolve().parent)
-                                                                          if Path(p.path).is_absolute() else p.path) for p in photos],
+    top = Path(photo_dir).resolve().parent
+    prov = dict(trained_by="experiments/train_mission_models.py",
+                photos=[str(Path(p.path).relative_to(top) if Path(p.path).is_absolute() else p.path) for p in photos],
                 photo_licences="CC0 ground photographs; sources in the photo folder's README", n_patches=int(len(y)),
                 views_per_photo=n_views, seed=seed, held_out_accuracy=acc, held_out_per_class=per,
                 patch=PATCH, head=dataclasses.asdict(remote.HeadCamera()))
@@ -130,7 +131,7 @@ def train_proprio(out, walks_per_class, seed=0) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
     ap.add_argument("--out", default=str(ROOT / "iartec_jax" / "data" / "models"))
     ap.add_argument("--walks-per-class", type=int, default=6)

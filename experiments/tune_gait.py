@@ -23,7 +23,7 @@ from iartec_jax.tune import search
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--terrains", default="tile,grass,sand")
     ap.add_argument("--iters", type=int, default=12)
     ap.add_argument("--out", default="tune_gait_out")

@@ -15,7 +15,6 @@ import json
 import time
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -27,7 +26,7 @@ from iartec_jax.tune import search
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--train", type=int, default=8)
     ap.add_argument("--eval", type=int, default=8)
     ap.add_argument("--walks", type=int, default=6, help="held-out worlds judged by full MJX missions")

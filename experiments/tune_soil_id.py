@@ -34,7 +34,7 @@ def random_soil(rng) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--soils", type=int, default=1, help="random soils besides the published ones (default 1)")
     ap.add_argument("--budget", type=int, default=200, help="rollouts of CMA-ES and of random search (default 200)")
     ap.add_argument("--seconds", type=float, default=4.0)

@@ -150,7 +150,7 @@ def load_dataset(root, *, min_seconds: float = 0.0, too_short: str = "skip", cha
     classes = sorted(p.name for p in root.iterdir() if p.is_dir() and any(p.glob("*.csv")))
     if len(classes) < 1:
         raise DatasetError(f"{root}: no class sub-folders with CSV files")
-    runs = []
+    runs, longest = [], 0.0
     for c in classes:
         for rid, group in sorted(_group(sorted((root / c).glob("*.csv"))).items()):
             streams = {}
@@ -159,14 +159,17 @@ def load_dataset(root, *, min_seconds: float = 0.0, too_short: str = "skip", cha
             multi = len(streams) > 1
             t, X, names = merge_streams(streams if multi else {"": next(iter(streams.values()))})
             files = [str(p) for p in group.values()]
-            if len(t) < 2 or t[-1] - t[0] < min_seconds:
+            # a run of N samples at rate r lasts N / r (each sample stands for one period): the N
+            # samples of a `sim batch --seconds s` walk make an s-second run
+            span = float(t[-1] - t[0] + np.median(np.diff(t))) if len(t) >= 2 else 0.0
+            longest = max(longest, span)
+            if len(t) < 2 or span < min_seconds - 1e-6:
                 if too_short == "error":
-                    raise DatasetError(f"{files[0]}: run '{rid}' lasts {t[-1] - t[0] if len(t) else 0:.3g} s "
-                                       f"< {min_seconds} s")
+                    raise DatasetError(f"{files[0]}: run '{rid}' lasts {span:.3g} s < {min_seconds} s")
                 continue
             runs.append(Run(c, rid, files, t, X, names))
     if not runs:
-        raise DatasetError(f"{root}: no run long enough ({min_seconds} s)")
+        raise DatasetError(f"{root}: no run lasts the {min_seconds} s needed (the longest lasts {longest:.3g} s)")
     first = runs[0].names
     if channels == "strict":
         for r in runs:

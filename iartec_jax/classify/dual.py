@@ -109,7 +109,8 @@ def projected_gradient(matvec, C, n_iter: int, tol: float, check_every: int = 10
 
     matvec(A (M, n)) = (Q_m α_m)_m for every machine m; C (M, n) bounds (0 masks a sample).
     Stops when every machine's relative duality gap is below tol (checked every `check_every`
-    iterations) or after n_iter. Returns (α (M, n), relative duality gap (M,)). Each iteration costs one `matvec`; Qα is carried along
+    iterations) or after n_iter. Returns (α (M, n), relative duality gap (M,)). Each iteration costs one
+    `matvec`; Qα is carried along
     (Q y is a linear combination of the last two products), so no extra product is needed."""
     M, n = C.shape
     L = lipschitz(matvec, (M, n), C.dtype)[:, None]

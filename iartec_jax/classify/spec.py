@@ -36,7 +36,8 @@ import yaml
 from iartec_jax.io import read_text
 
 ORDER = ["NaN2Number", "Int2Float", "ChannelNameSelector", "Decimation", "Statistical_Features",
-         "GaussianFeatureNormalization", "CrossValidationSplitter", "MultiClassLayer", "SVM", "DecisionSmoothing", "PerformanceSink"]
+         "GaussianFeatureNormalization", "CrossValidationSplitter", "MultiClassLayer", "SVM", "DecisionSmoothing",
+         "PerformanceSink"]
 ALIASES = {"StatisticalFeatures": "Statistical_Features", "LinearSVM": "SVM", "LibSVMClassifier": "SVM",
            "SVMClassifier": "SVM", "LibLinearClassifier": "SVM", "Normalization": "GaussianFeatureNormalization"}
 SOURCE = dict(window=1.7, stride=0.85, min_seconds=2.0, too_short="skip", channels="common",

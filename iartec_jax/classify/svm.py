@@ -1,9 +1,11 @@
 """Soft-margin L1 support vector machines in JAX (thesis Eq 5.4–5.6, Table 5.1, §5.2.2).
 
 Primal: min_w ½‖w‖² + C Σ max(0, 1 − y_i f(x_i)), f(x) = w·φ(x) + b. Solved in the dual,
-0 ≤ α_i ≤ C, by coordinate descent with a random order per epoch (the method of liblinear for the
-linear case; the same update on a kernel matrix for kernels). The bias is an extra constant input
-feature (regularised with w, as liblinear does), or a constant added to the kernel.
+0 ≤ α_i ≤ C: linear machines by default by accelerated projected gradient (FISTA on the box,
+solver "pg"), or by coordinate descent with a random order per epoch (solver "cd", the method of
+liblinear); kernel machines by default by the same coordinate-descent update on the kernel matrix.
+The bias is an extra constant input feature (regularised with w, as liblinear does), or a constant
+added to the kernel.
 
 Multi-class: one-vs-rest (a binary machine per class, argmax of the decision values) or one-vs-one
 (a machine per class pair, majority vote, ties broken by the summed decision values). All machines
@@ -26,8 +28,9 @@ from iartec_jax.classify import dual
 
 
 class LinearModel(NamedTuple):
-    """w (M, D) weights and b (M,) biases of M binary machines; pairs (M, 2) class indices (−1 for
-    one-vs-rest, where machine m separates class m from the rest)."""
+    """w (M, D) weights and b (M,) biases of M binary machines: for one-vs-rest machine m separates
+    class m from the rest; for one-vs-one the machines follow the class pairs in
+    itertools.combinations order (the pairs are not stored: they follow from the class count)."""
 
     w: jax.Array
     b: jax.Array

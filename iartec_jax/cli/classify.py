@@ -216,7 +216,8 @@ def cmd_select(args) -> dict:
                          {"smoothed": [w["accuracy"] for w in wc], "per window": [w["window_accuracy"] for w in wc]},
                          "window length [s]", "accuracy vs window length")
     sel = res["selected"]
-    print(f"best accuracy {100 * res['best']:.1f} % with {curve[0]['n_channels']} channels; "
+    best_n = min(c["n_channels"] for c in curve if c["accuracy"] == res["best"])    # the best curve point
+    print(f"best accuracy {100 * res['best']:.1f} % with {best_n} channels; "
           f"{sel['n_channels']} channels ({len(sel['kept'])} groups: {', '.join(sel['kept'])}) keep "
           f"{100 * sel['accuracy']:.1f} %")
     for w in wc:
@@ -224,7 +225,8 @@ def cmd_select(args) -> dict:
               f"(per window {100 * w['window_accuracy']:.1f} %)")
     print(f"→ {out}/channels.csv, channels.png" + (", windows.csv, windows.png" if wc else ""))
     return dict(best_accuracy=res["best"], selected_channels=sel["channels"], selected_accuracy=sel["accuracy"],
-                n_channels=curve[0]["n_channels"], curve=[(c["n_channels"], c["accuracy"]) for c in curve],
+                n_channels=curve[0]["n_channels"], best_n_channels=best_n,
+                curve=[(c["n_channels"], c["accuracy"]) for c in curve],
                 window_curve=[(w["window_s"], w["accuracy"]) for w in wc], out=str(out))
 
 

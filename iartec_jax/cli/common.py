@@ -11,6 +11,21 @@ class CLIError(Exception):
     """A user-facing error: printed as one line, exit status 2, nothing written."""
 
 
+def check_outputs(**flags) -> None:
+    """Check output files before any work (flag name → path, None skipped): a path that is an
+    existing folder, or whose folder does not exist, is a CLIError naming the flag."""
+    from pathlib import Path
+
+    for flag, path in flags.items():
+        if path is None:
+            continue
+        p, name = Path(path), "--" + flag.replace("_", "-")
+        if p.is_dir():
+            raise CLIError(f"{name} {p}: is a folder (it names a file)")
+        if not p.parent.exists():
+            raise CLIError(f"{name} {p}: output folder {p.parent} does not exist")
+
+
 class Progress:
     """A one-line progress indicator on stderr (only when stderr is a terminal, else sparse lines)."""
 

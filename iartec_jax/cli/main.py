@@ -9,7 +9,14 @@ from iartec_jax.cli.common import CLIError, emit_json
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from importlib.metadata import PackageNotFoundError, version
+
     p = argparse.ArgumentParser(prog="iartec", description="iartec-jax: terrain-aware legged locomotion in JAX")
+    try:
+        v = version("iartec-jax")
+    except PackageNotFoundError:          # run from a source tree that is not installed
+        v = "unknown (not installed)"
+    p.add_argument("--version", action="version", version=f"iartec {v}")
     sub = p.add_subparsers(dest="cmd", required=True, metavar="{demo,mission,soil,sim,classify,camera,plan,tune}")
     mission.add_parsers(sub)
     soil.add_parser(sub)

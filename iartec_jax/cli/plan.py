@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError
+from iartec_jax.cli.common import CLIError, check_outputs
 
 
 def add_parser(sub) -> None:
@@ -64,6 +64,8 @@ def _cost(args):
             raise CLIError("--classes needs --mtcn and no COST.npy")
         import cv2
 
+        if not Path(args.classes).is_file():        # before OpenCV, which would print its own warning
+            raise CLIError(f"{args.classes}: no such class-map file")
         m = cv2.imread(args.classes, cv2.IMREAD_UNCHANGED)
         if m is None or m.ndim != 2:
             raise CLIError(f"{args.classes}: not a readable single-channel PNG")
@@ -82,8 +84,12 @@ def _cost(args):
         raise CLIError("give COST.npy or --classes MAP.png --mtcn MTCN.json")
     try:
         c = np.load(args.cost, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise CLIError(f"{args.cost}: cannot read a .npy array ({e})") from None
+    except OSError as e:
+        raise CLIError(f"{args.cost}: cannot read ({e.strerror or e})") from None
+    except ValueError:            # numpy's own text here is about pickles, not the user's file
+        raise CLIError(f"{args.cost}: not a NumPy .npy array file (write one with numpy.save)") from None
+    if not isinstance(c, np.ndarray):
+        raise CLIError(f"{args.cost}: not a NumPy .npy array file (an .npz archive?)")
     try:
         return eikonal.validate_cost(c, args.cost)
     except ValueError as e:
@@ -114,6 +120,8 @@ def cmd_solve(args) -> dict:
     goal = _xy(args.goal, "--goal")
     if args.path_out and not args.path_from:
         raise CLIError("--path-out needs --path-from X,Y")
+    check_outputs(out=args.out, path_out=args.path_out, plot=args.plot)
+    start = _xy(args.path_from, "--path-from") if args.path_from else None
     if not np.isfinite(J).any():
         raise CLIError("every cell is an obstacle: nothing to plan on")
     try:
@@ -124,18 +132,18 @@ def cmd_solve(args) -> dict:
     t0 = time.perf_counter()
     T = np.asarray(navfn.navigation(J, goal, args.cell, factored=not args.plain, order=args.order))
     t = time.perf_counter() - t0
-    _save_npy(args.out, T)
     reach = float(np.isfinite(T[np.isfinite(J)]).mean())
     out = dict(out=args.out, seconds=t, reachable=reach, shape=list(J.shape), order=args.order)
     P = None
-    if args.path_from:
-        start = _xy(args.path_from, "--path-from")
+    if start is not None:     # the path first: an unreachable start writes nothing
         try:
             P = path.extract(T, start, goal, args.cell)
         except ValueError as e:
             raise CLIError(str(e)) from None
         i, j = eikonal.cell_of(start, T.shape, args.cell, "start")
         out.update(T_start=float(T[i, j]), path_length=path.length(P), path_points=len(P))
+    _save_npy(args.out, T)
+    if P is not None:
         if args.path_out:
             atomic_write_text(args.path_out, "x,y\n" + "".join(f"{x:.6f},{y:.6f}\n" for x, y in P))
             out["path_out"] = args.path_out
@@ -204,6 +212,7 @@ def cmd_follow(args) -> dict:
     import jax
     import numpy as np
 
+    check_outputs(plot=args.plot)
     from iartec_jax.plan import follow, path
 
     pts = _read_path(args.path)

@@ -5,7 +5,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress
+from iartec_jax.cli.common import CLIError, Progress, check_outputs
 
 
 def add_parser(sub) -> None:
@@ -75,9 +75,8 @@ def cmd_walk(args) -> dict:
     from iartec_jax.sim import runs, world
 
     _check(args.seconds, args.noise)
+    check_outputs(out=args.out, plot=args.plot)
     out = Path(args.out)
-    if not out.parent.exists():
-        raise CLIError(f"{out.parent}: output folder does not exist")
     try:
         if args.soil is not None and args.terrain is None:
             raise CLIError("--soil replaces the soil of a --terrain walk (a --world file names its own soils)")
@@ -105,7 +104,8 @@ def cmd_walk(args) -> dict:
         fields = table[args.terrain]
     print(f"walking {args.seconds:g} s on {args.terrain or args.world} (compiling the rollout first)…", file=sys.stderr)
     t0 = time.perf_counter()
-    res = runs.walk(args.rate, args.terrain, args.seconds, gait=gait, gait_fields=fields, command=(args.speed, args.lateral, args.turn),
+    res = runs.walk(args.rate, args.terrain, args.seconds, gait=gait, gait_fields=fields,
+                    command=(args.speed, args.lateral, args.turn),
                     seed=args.seed, noise=args.noise, world_file=args.world, contact=args.contact, soil=args.soil)
     wall = time.perf_counter() - t0
     runs.write_walk(out, res)

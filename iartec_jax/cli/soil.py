@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iartec_jax.cli.common import CLIError, Progress, plot_force_log
+from iartec_jax.cli.common import CLIError, Progress, check_outputs, plot_force_log
 
 
 def add_parser(sub) -> None:
@@ -72,6 +72,7 @@ def _errors():
 def cmd_experiment(args) -> dict:
     from iartec_jax.soil import logs, soils, testbed
 
+    check_outputs(out=args.out, plot=args.plot)
     try:
         prof = testbed.get_profile(args.name)
         soil = soils.get_soil(args.soil)
@@ -96,6 +97,7 @@ def cmd_experiment(args) -> dict:
 def cmd_fit(args) -> dict:
     import jax.numpy as jnp
 
+    check_outputs(out=args.out, plot=args.plot)
     from iartec_jax.soil import fit, logs, lookup, objects
 
     try:
@@ -147,6 +149,7 @@ def cmd_fit(args) -> dict:
 def cmd_predict(args) -> dict:
     from iartec_jax.soil import fit, logs, lookup
 
+    check_outputs(out=args.out, plot=args.plot)
     try:
         doc = lookup.load_fit(args.fit)
         log = logs.read_log(args.log)

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress
+from iartec_jax.cli.common import CLIError, Progress, check_outputs
 
 
 def add_parser(sub) -> None:
@@ -44,12 +44,8 @@ def add_parser(sub) -> None:
 
 
 def _out(path: str) -> Path:
-    out = Path(path)
-    if out.is_dir():
-        raise CLIError(f"{out}: is a folder (--out names a file)")
-    if not out.parent.exists():
-        raise CLIError(f"{out.parent}: output folder does not exist")
-    return out
+    check_outputs(out=path)
+    return Path(path)
 
 
 def _positive(name, v, integer=False):

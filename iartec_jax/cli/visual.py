@@ -86,11 +86,11 @@ def cmd_train(args) -> dict:
 
     from iartec_jax.vision import model, terrain, views
 
+    for flag, v, lo in (("--views", args.views, 1), ("--size", args.size, 48), ("--boundary", args.boundary, 0)):
+        if v is not None and v < lo:
+            raise CLIError(f"{flag} must be ≥ {lo}{' px' if flag == '--size' else ''} (got {v})")
     if args.boundary is None:
         args.boundary = args.views // 4
-    if args.views < 1 or args.size < 48 or args.boundary < 0:
-        raise CLIError(f"--views must be ≥ 1, --boundary ≥ 0 and --size ≥ 48 px "
-                       f"(got {args.views}, {args.boundary}, {args.size})")
     photos, classes = _photos(args.data)
     if len(classes) < 2:
         raise CLIError(f"{args.data}: need at least 2 class folders, found {len(classes)}")
@@ -216,6 +216,8 @@ def cmd_eval_seg(args) -> dict:
     prog = Progress("images", len(imgs))
     for i, p in enumerate(imgs):
         mp = Path(args.masks) / (p.stem + ".png")
+        if not mp.is_file():          # before OpenCV, which would print its own warning first
+            raise CLIError(f"{mp}: missing mask for {p.name}")
         try:
             img = views.read_image(p)
             import cv2

@@ -18,7 +18,6 @@ Units: m, s, rad.
 from __future__ import annotations
 
 import functools
-import time
 from dataclasses import dataclass, field
 
 import jax

@@ -4,7 +4,8 @@ Learned Λ (thesis §9.2, future work there: the robot learns which terrain suit
 data): each class's embodied cost is the geometric mean, over the chosen metrics (default the
 vibration of the feet in the cell alone: the energy per metre of a cell is dominated by what the
 robot was doing there — turning toward a new path costs more per metre than walking straight —
-so it ranked grass below tile in the learned scenario; it stays available), of its median per-cell value divided by the best class's; Λ =
+so it ranked grass below tile in the learned scenario; it stays available), of its median per-cell value divided by the best
+class's; Λ =
 1 / cost, so the best experienced class has Λ = 1 and a class twice as costly Λ = 0.5. A class
 counts as experienced with at least `min_cells` associated cells. Optimism for what has not been
 felt yet: while a class the camera sees confidently (`present_classes`) is unexperienced, it is assumed `1/optimism` (4) times

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 from pathlib import Path
 
@@ -174,7 +173,9 @@ def write_report(out, mission, summary, traces, vis, min_weight) -> Path:
     s = summary
     cond = (f"α = {_fmt(s['alpha'])}, β = {_fmt(s['beta'])}, α* = (β²+4)/(β²−4) = {_fmt(s['alpha_star'])} → "
             f"condition prefers the <b id='condition'>{_fmt(s['condition'])}</b>; the robot took the "
-            f"<b id='decision'>{_fmt(s['decision'])}</b> route") if s.get("alpha") is not None else "no better terrain than the line's"
+            f"<b id='decision'>{_fmt(s['decision'])}</b> route") if s.get("alpha") is not None \
+        else "no better terrain than the line's"
+    lam_json = html.escape(json.dumps({k: round(v, 3) for k, v in (s.get("mtcn") or {}).items()}))
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>iARTEC mission report</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}table{{border-collapse:collapse}}
@@ -185,7 +186,7 @@ td,th{{border:1px solid #bbb;padding:3px 7px;text-align:right}}img{{max-width:10
 <p>World <code>{html.escape(str(s['world']))}</code>: start ({mission.start[0]:g}, {mission.start[1]:g}) m heading
 {mission.start[2]:g} rad, goal ({mission.goal[0]:g}, {mission.goal[1]:g}) m; terrains {html.escape(', '.join(names))};
 navigation cells of {mission.nav_cell:g} m; unknown cells: {html.escape(mission.unknown)}.
-Λ ({html.escape(s.get('mtcn_source', ''))}): {html.escape(json.dumps({k: round(v, 3) for k, v in (s.get('mtcn') or {}).items()}))}.</p>
+Λ ({html.escape(s.get('mtcn_source', ''))}): {lam_json}.</p>
 <h2>α–β condition and decision</h2>
 <p>Line terrain {_fmt(s.get('line_terrain'))}, better terrain {_fmt(s.get('better_terrain'))}, D = {_fmt(s.get('D_m'))} m,
 a = {_fmt(s.get('a_m'))} m. {cond}.</p>

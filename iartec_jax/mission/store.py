@@ -118,7 +118,8 @@ class Store:
                     "INSERT INTO local_obs(run_id, cell_id, t0, t1, n_contacts, class, confidence, sinkage, slip, vibration,"
                     " foot_vibration, energy_per_m, time_in_cell) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, cid, o.t0, o.t1, o.n_contacts, c["local_class"], o.local_confidence, *vals))
-                agree = None if c["remote_class"] is None or c["local_class"] is None else int(c["remote_class"] == c["local_class"])
+                known = c["remote_class"] is not None and c["local_class"] is not None
+                agree = int(c["remote_class"] == c["local_class"]) if known else None
                 self.conn.execute("INSERT INTO associations(run_id, cell_id, local_obs_id, remote_class, remote_confidence,"
                                   " local_class, agree) VALUES (?, ?, ?, ?, ?, ?, ?)",
                                   (run_id, cid, cur.lastrowid, c["remote_class"], c["remote_confidence"], c["local_class"],

@@ -77,7 +77,7 @@ def read_log(path) -> dict:
     if bad.size:
         r = int(bad[0]) + 3
         raise LogError(f"{path}: line {r}: field 't' not strictly increasing "
-                       f"({out['t'][bad[0] + 1]!r} after {out['t'][bad[0]]!r})")
+                       f"({float(out['t'][bad[0] + 1]):g} after {float(out['t'][bad[0]]):g})")
     out.setdefault("yaw", np.zeros_like(out["t"]))
     out["sha256"] = hashlib.sha256(raw).hexdigest()
     out["path"] = str(path)

@@ -83,8 +83,8 @@ class FitFileError(ValueError):
     """Malformed fit JSON; names the file and field."""
 
 
-def save_fit(path, *, shape: Shape, h, table, params: dict, table_c=None, law: dict | None = None, soil: dict | None, logs: list[dict],
-             errors: dict, method: str, smooth: bool) -> dict:
+def save_fit(path, *, shape: Shape, h, table, params: dict, table_c=None, law: dict | None = None, soil: dict | None,
+             logs: list[dict], errors: dict, method: str, smooth: bool) -> dict:
     """Write a fitted PTP model atomically as JSON: lookup tables λ_φ(N) [Pa] (`table_pa`) and,
     optionally, λ_c(N) [Pa·m] (`table_c_pa_m`, divided by the contact patch's diameter), parameters
     and provenance."""

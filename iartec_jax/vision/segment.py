@@ -6,7 +6,8 @@ window the model was trained on (its view size; the image is reflect-padded at t
 window is whole), classifies it, and adds the window's decision values (softmax-normalised) to
 every pixel within `radius` of the point. Each pixel's label is the class with the largest summed
 vote; then pixels near label boundaries are re-labelled by the image's own colour and texture
-(`vision.refine`, beyond the thesis: window votes blur boundaries by half a window). Masks are class indices in the model's class order, 255 = unlabelled.
+(`vision.refine`, beyond the thesis: window votes blur boundaries by half a window). Masks are class indices in
+the model's class order, 255 = unlabelled.
 """
 from __future__ import annotations
 

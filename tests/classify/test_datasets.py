@@ -44,7 +44,7 @@ def test_channel_sets_and_short_runs(tmp_path):
     (tmp_path / "b").mkdir()
     (tmp_path / "a" / "r_1.csv").write_text("t,x,y\n0,1,2\n1,2,3\n2,3,4\n")
     (tmp_path / "b" / "r_1.csv").write_text("t,x,z\n0,1,2\n1,2,3\n2,3,4\n")
-    (tmp_path / "b" / "r_2.csv").write_text("t,x,z\n0,1,2\n0.5,2,3\n")
+    (tmp_path / "b" / "r_2.csv").write_text("t,x,z\n0,1,2\n0.25,2,3\n")      # 2 samples at 4 Hz: 0.5 s
     runs, _ = datasets.load_dataset(tmp_path)
     assert [r.names for r in runs] == [["x"]] * 3                  # the common channels
     with pytest.raises(datasets.DatasetError, match="channel set differs"):
@@ -52,6 +52,18 @@ def test_channel_sets_and_short_runs(tmp_path):
     assert len(datasets.load_dataset(tmp_path, min_seconds=1.0)[0]) == 2
     with pytest.raises(datasets.DatasetError, match=r"r_2.csv: run '2' lasts 0.5 s"):
         datasets.load_dataset(tmp_path, min_seconds=1.0, too_short="error")
+
+
+def test_a_walk_of_n_samples_lasts_n_periods(tmp_path):
+    """A `sim batch --seconds 2` log (200 samples at 100 Hz, t = 0.01 … 2.00 s) is a 2 s run (issue 17,
+    item 10); a dataset too short says what it needs and what it has."""
+    (tmp_path / "sand").mkdir()
+    t = np.arange(1, 201) / 100.0
+    (tmp_path / "sand" / "walk_0000.csv").write_text("t,a\n" + "".join(f"{v:.2f},{np.sin(v)}\n" for v in t))
+    runs, _ = datasets.load_dataset(tmp_path, min_seconds=2.0)
+    assert len(runs) == 1 and datasets.windows(runs[0], 2.0, 1.0).shape == (1, 200, 1)
+    with pytest.raises(datasets.DatasetError, match=r"no run lasts the 2.5 s needed \(the longest lasts 2 s\)"):
+        datasets.load_dataset(tmp_path, min_seconds=2.5)
 
 
 @pytest.mark.parametrize("text,needle", [

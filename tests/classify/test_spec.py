@@ -17,7 +17,8 @@ def test_default_spec_round_trips_through_yaml(tmp_path):
 def test_short_form_aliases_and_defaults(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text("source: {window: 2.0, stride: 1.0}\nnode_chain:\n  - NaN2Number: {value: -1}\n"
-                 "  - StatisticalFeatures: {order: 2, bands: 0}\n  - LibSVMClassifier: {kernel: rbf, C: 1, gamma: [0.1, scale]}\n")
+                 "  - StatisticalFeatures: {order: 2, bands: 0}\n"
+                 "  - LibSVMClassifier: {kernel: rbf, C: 1, gamma: [0.1, scale]}\n")
     sp = S.load_spec(p)
     assert sp["nodes"]["NaN2Number"]["value"] == -1.0
     assert sp["nodes"]["SVM"]["C"] == [1.0] and sp["nodes"]["SVM"]["gamma"] == [0.1, "scale"]
@@ -28,7 +29,8 @@ def test_short_form_aliases_and_defaults(tmp_path):
 
 @pytest.mark.parametrize("text,match", [
     ("node_chain:\n  - Decimation: {target: 5}\n", r"node 1 \(Decimation\): unknown parameter 'target'"),
-    ("node_chain:\n  - Statistical_Features: {order: 2.5}\n  - SVM: {}\n", r"node 1 \(Statistical_Features\): 'order' must be an integer"),
+    ("node_chain:\n  - Statistical_Features: {order: 2.5}\n  - SVM: {}\n",
+     r"node 1 \(Statistical_Features\): 'order' must be an integer"),
     ("node_chain:\n  - Statistical_Features: {}\n  - SVM: {C: -1}\n", r"node 2 \(SVM\): 'C' = -1"),
     ("node_chain:\n  - Statistical_Features: {}\n  - SVM: {kernel: cubic}\n", r"'kernel' must be one of"),
     ("node_chain:\n  - Foo: {}\n", r"node 1: unknown node 'Foo'"),

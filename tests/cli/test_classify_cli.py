@@ -61,6 +61,11 @@ def test_select_writes_curves(ds, capsys, tmp_path):
     for f in ("channels.csv", "channels.png", "windows.csv", "windows.png"):
         assert (out / f).exists()
     assert (out / "channels.csv").read_text().splitlines()[0].startswith("n_groups,n_channels,accuracy")
+    # the summary names the channel count of the best row of its own channels.csv (issue 17, item 3)
+    import csv
+    rows = list(csv.DictReader(open(out / "channels.csv")))
+    best = max(float(r["accuracy"]) for r in rows)
+    assert s["best_n_channels"] == min(int(r["n_channels"]) for r in rows if float(r["accuracy"]) == best)
 
 
 def test_spec_prints_a_valid_default(capsys, tmp_path):

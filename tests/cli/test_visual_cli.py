@@ -87,3 +87,8 @@ def test_segment_mosaic_and_eval_seg(tmp_path, capsys):
     assert main(["classify", "visual", "eval-seg", str(tmp_path / "vm"), str(tmp_path / "mo" / "images"),
                  str(tmp_path / "mo" / "masks")]) == 2
     assert "pixel value(s) [9]" in capsys.readouterr().err
+    (tmp_path / "mo" / "masks" / "001.png").unlink()          # a missing mask: our line, no OpenCV warning
+    assert main(["classify", "visual", "eval-seg", str(tmp_path / "vm"), str(tmp_path / "mo" / "images"),
+                 str(tmp_path / "mo" / "masks")]) == 2
+    err = capsys.readouterr().err
+    assert "001.png: missing mask for" in err and "WARN" not in err

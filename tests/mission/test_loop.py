@@ -5,7 +5,6 @@ import json
 import shutil
 import sqlite3
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,7 +70,8 @@ def test_store_holds_runs_cells_and_associations(mission_run):
     m = c.execute("SELECT AVG(vibration), AVG(sinkage), MIN(time_in_cell) FROM local_obs").fetchone()
     assert m[0] > 0.5 and 0 < m[1] < 0.05 and m[2] >= 0
     # the proprioceptive classifier labels closed cells of the tile walk mostly as tile
-    lab = c.execute("SELECT l.class FROM local_obs l JOIN runs u ON u.id = l.run_id WHERE u.iartec = 0 AND l.class IS NOT NULL").fetchall()
+    lab = c.execute("SELECT l.class FROM local_obs l JOIN runs u ON u.id = l.run_id "
+                    "WHERE u.iartec = 0 AND l.class IS NOT NULL").fetchall()
     assert len(lab) > 5 and np.mean([x[0] == "tile" for x in lab]) > 0.6
 
 

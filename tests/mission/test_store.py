@@ -15,8 +15,8 @@ def _rows(n, t=0.0):
     obs = [dict(cell=(i, 0), xy=(i + 0.5, 0.5), true_class="tile", local_class="tile", remote_class="tile" if i % 2 else None,
                 remote_confidence=0.5 if i % 2 else None,
                 obs=local.CellObs(cell=(i, 0), t0=t, t1=t + 2, n_contacts=10, local_confidence=0.9,
-                                  metrics=dict(sinkage=0.01, slip=0.0, vibration=5.0 + i, foot_vibration=20.0, energy_per_m=float("nan"),
-                                               time_in_cell=2.0))) for i in range(n)]
+                                  metrics=dict(sinkage=0.01, slip=0.0, vibration=5.0 + i, foot_vibration=20.0,
+                                               energy_per_m=float("nan"), time_in_cell=2.0))) for i in range(n)]
     return remote, obs
 
 

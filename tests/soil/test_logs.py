@@ -46,4 +46,5 @@ def test_unknown_names():
         soils.get_soil("mud")
     with pytest.raises(objects.ObjectError, match="field 'radius'"):
         objects.get_object('{"kind": "sphere", "radius": -1}')
-    assert objects.get_object('{"kind": "box", "length_x": 0.02, "width_y": 0.03, "height_z": 0.05}') == objects.OBJECTS["cuboid235"]
+    box = '{"kind": "box", "length_x": 0.02, "width_y": 0.03, "height_z": 0.05}'
+    assert objects.get_object(box) == objects.OBJECTS["cuboid235"]

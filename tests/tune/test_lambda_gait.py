@@ -2,7 +2,6 @@
 gradient-free baselines on a known function, and the gaits file contract."""
 import json
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

@@ -11,7 +11,7 @@ import pytest
 from tests.conftest import enable_x64
 from iartec_jax import tune
 from iartec_jax.mission import scenario
-from iartec_jax.plan import navfn, path as ppath
+from iartec_jax.plan import path as ppath
 
 
 # (name, getter, setter) of the checked parameters
