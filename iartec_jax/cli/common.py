@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -14,8 +15,6 @@ class CLIError(Exception):
 def check_outputs(**flags) -> None:
     """Check output files before any work (flag name → path, None skipped): a path that is an
     existing folder, or whose folder does not exist, is a CLIError naming the flag."""
-    from pathlib import Path
-
     for flag, path in flags.items():
         if path is None:
             continue

@@ -101,8 +101,6 @@ def _save_npy(path, arr) -> None:
 
     from iartec_jax.io import atomic_write_bytes
 
-    if not Path(path).parent.exists():
-        raise CLIError(f"{Path(path).parent}: output folder does not exist")
     buf = io.BytesIO()
     np.save(buf, arr)
     atomic_write_bytes(path, buf.getvalue())
