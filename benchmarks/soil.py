@@ -139,7 +139,7 @@ def bench_fit(quick):
     iters = 10 if quick else 30
     case = fit.prepare(cols, shape, h)
     theta0 = fit.initial_theta([case]).astype(float)
-    rf = jax.jit(lambda th: fit._residual_fn(case)(th)[0])
+    rf = jax.jit(lambda th: fit.residual_fn(case)(th)[0])
 
     def ours():
         return fit.fit([cols], shape, h=h, iters=iters)

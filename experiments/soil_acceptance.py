@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 
 from iartec_jax.io import atomic_write_text
-from iartec_jax.soil import fit, objects, soils, testbed
+from iartec_jax.soil import fit, objects, soilfit, soils, testbed
 
 FIT_ON = ("S60_cycles", "S60_drag")
 PREDICT = ("S60_steps", "RE24", "RE44", "S60_force_drag")
@@ -35,12 +35,10 @@ def main():
             if prof.force_target is None:   # closed-loop runs take another path without noise
                 clean[exp] = testbed.run_experiment(prof, soil, noise=0.0, seed=i)
         res = fit.fit([logs[e] for e in FIT_ON], shape, h=a.cell)
-        p = res.params
-        doc = dict(h=(a.cell,) * 3, shape=shape, form="smooth", law={k: p[k] for k in ("kphi_ref", "kc_ref", "n")},
-                   params={k: p[k] for k in ("c", "tan_phi", "K", "B", "k_e")})
+        sf = soilfit.from_result(res, shape, (a.cell,) * 3, [logs[e] for e in FIT_ON])
         for e in FIT_ON + PREDICT:
             role = "fit" if e in FIT_ON else "predict"
-            f, info = fit.predict(doc, logs[e])
+            f, info = fit.predict(sf, logs[e])
             ez, ex = fit.nrmse(f[:, 2], logs[e]["fz"]), fit.nrmse(f[:, 0], logs[e]["fx"])
             nz = fit.nrmse(clean[e]["fz"], logs[e]["fz"]) if e in clean else float("nan")
             nx = fit.nrmse(clean[e]["fx"], logs[e]["fx"]) if e in clean else float("nan")

@@ -61,3 +61,18 @@ def enable_x64():
 def x64():
     with enable_x64():
         yield
+
+
+#: the longest files (measured with --durations), longest first: scheduling only
+LONGEST_FIRST = ("tune/test_mission_cost.py", "tune/test_soil_id.py", "plan/test_navfn.py", "mission/test_loop.py",
+                 "plan/test_second_order.py", "cli/test_sim_cli.py", "sim/test_sharding.py", "sim/test_walk.py",
+                 "sim/test_ptp_world.py", "soil/test_ptp.py", "sim/test_random_walks.py", "sim/test_ptp_rollout.py",
+                 "tune/test_lambda_gait.py", "cli/test_visual_cli.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The longest files first (whole files go to one worker, `--dist loadfile`), so that the
+    workers finish together; the others after them, in collection order, each file's tests in
+    their own order."""
+    rank = {f"tests/{f}": i for i, f in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda it: rank.get(it.nodeid.split("::")[0], len(rank)))

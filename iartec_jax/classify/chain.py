@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax.batching import in_chunks
 from iartec_jax.classify import datasets, features, nodes, svm, validate
 
 
@@ -96,20 +97,6 @@ def _feature_fn(rate, order, bands, f_lo, stats):
     return jax.jit(lambda w: features.statistical_features(w, rate, order, bands, stats, f_lo))
 
 
-def in_chunks(fn, X, chunk: int) -> np.ndarray:
-    """fn applied to X along axis 0 in chunks of exactly `chunk` rows (the last padded by repeating
-    its final row, the padding dropped), so a jitted fn compiles once for any n. Returns the
-    concatenated results as numpy."""
-    out = []
-    for i in range(0, len(X), chunk):
-        x = X[i:i + chunk]
-        pad = chunk - len(x)
-        if pad:
-            x = np.concatenate([x, np.repeat(x[-1:], pad, 0)], 0)
-        out.append(np.asarray(fn(x))[: chunk - pad])
-    return np.concatenate(out) if out else np.zeros((0, 0), np.float32)
-
-
 def window_features(spec, W, rate, chunk: int = 256) -> np.ndarray:
     """Statistical_Features of windows W (n, L, C), in fixed-size chunks (one compile)."""
     p = spec["nodes"]["Statistical_Features"]
@@ -178,7 +165,9 @@ def _grid(spec):
     return g
 
 
-def _fit_on(spec, F, y, params):
+def fit_on(spec, F, y, params):
+    """(normalisation or None, fitted estimator) of the chain's normaliser and SVM on features F
+    (N, D), labels y (N,), with the estimator parameters `params` (C, γ …)."""
     norm = nodes.fit_normalization(F) if spec["nodes"].get("GaussianFeatureNormalization", 1) is not None else None
     Fn = np.asarray(nodes.normalize(norm, F)) if norm else F
     return norm, _estimator(spec, params).fit(Fn, y)
@@ -192,12 +181,12 @@ def fit(spec, data: Data, idx=None) -> Model:
     cv = spec["nodes"]["CrossValidationSplitter"]
 
     def score(params, tr, te):
-        norm, est = _fit_on(spec, F[tr], y[tr], params)
+        norm, est = fit_on(spec, F[tr], y[tr], params)
         Ft = np.asarray(nodes.normalize(norm, F[te])) if norm else F[te]
         return float(np.mean(est.predict(Ft) == y[te]))
 
     best, table = validate.grid_search(score, y, g, _grid(spec), cv["inner_splits"], cv["seed"])
-    norm, est = _fit_on(spec, F, y, best)
+    norm, est = fit_on(spec, F, y, best)
     return Model(spec, list(data.classes), list(data.channels), data.rate, norm, est, best, table, data.feature_names)
 
 
@@ -234,6 +223,21 @@ def predict(model: Model, F, groups=None, order=None) -> np.ndarray:
     if groups is not None and k > 1:
         d = smooth(d, np.asarray(groups), np.asarray(order), k)
     return vote_decisions(model, d)
+
+
+def evaluate(model: Model, data: Data) -> dict:
+    """Metrics (validate.metrics) of the model on the windows of `data` (extracted with the model's
+    channels and rate), decisions smoothed per run as trained, plus window_accuracy (no
+    smoothing), n_runs and predict_time_s (the smoothed prediction)."""
+    import time
+
+    t0 = time.perf_counter()
+    pred = predict(model, data.F, data.groups, data.order)
+    t = time.perf_counter() - t0
+    raw = predict(model, data.F)
+    m = validate.metrics(data.y, pred, len(model.classes), model.classes)
+    m.update(window_accuracy=float((raw == data.y).mean()), n_runs=len(data.runs), predict_time_s=t)
+    return m
 
 
 def vote_decisions(model: Model, d) -> np.ndarray:

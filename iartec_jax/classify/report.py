@@ -53,10 +53,15 @@ def write_csv(path, rows: list[dict], columns: list[str]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def curve_png(path, x, ys: dict, xlabel: str, title: str = "", mark=None) -> None:
-    """Accuracy curves (Fig 8.31 style): ys = {label: values}, optional marked x."""
+def curve_png(path, x, ys: dict, xlabel: str, title: str = "", mark=None, integer_x: bool = False) -> None:
+    """Accuracy curves (Fig 8.31 style): ys = {label: values}, optional marked x; integer_x: ticks
+    only at whole numbers (counts such as channels)."""
     plt = _plt()
+    from matplotlib.ticker import MaxNLocator
+
     fig, ax = plt.subplots(figsize=(6.5, 4))
+    if integer_x:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     for label, y in ys.items():
         ax.plot(x, np.asarray(y) * 100, "o-", ms=3, label=label)
     if mark is not None:

@@ -51,7 +51,7 @@ def cv_accuracy(spec, data: chain.Data, cols, params, folds) -> tuple[float, flo
     raw = np.full(len(data.y), -1)
     k = spec["nodes"]["DecisionSmoothing"]["windows"]
     for tr, te in folds:
-        norm, est = chain._fit_on(spec, data.F[tr][:, cols], data.y[tr], params)
+        norm, est = chain.fit_on(spec, data.F[tr][:, cols], data.y[tr], params)
         m = chain.Model(spec, data.classes, data.channels, data.rate, norm, est, params)
         d = chain.decision(m, data.F[te][:, cols])
         raw[te] = chain.vote_decisions(m, d)

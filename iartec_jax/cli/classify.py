@@ -1,11 +1,10 @@
 """`iartec classify proprio …`: the proprioceptive terrain classifier (parse, call, print, plot)."""
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress
+from iartec_jax.cli.common import CLIError, Progress, plural
 
 
 def add_parser(sub) -> None:
@@ -117,18 +116,22 @@ def cmd_train(args) -> dict:
     from iartec_jax.classify import chain, model
 
     spec = _spec(args)
-    data = _load(args.data, spec)
-    if len(data.classes) < 2:
-        raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
     out = Path(args.out)
     if not out.parent.exists():
         raise CLIError(f"{out.parent}: output folder does not exist")
-    print(f"training on {len(data.y)} windows of {len(data.runs)} runs, {data.F.shape[1]} features…", file=sys.stderr)
+    data = _load(args.data, spec)
+    if len(data.classes) < 2:
+        raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
     t0 = time.perf_counter()
+    prog = Progress("training", 1)
+    prog.update(0, f"{plural(len(data.y), 'window')} of {plural(len(data.runs), 'run')}, {data.F.shape[1]} features "
+                   "(parameter search, final fit)")
     try:
         mdl = chain.fit(spec, data)
     except ValueError as e:
         raise CLIError(str(e)) from None
+    finally:
+        prog.close()
     t = time.perf_counter() - t0
     acc = float((chain.predict(mdl, data.F, data.groups, data.order) == data.y).mean())
     npz, js = model.save(mdl, out, dict(trained_on=str(args.data), n_windows=int(len(data.y)), n_runs=len(data.runs),
@@ -140,7 +143,7 @@ def cmd_train(args) -> dict:
 
 
 def cmd_eval(args) -> dict:
-    from iartec_jax.classify import chain, datasets, model, report, validate
+    from iartec_jax.classify import chain, datasets, model, report
 
     try:
         mdl = model.load(args.model)
@@ -160,12 +163,8 @@ def cmd_eval(args) -> dict:
         prog.close()
     except datasets.DatasetError as e:
         raise CLIError(str(e)) from None
-    t0 = time.perf_counter()
-    pred = chain.predict(mdl, data.F, data.groups, data.order)
-    t = time.perf_counter() - t0
-    raw = chain.predict(mdl, data.F)
-    m = validate.metrics(data.y, pred, len(mdl.classes), mdl.classes)
-    m.update(window_accuracy=float((raw == data.y).mean()), n_runs=len(runs), predict_time_s=t)
+    m = chain.evaluate(mdl, data)
+    t = m["predict_time_s"]
     if args.confusion:
         report.confusion_png(args.confusion, m["confusion"], m["classes"], f"{Path(args.data).name}: accuracy "
                              f"{100 * m['accuracy']:.1f} %")
@@ -188,7 +187,7 @@ def cmd_select(args) -> dict:
     data = _load(args.data, spec)
     groups = select.sensor_groups(data.channels, args.group)
     out = Path(args.out)
-    prog = Progress(f"eliminating {len(groups)} groups", len(groups) - 1)
+    prog = Progress(f"eliminating {plural(len(groups), 'group')}", len(groups) - 1)
     try:
         res = select.backward_elimination(spec, data, groups, args.method, args.tolerance,
                                           progress=lambda i, n: prog.update(i))
@@ -200,7 +199,8 @@ def cmd_select(args) -> dict:
                                                    "kept"])
     report.curve_png(out / "channels.png", [c["n_channels"] for c in curve],
                      {"smoothed": [c["accuracy"] for c in curve], "per window": [c["window_accuracy"] for c in curve]},
-                     "channels kept", f"backward elimination ({res['method']})", mark=res["selected"]["n_channels"])
+                     "channels kept", f"backward elimination ({res['method']})", mark=res["selected"]["n_channels"],
+                     integer_x=True)
     wc = []
     if lengths:
         try:
@@ -217,8 +217,8 @@ def cmd_select(args) -> dict:
                          "window length [s]", "accuracy vs window length")
     sel = res["selected"]
     best_n = min(c["n_channels"] for c in curve if c["accuracy"] == res["best"])    # the best curve point
-    print(f"best accuracy {100 * res['best']:.1f} % with {best_n} channels; "
-          f"{sel['n_channels']} channels ({len(sel['kept'])} groups: {', '.join(sel['kept'])}) keep "
+    print(f"best accuracy {100 * res['best']:.1f} % with {plural(best_n, 'channel')}; "
+          f"{plural(sel['n_channels'], 'channel')} ({plural(len(sel['kept']), 'group')}: {', '.join(sel['kept'])}) keep "
           f"{100 * sel['accuracy']:.1f} %")
     for w in wc:
         print(f"window {w['window_s']:.2f} s: accuracy {100 * w['accuracy']:.1f} % "

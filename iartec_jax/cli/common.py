@@ -25,24 +25,66 @@ def check_outputs(**flags) -> None:
             raise CLIError(f"{name} {p}: output folder {p.parent} does not exist")
 
 
-class Progress:
-    """A one-line progress indicator on stderr (only when stderr is a terminal, else sparse lines)."""
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """'1 group', '3 groups' (or `many` for an irregular plural)."""
+    return f"{n} {word if n == 1 else (many or word + 's')}"
 
-    def __init__(self, label: str, total: int):
+
+class Progress:
+    """A one-line progress indicator on stderr: redrawn in place on a terminal, sparse lines
+    otherwise. While one step takes long (a compile, a fit), the line keeps counting the seconds
+    since the last update (every second on a terminal, every `quiet_s` seconds otherwise), so no
+    long stretch is silent."""
+
+    _open: set = set()                 # indicators not yet closed (close_all ends their tickers)
+
+    def __init__(self, label: str, total: int, quiet_s: float = 30.0):
+        import threading
+        import time
+
         self.label, self.total = label, max(total, 1)
         self.tty = sys.stderr.isatty()
+        self._time, self._lock, self._stop = time, threading.Lock(), threading.Event()
+        self._msg, self._since = f"{label}: 0/{self.total}", time.perf_counter()
+        self._quiet = quiet_s
+        self._thread = threading.Thread(target=self._tick, daemon=True)
+        self._thread.start()
+        Progress._open.add(self)
 
-    def update(self, i: int, extra: str = "") -> None:
-        msg = f"{self.label}: {i}/{self.total} {extra}"
+    def _write(self, msg: str) -> None:
         if self.tty:
-            sys.stderr.write("\r" + msg[:100].ljust(100))
+            sys.stderr.write("\r" + msg[:110].ljust(110))
         else:
             sys.stderr.write(msg + "\n")
         sys.stderr.flush()
 
+    def _tick(self) -> None:
+        while not self._stop.wait(1.0 if self.tty else self._quiet):
+            with self._lock:
+                waited = self._time.perf_counter() - self._since
+                if waited >= (1.0 if self.tty else self._quiet):
+                    self._write(f"{self._msg} … {waited:.0f} s")
+
+    def update(self, i: int, extra: str = "") -> None:
+        with self._lock:
+            self._msg = f"{self.label}: {i}/{self.total} {extra}".rstrip()
+            self._since = self._time.perf_counter()
+            self._write(self._msg)
+
     def close(self) -> None:
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join()
+        Progress._open.discard(self)
         if self.tty:
             sys.stderr.write("\n")
+
+    @classmethod
+    def close_all(cls) -> None:
+        """Close every open indicator (the CLI's exit path, whatever the command left open)."""
+        for p in list(cls._open):
+            p.close()
 
 
 def _default(o):
@@ -58,8 +100,9 @@ def emit_json(summary: dict) -> None:
     print(json.dumps(summary, default=_default, separators=(",", ":")))
 
 
-def plot_force_log(path, log: dict, pred: dict | None, title: str = "") -> None:
-    """Force vs depth (Fig 8.15/8.23 style) and force vs time (Fig 8.25 style) as a PNG."""
+def plot_force_log(path, log, pred, title: str = "", names=None) -> None:
+    """Force vs depth (Fig 8.15/8.23 style) and force vs time (Fig 8.25 style) as a PNG: one row per
+    log when `log` and `pred` are lists (pred entries may be None), titled by `names`."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -67,22 +110,28 @@ def plot_force_log(path, log: dict, pred: dict | None, title: str = "") -> None:
 
     from iartec_jax.io import atomic_savefig
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
-    depth = -np.asarray(log["z"]) * 1e3
-    a.plot(depth, log["fz"], "k", lw=0.8, label="fz log")
-    b.plot(log["t"], log["fz"], "k", lw=0.8, label="fz log")
-    b.plot(log["t"], log["fx"], "tab:red", lw=0.8, label="fx log")
-    if pred is not None:
-        a.plot(depth, pred["fz"], "tab:blue", lw=1.2, label="fz predicted")
-        b.plot(pred["t"], pred["fz"], "tab:blue", lw=1.2, label="fz predicted")
-        b.plot(pred["t"], pred["fx"], "tab:orange", lw=1.2, label="fx predicted")
-    a.set_xlabel("depth of lowest point [mm]")
-    a.set_ylabel("force [N]")
-    b.set_xlabel("time [s]")
-    b.set_ylabel("force [N]")
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    logs_, preds = (log, pred) if isinstance(log, list) else ([log], [pred])
+    fig, axes = plt.subplots(len(logs_), 2, figsize=(11, 4 * len(logs_)), squeeze=False)
+    for k, (lg, pr) in enumerate(zip(logs_, preds)):
+        a, b = axes[k]
+        depth = -np.asarray(lg["z"]) * 1e3
+        a.plot(depth, lg["fz"], "k", lw=0.8, label="fz log")
+        b.plot(lg["t"], lg["fz"], "k", lw=0.8, label="fz log")
+        b.plot(lg["t"], lg["fx"], "tab:red", lw=0.8, label="fx log")
+        if pr is not None:
+            a.plot(depth, pr["fz"], "tab:blue", lw=1.2, label="fz predicted")
+            b.plot(pr["t"], pr["fz"], "tab:blue", lw=1.2, label="fz predicted")
+            b.plot(pr["t"], pr["fx"], "tab:orange", lw=1.2, label="fx predicted")
+        a.set_xlabel("depth of lowest point [mm]")
+        a.set_ylabel("force [N]")
+        b.set_xlabel("time [s]")
+        b.set_ylabel("force [N]")
+        if names:
+            a.set_title(names[k], fontsize=9)
+            b.set_title(names[k], fontsize=9)
+        for ax in (a, b):
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=100)

@@ -5,7 +5,7 @@ import argparse
 import sys
 
 from iartec_jax.cli import classify, mission, plan, sim, soil, tune, visual
-from iartec_jax.cli.common import CLIError, emit_json
+from iartec_jax.cli.common import CLIError, Progress, emit_json
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,6 +35,8 @@ def main(argv=None) -> int:
     except CLIError as e:
         print(f"iartec: error: {e}", file=sys.stderr)
         return 2
+    finally:
+        Progress.close_all()
     if getattr(args, "json", False):
         emit_json(summary or {})
     return 0

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress
+from iartec_jax.cli.common import CLIError, Progress, plural
 
 
 def _common(p, runs_default=3):
@@ -165,7 +165,7 @@ def cmd_demo(args) -> dict:
 
     _check_outputs(args, args.out)
     print("iARTEC demo: default scenario (tile on the straight line, grass beside it, β = 5), "
-          f"{args.runs} runs without and {args.runs} with iARTEC", file=sys.stderr)
+          f"{plural(args.runs, 'run')} without and {args.runs} with iARTEC", file=sys.stderr)
     return _run(scenario.default_mission(), args, args.out)
 
 

@@ -109,7 +109,6 @@ def _save_npy(path, arr) -> None:
 def cmd_solve(args) -> dict:
     import numpy as np
 
-    from iartec_jax.io import atomic_write_text
     from iartec_jax.plan import eikonal, navfn, path
 
     if not args.cell > 0:
@@ -143,7 +142,7 @@ def cmd_solve(args) -> dict:
     _save_npy(args.out, T)
     if P is not None:
         if args.path_out:
-            atomic_write_text(args.path_out, "x,y\n" + "".join(f"{x:.6f},{y:.6f}\n" for x, y in P))
+            path.write_path_csv(args.path_out, P)
             out["path_out"] = args.path_out
     if args.plot:
         _plot_solve(args.plot, J, T, P, goal, args.cell)
@@ -179,59 +178,25 @@ def _plot_solve(png, J, T, P, goal, h):
     plt.close(fig)
 
 
-def _read_path(p):
-    import csv
-
-    import numpy as np
-
-    try:
-        rows = list(csv.reader(open(p, newline="")))
-    except OSError as e:
-        raise CLIError(f"{p}: cannot read ({e})") from None
-    if not rows or [c.strip() for c in rows[0][:2]] != ["x", "y"]:
-        raise CLIError(f"{p}: line 1: expected the header x,y")
-    pts = []
-    for k, r in enumerate(rows[1:], start=2):
-        if not r:
-            continue
-        try:
-            x, y = float(r[0]), float(r[1])
-        except (ValueError, IndexError):
-            raise CLIError(f"{p}: line {k}: expected two numbers x,y, got {','.join(r)!r}") from None
-        if not (np.isfinite(x) and np.isfinite(y)):
-            raise CLIError(f"{p}: line {k}: non-finite coordinate")
-        pts.append((x, y))
-    if len(pts) < 2:
-        raise CLIError(f"{p}: a path needs at least 2 points")
-    return np.array(pts)
-
-
 def cmd_follow(args) -> dict:
-    import jax
-    import numpy as np
-
     check_outputs(plot=args.plot)
     from iartec_jax.plan import follow, path
 
-    pts = _read_path(args.path)
+    try:
+        pts = path.read_path_csv(args.path)
+    except path.PathFileError as e:
+        raise CLIError(str(e)) from None
     start = _xy(args.start, "--start", 3)
     if not args.speed > 0 or not args.dt > 0:
         raise CLIError("--speed and --dt must be positive")
     g = follow.Gains(k2=args.k2, k3=args.k3, v=args.speed, v_max=max(args.speed, 0.5))
     if args.controller in ("input-scaling", "pi") and not follow.stable_gains(g, args.controller == "pi"):
         raise CLIError(f"gains k2={args.k2}, k3={args.k3} violate the stability condition (Eq 7.28: k2, k3 > 0)")
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    ds = float(np.median(seg[seg > 0])) if (seg > 0).any() else 1.0
+    print(f"{args.controller}: {len(pts)} path points, {path.length(pts):.2f} m…", file=sys.stderr)
     try:
-        P = follow.make_path(follow.resample(pts, ds, smooth=args.smooth) if args.smooth else pts)
+        res, m, _ = follow.follow_polyline(args.controller, g, pts, start, args.dt, args.smooth)
     except ValueError as e:
         raise CLIError(f"{args.path}: {e}") from None
-    L = path.length(pts) + np.hypot(start[0] - pts[0, 0], start[1] - pts[0, 1])
-    steps = int(np.ceil(1.5 * L / args.speed / args.dt)) + 100
-    print(f"{args.controller}: {len(pts)} path points, {L:.2f} m, {steps} steps of {args.dt} s…", file=sys.stderr)
-    res = jax.jit(lambda s: follow.simulate(args.controller, g, P, s, args.dt, steps))(np.asarray(start, np.float32))
-    res = {k: np.asarray(v) for k, v in res.items()}
-    m = follow.metrics(res)
     if args.plot:
         _plot_follow(args.plot, pts, res, args.controller)
     conv = "never" if m["converged_after"] is None else f"after {m['converged_after']:.2f} m"

@@ -5,7 +5,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, check_outputs
+from iartec_jax.cli.common import CLIError, Progress, check_outputs, plural
 
 
 def add_parser(sub) -> None:
@@ -154,7 +154,7 @@ def cmd_batch(args) -> dict:
     sink = {t: float(np.mean([r["mean_sinkage_m"] for r in rows if r["terrain"] == t])) for t in terrains}
     for t in terrains:
         print(f"{t}: mean speed {per[t]:.3f} m/s, mean sinkage {sink[t] * 1e3:.1f} mm")
-    print(f"{len(rows)} walks → {args.out}/<terrain>/walk_NNNN.csv, index {args.out}/index.csv ({wall:.1f} s)")
+    print(f"{plural(len(rows), 'walk')} → {args.out}/<terrain>/walk_NNNN.csv, index {args.out}/index.csv ({wall:.1f} s)")
     return dict(n_walks=len(rows), out=str(args.out), index=str(Path(args.out) / "index.csv"), wall_s=wall,
                 speed_m_s=per, mean_sinkage_m=sink)
 

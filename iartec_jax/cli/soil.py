@@ -61,7 +61,7 @@ def add_parser(sub) -> None:
 
 def _errors():
     from iartec_jax.soil.logs import LogError
-    from iartec_jax.soil.lookup import FitFileError
+    from iartec_jax.soil.soilfit import FitFileError
     from iartec_jax.soil.objects import ObjectError
     from iartec_jax.soil.soils import SoilError
     from iartec_jax.soil.testbed import ProfileError
@@ -95,10 +95,8 @@ def cmd_experiment(args) -> dict:
 
 
 def cmd_fit(args) -> dict:
-    import jax.numpy as jnp
-
     check_outputs(out=args.out, plot=args.plot)
-    from iartec_jax.soil import fit, logs, lookup, objects
+    from iartec_jax.soil import fit, logs, lookup, objects, soilfit
 
     try:
         shape = objects.get_object(args.object)
@@ -113,52 +111,49 @@ def cmd_fit(args) -> dict:
     report = lambda i, n, c: prog.update(i, f"cost {c:.4g}")  # noqa: E731
     if args.method == "table":
         res, table = fit.fit_table(data, shape, h=args.cell, iters=args.iters, progress=report)
-        table_c = law = None
+        sf = soilfit.from_result(res, shape, (args.cell,) * 3, data, table=table)
     else:
         res = fit.fit(data, shape, h=args.cell, method=args.method, iters=args.iters, progress=report)
-        n_levels = int(np.ceil(max(-lg["z"].min() for lg in data) / args.cell)) + 12
-        table, table_c = (np.asarray(t) for t in fit.soil_table({k: jnp.asarray(v) for k, v in res.params.items()},
-                                                                args.cell, n_levels))
-        law = dict(kphi_ref=res.params["kphi_ref"], kc_ref=res.params["kc_ref"], n=res.params["n"])
+        sf = soilfit.from_result(res, shape, (args.cell,) * 3, data)
+    done = len(res.history) - 1
+    prog.update(done, f"cost {res.history[-1]:.4g}, " + ("converged (the cost stopped falling)" if done < args.iters
+                                                        else "iteration limit reached"))
     prog.close()
-    p = res.params
-    zref_n = lookup.Z_REF ** p["n"]
-    soil = None if law is None else dict(
-        k_c=p["kc_ref"] / zref_n, k_phi=p["kphi_ref"] / zref_n, n=p["n"], c=p["c"], phi=float(np.arctan(p["tan_phi"])),
-        K=p["K"], B=p["B"], k_e=p["k_e"],
-        note="k_c and k_phi are well separated only by logs of objects of different widths")
-    params = dict(c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"])
-    lookup.save_fit(args.out, shape=shape, h=(args.cell,) * 3, table=table, table_c=table_c, params=params,
-                    soil=soil, logs=data, errors=res.errors, method=args.method, smooth=True, law=law)
+    soilfit.write_fit(args.out, sf)
     if args.plot:
-        doc = lookup.load_fit(args.out)
-        f, _ = fit.predict(doc, data[0])
-        plot_force_log(args.plot, data[0], dict(t=data[0]["t"], fx=f[:, 0], fz=f[:, 2]),
-                       title=f"fit ({args.method}) on {Path(args.logs[0]).name}")
+        preds = []
+        for lg in data:
+            f, _ = fit.predict(sf, lg)
+            preds.append(dict(t=lg["t"], fx=f[:, 0], fz=f[:, 2]))
+        plot_force_log(args.plot, data, preds, title=f"fit ({args.method})", names=[Path(q).name for q in args.logs])
     for path, errs in res.errors.items():
         print(f"{path}: " + ", ".join(f"NRMSE {a} {v * 100:.1f}%" for a, v in errs.items()))
-    what = (f"table of {len(table)} values" if law is None else
-            f"n={p['n']:.3f}, p_ref={p['kphi_ref'] + p['kc_ref'] / shape.width:.0f} Pa at {lookup.Z_REF * 1e3:.0f} mm")
+    p = res.params
+    what = (f"table of {len(sf.table)} values" if sf.law is None else
+            f"n={sf.law.n:.3f}, p_ref={sf.law.kphi_ref + sf.law.kc_ref / shape.width:.0f} Pa at {lookup.Z_REF * 1e3:.0f} mm")
     print(f"fit ({args.method}) in {res.seconds:.1f} s: {what}, c={p['c']:.0f} Pa, "
           f"phi={np.degrees(np.arctan(p['tan_phi'])):.1f} deg, K={p['K'] * 1e3:.1f} mm, B={p['B']:.3g} N/m^3, "
           f"k_e={p['k_e']:.3g} Pa/m → {args.out}")
-    return dict(out=args.out, method=args.method, fit_s=res.seconds, iterations=len(res.history) - 1,
-                nrmse=res.errors, params=p, soil=soil)
+    return dict(out=args.out, method=args.method, fit_s=res.seconds, iterations=done,
+                nrmse=res.errors, params=p, soil=sf.bekker())
 
 
 def cmd_predict(args) -> dict:
-    from iartec_jax.soil import fit, logs, lookup
+    from iartec_jax.soil import fit, logs, soilfit
 
     check_outputs(out=args.out, plot=args.plot)
     try:
-        doc = lookup.load_fit(args.fit)
+        sf = soilfit.read_fit(args.fit)
         log = logs.read_log(args.log)
     except _errors() as e:
         raise CLIError(str(e)) from None
     if args.cell is not None and not (1e-3 <= args.cell <= 0.05):
         raise CLIError("--cell must be within [0.001, 0.05] m")
     smooth = None if args.form is None else args.form == "smooth"
-    f, info = fit.predict(doc, log, cell=args.cell, smooth=smooth)
+    try:
+        f, info = fit.predict(sf, log, cell=args.cell, smooth=smooth)
+    except ValueError as e:
+        raise CLIError(f"{args.fit}: {e}") from None
     out = {k: log[k] for k in ("t", "x", "y", "z", "yaw")}
     out.update(fx=f[:, 0], fy=f[:, 1], fz=f[:, 2])
     logs.write_log(args.out, out)

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress
+from iartec_jax.cli.common import CLIError, Progress, check_outputs, plural
 
 
 def add_classify_parser(s) -> None:
@@ -62,10 +62,21 @@ def add_classify_parser(s) -> None:
 
 
 def add_camera_parser(sub) -> None:
-    p = sub.add_parser("camera", help="camera model: calibration from checkerboard images")
-    s = p.add_subparsers(dest="camera_cmd", required=True, metavar="{calibrate}")
-    c = s.add_parser("calibrate", help="intrinsics and distortion from checkerboard images (OpenCV)")
+    p = sub.add_parser("camera", help="camera model: a checkerboard to print, calibration from its photographs")
+    s = p.add_subparsers(dest="camera_cmd", required=True, metavar="{board,calibrate}")
+    b = s.add_parser("board", help="write a printable checkerboard PNG (and optionally rendered photographs of it)")
+    b.add_argument("--out", required=True, metavar="PNG", help="the board image to print")
+    b.add_argument("--pattern", default="9x6", help="board size in squares, COLSxROWS (default 9x6: 8x5 inner corners)")
+    b.add_argument("--px", type=int, default=80, help="pixels per square (default 80)")
+    b.add_argument("--views", metavar="DIR", help="also render photographs of the board into DIR (created), taken "
+                   "by a 640×480 camera with fx = fy = 600 px, cx = 320, cy = 240 px: a dry run of calibrate")
+    b.add_argument("--n", type=int, default=12, help="number of rendered photographs (default 12)")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_board)
+    c = s.add_parser("calibrate", help="intrinsics and distortion from checkerboard images (OpenCV) → JSON")
     c.add_argument("images", nargs="+", metavar="IMAGE", help="image files, or one folder of them")
+    c.add_argument("--out", required=True, metavar="JSON", help="the calibration (format iartec-camera/1: K, dist, "
+                   "image size, board, reprojection errors)")
     c.add_argument("--pattern", default="9x6", help="board size in squares, COLSxROWS (default 9x6: 8x5 inner corners)")
     c.add_argument("--square", type=float, default=0.035, help="square side [m] (default 0.035)")
     c.add_argument("--json", action="store_true")
@@ -98,18 +109,19 @@ def cmd_train(args) -> dict:
     if not out.parent.exists():
         raise CLIError(f"{out.parent}: output folder does not exist")
     spec = terrain.VisualSpec.thesis(size=args.size) if args.pipeline == "thesis" else terrain.VisualSpec(size=args.size)
-    print(f"{len(photos)} photographs, {len(classes)} classes → {args.views} views each of {args.size} px…", file=sys.stderr)
+    print(f"{plural(len(photos), 'photograph')}, {len(classes)} classes → {plural(args.views, 'view')} each of "
+          f"{args.size} px…", file=sys.stderr)
     t0 = time.perf_counter()
-    V, lab, src = views.make_views(photos, args.views, args.size, args.seed)
-    n_plain = len(V)
-    if args.boundary > 0:
-        Vb, lb, sb = views.boundary_views(photos, args.boundary, args.size, args.seed + 1)
-        V, lab, src = np.concatenate([V, Vb]), np.concatenate([lab, lb]), np.concatenate([src, sb])
-    y = np.array([classes.index(v) for v in lab])
+    prog = Progress("visual train", 1 + len(terrain.FIT_STAGES))
+    prog.update(0, "cutting views")
+    V, y, src, n_plain = views.training_views(photos, classes, args.views, args.size, args.boundary, args.seed)
     try:
-        m = terrain.fit(spec, V, y, classes, seed=args.seed, groups=src)
+        m = terrain.fit(spec, V, y, classes, seed=args.seed, groups=src,
+                        progress=lambda i, name: prog.update(i + 1, f"{name} ({len(V)} views)"))
     except ValueError as e:
         raise CLIError(str(e)) from None
+    finally:
+        prog.close()
     t = time.perf_counter() - t0
     acc = float(np.mean(terrain.predict(m, V[:n_plain]) == y[:n_plain]))
     npz, js = model.save(m, out, dict(trained_on=str(args.data), n_views=int(len(V)), n_photos=len(photos),
@@ -122,10 +134,9 @@ def cmd_train(args) -> dict:
 
 
 def cmd_eval(args) -> dict:
-    import numpy as np
 
-    from iartec_jax.classify import report, validate
-    from iartec_jax.vision import model, terrain, views
+    from iartec_jax.classify import report
+    from iartec_jax.vision import model, terrain
 
     try:
         m = model.load(args.model)
@@ -137,24 +148,15 @@ def cmd_eval(args) -> dict:
         raise CLIError(f"{args.data}: class folder(s) {', '.join(unknown)} unknown to the model "
                        f"(model classes: {', '.join(m.classes)})")
     prog = Progress("images", len(photos))
-    y, pred, t_cls, n_tiles = [], [], 0.0, 0
-    for i, ph in enumerate(photos):
-        T = views.tiles(ph.image, m.spec.size)
-        t0 = time.perf_counter()
-        p = terrain.predict(m, T)
-        t_cls += time.perf_counter() - t0
-        n_tiles += len(T)
-        pred += list(p)
-        y += [m.classes.index(ph.label)] * len(T)
-        prog.update(i + 1)
+    met = terrain.evaluate_photos(m, photos, progress=lambda i, n: prog.update(i))
     prog.close()
-    met = validate.metrics(np.array(y), np.array(pred), len(m.classes), m.classes)
-    met.update(n_images=len(photos), ms_per_tile=1e3 * t_cls / max(n_tiles, 1))
+    n_tiles = met["n_tiles"]
     if args.confusion:
         report.confusion_png(args.confusion, met["confusion"], met["classes"],
                              f"{Path(args.data).name}: accuracy {100 * met['accuracy']:.1f} %")
     print(report.summary_text(met))
-    print(f"{n_tiles} tiles of {m.spec.size} px from {len(photos)} images, {met['ms_per_tile']:.1f} ms per tile")
+    print(f"{plural(n_tiles, 'tile')} of {m.spec.size} px from {plural(len(photos), 'image')}, "
+          f"{met['ms_per_tile']:.1f} ms per tile")
     return {k: met[k] for k in ("accuracy", "balanced_accuracy", "recall", "precision", "confusion", "classes",
                                 "n_windows", "n_images", "ms_per_tile")}
 
@@ -194,9 +196,7 @@ def cmd_segment(args) -> dict:
     t = time.perf_counter() - t0
     _write_png(args.out, labels)
     if args.overlay:
-        pal = (np.array([[60, 180, 75], [230, 25, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180],
-                         [70, 240, 240], [240, 50, 230]]) / 255.0)[labels % 8]
-        _write_png(args.overlay, (np.clip(0.5 * img + 0.5 * pal, 0, 1)[..., ::-1] * 255).astype(np.uint8))
+        _write_png(args.overlay, segment.overlay(img, labels, m.classes))
     share = {c: float(np.mean(labels == i)) for i, c in enumerate(m.classes)}
     print(", ".join(f"{c} {100 * v:.1f} %" for c, v in share.items()) + f" ({t:.1f} s) → {args.out}")
     return dict(out=args.out, share=share, seconds=t, classes=m.classes)
@@ -240,9 +240,9 @@ def cmd_eval_seg(args) -> dict:
     s = segment.scores(np.concatenate(pred_all), np.concatenate(mask_all), len(m.classes), m.classes)
     for c in m.classes:
         pr, rc = s["precision"][c], s["recall"][c]
-        print(f"{c:<14} precision {'  n/a' if pr is None else f'{100 * pr:5.1f}'} %   recall "
-              f"{'  n/a' if rc is None else f'{100 * rc:5.1f}'} %")
-    print(f"pixel accuracy {100 * s['accuracy']:.1f} % over {s['n_pixels']} labelled pixels of {len(imgs)} images")
+        print(f"{c:<14} precision {'    n/a' if pr is None else f'{100 * pr:5.1f} %'}   recall "
+              f"{'    n/a' if rc is None else f'{100 * rc:5.1f} %'}")
+    print(f"pixel accuracy {100 * s['accuracy']:.1f} % over {s['n_pixels']} labelled pixels of {plural(len(imgs), 'image')}")
     return s
 
 
@@ -259,8 +259,52 @@ def cmd_mosaic(args) -> dict:
         img, mask = segment.mosaic(photos, classes, (args.size, args.size), args.regions, args.seed + k, args.view_size)
         _write_png(out / "images" / f"{k:03d}.png", (img[..., ::-1] * 255).round().astype(np.uint8))
         _write_png(out / "masks" / f"{k:03d}.png", mask)
-    print(f"{args.n} mosaics of {', '.join(classes)} → {out}/images, {out}/masks (pixel value = class index)")
+    print(f"{plural(args.n, 'mosaic')} of {', '.join(classes)} → {out}/images, {out}/masks (pixel value = class index)")
     return dict(n=args.n, classes=classes, out=str(out))
+
+
+def _pattern(text: str):
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise CLIError(f"--pattern: expected COLSxROWS squares such as 9x6, got {text!r}") from None
+    if cols < 3 or rows < 3:
+        raise CLIError(f"--pattern needs at least 3x3 squares (got {text})")
+    return cols, rows
+
+
+def cmd_board(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.vision import calibrate, camera
+
+    cols, rows = _pattern(args.pattern)
+    if not 8 <= args.px <= 1000:
+        raise CLIError(f"--px must lie in [8, 1000] pixels per square (got {args.px})")
+    if args.n < 3:
+        raise CLIError(f"--n must be ≥ 3 (calibration needs 3 views; got {args.n})")
+    check_outputs(out=args.out)
+    if args.views is not None:
+        d = Path(args.views)
+        if d.exists() and (not d.is_dir() or any(d.iterdir())):
+            raise CLIError(f"--views {d}: exists and is not an empty folder")
+        if not d.parent.exists():
+            raise CLIError(f"--views {d}: folder {d.parent} does not exist")
+    img = calibrate.board_image((cols, rows), args.px)
+    _write_png(args.out, img)
+    out = dict(out=args.out, pattern=[cols, rows], px=args.px)
+    print(f"{cols}×{rows}-square board ({cols - 1}×{rows - 1} inner corners), {args.px} px per square → {args.out}: "
+          "print it flat and measure a square's side for --square")
+    if args.views is not None:
+        K = camera.intrinsics(600.0, 600.0, 320.0, 240.0)
+        ims, _ = calibrate.render_views(np.asarray(K), n_views=args.n, squares=(cols, rows), seed=0, noise=0.01)
+        d = Path(args.views)
+        d.mkdir(exist_ok=True)
+        for i, im in enumerate(ims):
+            _write_png(d / f"view_{i:02d}.png", np.clip(np.round(im * 255), 0, 255).astype(np.uint8))
+        print(f"{plural(len(ims), 'rendered photograph')} (fx = fy = 600, cx = 320, cy = 240 px; squares 0.035 m) → {d}/")
+        out.update(views=str(d), n_views=len(ims))
+    return out
 
 
 def cmd_calibrate(args) -> dict:
@@ -268,12 +312,10 @@ def cmd_calibrate(args) -> dict:
 
     from iartec_jax.vision import calibrate, views
 
-    try:
-        cols, rows = (int(v) for v in args.pattern.lower().split("x"))
-    except ValueError:
-        raise CLIError(f"--pattern: expected COLSxROWS squares such as 9x6, got {args.pattern!r}") from None
-    if cols < 3 or rows < 3 or not args.square > 0:
-        raise CLIError("--pattern needs at least 3x3 squares and --square a positive size [m]")
+    cols, rows = _pattern(args.pattern)
+    if not args.square > 0:
+        raise CLIError(f"--square must be a positive size [m] (got {args.square:g})")
+    check_outputs(out=args.out)
     files = args.images
     if len(files) == 1 and Path(files[0]).is_dir():
         files = sorted(str(p) for p in Path(files[0]).iterdir() if p.suffix.lower() in views.EXTS)
@@ -290,5 +332,8 @@ def cmd_calibrate(args) -> dict:
           f"distortion {np.round(res['dist'], 5).tolist()}")
     if res["skipped"]:
         print(f"no board found in: {', '.join(res['skipped'])}")
-    return dict(K=K.tolist(), dist=res["dist"].tolist(), mean_error_px=res["mean_error"], rms_px=res["rms"],
+    calibrate.save_calibration(args.out, res, (imgs[res["used"][0]].shape[1], imgs[res["used"][0]].shape[0]),
+                               (cols, rows), args.square, names=files)
+    print(f"→ {args.out}")
+    return dict(out=args.out, K=K.tolist(), dist=res["dist"].tolist(), mean_error_px=res["mean_error"], rms_px=res["rms"],
                 used=[files[i] for i in res["used"]], skipped=res["skipped"])

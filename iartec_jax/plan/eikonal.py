@@ -16,7 +16,7 @@ Sweeps run along anti-diagonals: in a (+row, +col) Gauss–Seidel sweep the cell
 anti-diagonal depend only on the previous one, so each diagonal is one vector update (a parallel
 fast sweeping method, Detrixhe et al. 2013) inside a `lax.scan`. A round runs the four
 orientations' sweeps together from the same field, stacked in one scan, and keeps the cell-wise
-min (TOGETHER; measured 1.2–1.6× faster than one after another on the benchmark's maps, about
+min (`together=True`, the default; measured 1.2–1.6× faster than one after another on the benchmark's maps, about
 even on obstacle fields and mazes, which need more rounds); rounds until a Jacobi pass finds no
 value its update would lower by more than `tol`.
 
@@ -34,7 +34,6 @@ import jax.numpy as jnp
 import numpy as np
 
 INF = jnp.inf
-TOGETHER = True
 
 
 class Factor(NamedTuple):
@@ -146,7 +145,7 @@ def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, 
 
 # ---- sheared (anti-diagonal) layout ---------------------------------------------------------
 
-def _shear(A, fill):
+def shear(A, fill):
     """(H+W−1, H) array S[d, i] = A[i, d−i] (fill outside the grid). Done by copies, not a gather
     (1.6× faster solves): each row padded by H fill values, the flat array re-read with rows one
     shorter, so row i of that (H, W+H−1) view is A[i, k−i], then transposed."""
@@ -155,8 +154,8 @@ def _shear(A, fill):
     return B.reshape(H, W + H - 1).T
 
 
-def _unshear(S, H, W):
-    """Inverse of `_shear`: A[i, j] = S[i + j, i]."""
+def unshear(S, H, W):
+    """Inverse of `shear`: A[i, j] = S[i + j, i]."""
     B = S.T.reshape(-1)
     B = jnp.concatenate([B, jnp.zeros((H,), S.dtype)]).reshape(H, W + H)
     return B[:, :W]
@@ -165,7 +164,8 @@ def _unshear(S, H, W):
 ORIENTATIONS = ((False, False), (True, False), (True, True), (False, True))   # (+,+) (−,+) (−,−) (+,−)
 
 
-def _flip(a, fr, fc):
+def flip(a, fr, fc):
+    """a (H, W) with its rows reversed when fr, its columns when fc (a sweep orientation)."""
     rows = slice(None, None, -1) if fr else slice(None)
     cols = slice(None, None, -1) if fc else slice(None)
     return a[rows, cols]
@@ -176,14 +176,14 @@ def prepare(J, fac: Factor, fixed, orientations=ORIENTATIONS):
     along the diagonal, gradient), computed once per solve."""
     out = []
     for fr, fc in orientations:
-        gy = _flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
-        gx = _flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
-        S0 = _shear(_flip(fac.T0, fr, fc), 1.0)
+        gy = flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
+        gx = flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
+        S0 = shear(flip(fac.T0, fr, fc), 1.0)
         H = S0.shape[1]
         one = jnp.ones((1, H))
-        out.append((_shear(_flip(J, fr, fc), INF), _shear(_flip(fixed, fr, fc), True), S0,
+        out.append((shear(flip(J, fr, fc), INF), shear(flip(fixed, fr, fc), True), S0,
                     jnp.concatenate([one, S0[:-1]]), jnp.concatenate([S0[1:], one]),
-                    _shear(gy, 0.0), _shear(gx, 0.0)))
+                    shear(gy, 0.0), shear(gx, 0.0)))
     return tuple(out)
 
 
@@ -191,7 +191,7 @@ def _sweep(T, static, h, scheme: Scheme = Scheme()):
     """One Gauss–Seidel sweep in the (+row, +col) order of T, diagonal by diagonal."""
     H, W = T.shape
     Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx = static
-    St = _shear(T, INF)
+    St = shear(T, INF)
     nxt_T = jnp.concatenate([St[1:], jnp.full((1, H), INF)])
     infc = jnp.full((1,), INF)
     onec = jnp.ones((1,))
@@ -207,7 +207,7 @@ def _sweep(T, static, h, scheme: Scheme = Scheme()):
         return new, new
 
     _, out = jax.lax.scan(step, jnp.full((H,), INF), (St, nxt_T, Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx))
-    return _unshear(out, H, W)
+    return unshear(out, H, W)
 
 
 def _sweeps_together(T, prepared, h, scheme, orientations):
@@ -217,7 +217,7 @@ def _sweeps_together(T, prepared, h, scheme, orientations):
     H, W = T.shape
     K = len(orientations)
     st = [jnp.stack(a, axis=1) for a in zip(*prepared)]                       # each (D, K, H)
-    St = jnp.stack([_shear(_flip(T, fr, fc), INF) for fr, fc in orientations], axis=1)
+    St = jnp.stack([shear(flip(T, fr, fc), INF) for fr, fc in orientations], axis=1)
     nxt_T = jnp.concatenate([St[1:], jnp.full((1, K, H), INF)])
     infc = jnp.full((K, 1), INF)
     onec = jnp.ones((K, 1))
@@ -233,27 +233,30 @@ def _sweeps_together(T, prepared, h, scheme, orientations):
         return new, new
 
     _, out = jax.lax.scan(step, jnp.full((K, H), INF), (St, nxt_T, *st))
-    Ts = [_flip(_unshear(out[:, k], H, W), fr, fc) for k, (fr, fc) in enumerate(orientations)]
+    Ts = [flip(unshear(out[:, k], H, W), fr, fc) for k, (fr, fc) in enumerate(orientations)]
     return functools.reduce(jnp.minimum, Ts)
 
 
-def sweep_round(T, prepared, h, scheme: Scheme = Scheme(), orientations=ORIENTATIONS):
-    """One sweep per orientation (default four: (+,+), (−,+), (−,−), (+,−)): in turn (Gauss–Seidel
-    across sweeps), or with TOGETHER all from the same T at once (see `_sweeps_together`)."""
-    if TOGETHER and len(orientations) > 1:
+def sweep_round(T, prepared, h, scheme: Scheme = Scheme(), orientations=ORIENTATIONS, together: bool = True):
+    """One sweep per orientation (default four: (+,+), (−,+), (−,−), (+,−)): with `together` all
+    from the same T at once, keeping the cell-wise min (see `_sweeps_together`), else in turn
+    (Gauss–Seidel across sweeps). Both converge to the same field; they differ in speed."""
+    if together and len(orientations) > 1:
         return _sweeps_together(T, prepared, h, scheme, orientations)
     for (fr, fc), st in zip(orientations, prepared):
-        T = _flip(_sweep(_flip(T, fr, fc), st, h, scheme), fr, fc)
+        T = flip(_sweep(flip(T, fr, fc), st, h, scheme), fr, fc)
     return T
 
 
 def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
-                scheme: Scheme = Scheme(), orientations=ORIENTATIONS, with_status: bool = False):
+                scheme: Scheme = Scheme(), orientations=ORIENTATIONS, with_status: bool = False,
+                together: bool = True):
     """Rounds of four sweeps from T_init until no cell's local update would lower it by more than
     tol·(1+|T|) (checked by one Jacobi pass, cheaper than a verifying round of sweeps: if no cell
     can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds), and with
     `with_status` also whether it converged. `orientations`: the sweeps of a round (a subset
-    suffices where all characteristics run one way, e.g. a region on one side of the goal)."""
+    suffices where all characteristics run one way, e.g. a region on one side of the goal);
+    `together`: see sweep_round."""
     prepared = prepare(J, fac, fixed, orientations)
 
     def cond(c):
@@ -262,7 +265,7 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
 
     def body(c):
         T, k, _, _ = c
-        Tn = sweep_round(T, prepared, h, scheme, orientations)
+        Tn = sweep_round(T, prepared, h, scheme, orientations, together)
         lower, higher = gaps(Tn, J, fac, fixed, h, tol, scheme)
         return Tn, k + 1, lower, higher
 

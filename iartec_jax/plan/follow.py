@@ -217,3 +217,19 @@ def in_region(d0: float, te0: float, g: Gains, c_max: float) -> bool:
         r = lam[0].real
         z = (d0 + (z3 - r * d0) * s) * np.exp(r * s)
     return bool(np.max(np.abs(z)) * c_max < 1.0)
+
+
+def follow_polyline(name: str, g: Gains, points, start, dt: float = 0.02, smooth: int = 0, margin: float = 1.5):
+    """Follow a polyline (n, 2) [m] from start (x, y, θ) with controller `name` at speed g.v [m/s]:
+    the path (resampled at its median spacing and smoothed over `smooth` points when smooth > 0),
+    a step budget of `margin` × (path length + distance to its first point) / v plus 100 steps of
+    dt [s]. Returns (simulate's dict as numpy, metrics, steps). ValueError for a degenerate path."""
+    pts = np.asarray(points, float)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    ds = float(np.median(seg[seg > 0])) if (seg > 0).any() else 1.0
+    P = make_path(resample(pts, ds, smooth=smooth) if smooth else pts)
+    L = float(np.sum(seg)) + float(np.hypot(start[0] - pts[0, 0], start[1] - pts[0, 1]))
+    steps = int(np.ceil(margin * L / g.v / dt)) + 100
+    res = jax.jit(lambda s: simulate(name, g, P, s, dt, steps))(np.asarray(start, np.float32))
+    res = {k: np.asarray(v) for k, v in res.items()}
+    return res, metrics(res), steps

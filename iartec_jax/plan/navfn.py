@@ -16,6 +16,7 @@ differences in the tests).
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -49,44 +50,61 @@ def goal_cells(shape, goals, h: float):
     return fixed, dist
 
 
-def _factor(J, statics):
-    goals, h, factored, shape = statics[:4]
-    if factored and len(goals) == 1:
-        (x, y), = goals
-        r, c = E.cell_of((x, y), shape, h, "goal")
-        return E.point_factor(shape, jnp.array([y / h, x / h], jnp.float32), J[r, c], h)
-    return E.plain_factor(shape)
+class Statics(NamedTuple):
+    """The static options of one navigation solve (hashable: a jit static): number of goal points,
+    cell size h [m], factored scheme, grid shape, local-update scheme, order (1 or 2). The goal's
+    position is not among them (it is traced: one compilation serves every goal)."""
+
+    n_goals: int
+    h: float
+    factored: bool
+    shape: tuple
+    scheme: E.Scheme
+    order: int
 
 
-def _init(J, fixed, dist, statics):
+class Goal(NamedTuple):
+    """The traced goal of a solve: fractional (row, col) `rc` (2,) of the (first) goal point and
+    the (row, col) `cell` (2,) int32 nearest to it (its cost is the factored scheme's slowness)."""
+
+    rc: jax.Array
+    cell: jax.Array
+
+
+def _factor(J, goal: Goal, st: Statics):
+    if st.factored and st.n_goals == 1:
+        return E.point_factor(st.shape, goal.rc, J[goal.cell[0], goal.cell[1]], st.h)
+    return E.plain_factor(st.shape)
+
+
+def _init(J, fixed, dist, st: Statics):
     """Start values of the goal cells: J·distance with J at each goal cell's own cost."""
     return jnp.where(fixed, jnp.where(fixed, J, 0.0) * dist, jnp.inf)
 
 
-def _phi(T, J, fixed, dist, statics):
-    fac = _factor(J, statics)
-    h = statics[1]
-    new = S2.jacobi_update2(T, J, fac, fixed, h) if statics[5] == 2 else E.jacobi_update(T, J, fac, fixed, h, statics[4])
-    return jnp.where(fixed, _init(J, fixed, dist, statics), new)
+def _phi(T, J, fixed, dist, goal: Goal, st: Statics):
+    fac = _factor(J, goal, st)
+    new = S2.jacobi_update2(T, J, fac, fixed, st.h) if st.order == 2 else E.jacobi_update(T, J, fac, fixed, st.h, st.scheme)
+    return jnp.where(fixed, _init(J, fixed, dist, st), new)
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
-def _solve(J, fixed, dist, statics, tol, max_rounds):
-    T0 = _init(J, fixed, dist, statics)
-    fac = _factor(J, statics)
-    if statics[5] == 2:
-        return S2.solve2(T0, J, fac, fixed, statics[1], tol, max_rounds)[0]
-    return E.sweep_solve(T0, J, fac, fixed, statics[1], tol, max_rounds, statics[4])[0]
+@functools.partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6))
+def _solve(J, fixed, dist, goal: Goal, st: Statics, tol, max_rounds):
+    T0 = _init(J, fixed, dist, st)
+    fac = _factor(J, goal, st)
+    if st.order == 2:
+        return S2.solve2(T0, J, fac, fixed, st.h, tol, max_rounds)[0]
+    return E.sweep_solve(T0, J, fac, fixed, st.h, tol, max_rounds, st.scheme)[0]
 
 
-def _solve_fwd(J, fixed, dist, statics, tol, max_rounds):
-    T = _solve(J, fixed, dist, statics, tol, max_rounds)
-    return T, (T, J, fixed, dist)
+def _solve_fwd(J, fixed, dist, goal, st, tol, max_rounds):
+    T = _solve(J, fixed, dist, goal, st, tol, max_rounds)
+    return T, (T, J, fixed, dist, goal)
 
 
-def _solve_bwd(statics, tol, max_rounds, res, v):
-    T, J, fixed, dist = res
-    _, vjp = jax.vjp(lambda T_, J_: _phi(T_, J_, fixed, dist, statics), T, J)
+def _solve_bwd(st, tol, max_rounds, res, v):
+    T, J, fixed, dist, goal = res
+    _, vjp = jax.vjp(lambda T_, J_: _phi(T_, J_, fixed, dist, goal, st), T, J)
     v = jnp.where(jnp.isfinite(T), v, 0.0)
     n_max = T.size
 
@@ -101,11 +119,13 @@ def _solve_bwd(statics, tol, max_rounds, res, v):
 
     _, lam, _ = jax.lax.while_loop(cond, body, (v, v, jnp.int32(0)))
     gJ = vjp(lam)[1]
-    return jnp.where(jnp.isfinite(J), gJ, 0.0), None, None
+    zero_goal = jax.tree_util.tree_map(lambda g: np.zeros(g.shape, jax.dtypes.float0) if g.dtype == jnp.int32
+                                       else jnp.zeros_like(g), goal)
+    return jnp.where(jnp.isfinite(J), gJ, 0.0), None, None, zero_goal
 
 
 _solve.defvjp(_solve_fwd, _solve_bwd)
-_solve_jit = jax.jit(_solve, static_argnums=(3, 4, 5))      # one compile per grid shape and goal
+_solve_jit = jax.jit(_solve, static_argnums=(4, 5, 6))      # one compile per grid shape and options
 
 
 def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256,
@@ -118,7 +138,9 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     `plan.second_order` (two-cell stencils where the cost is smooth, half-cell charging across
     cost jumps; in benchmarks/plan.py its mean error is 0.08–0.09× scikit-fmm order 2's at a
     straight interface and 0.004–0.015× in a smooth medium, at 2–5× scikit-fmm's time).
-    jit-able (goal, h, factored, softness, order static) and differentiable in `cost`."""
+    jit-able (goal, h, factored, softness, order concrete; the goal's position enters the solve as
+    a traced value, so one compilation serves every goal on a grid shape) and differentiable in
+    `cost`."""
     if softness < 0:
         raise PlanError(f"softness must be ≥ 0, got {softness}")
     if order not in (1, 2):
@@ -132,8 +154,10 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     if J.dtype != jnp.float64:                       # float64 stays float64 (gradient checks); else float32
         J = J.astype(jnp.float32)
     fixed, dist = goal_cells(J.shape, goals, h)
-    statics = (goals, float(h), bool(factored), tuple(J.shape), E.Scheme(float(softness)), int(order))
-    return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, J.dtype), statics, float(tol), int(max_rounds))
+    (x, y) = goals[0]
+    g = Goal(rc=jnp.asarray([y / h, x / h], jnp.float32), cell=jnp.asarray(E.cell_of((x, y), J.shape, h, "goal"), jnp.int32))
+    st = Statics(len(goals), float(h), bool(factored), tuple(J.shape), E.Scheme(float(softness)), int(order))
+    return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, J.dtype), g, st, float(tol), int(max_rounds))
 
 
 def check_goal(cost, goal, h: float):

@@ -114,3 +114,42 @@ def length(path) -> float:
     """Length [m] of a polyline (n, 2)."""
     p = np.asarray(path, np.float64)
     return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+
+class PathFileError(ValueError):
+    """A path CSV that cannot be read; names the file and line."""
+
+
+def write_path_csv(file, path) -> None:
+    """A path (n, 2) [m] as CSV with header x,y (atomic): what `iartec plan solve --path-out` writes."""
+    from iartec_jax.io import atomic_write_text
+
+    atomic_write_text(file, "x,y\n" + "".join(f"{x:.6f},{y:.6f}\n" for x, y in np.asarray(path, float)))
+
+
+def read_path_csv(file) -> np.ndarray:
+    """The path (n ≥ 2, 2) [m] of a CSV with header x,y (extra columns ignored, blank lines
+    skipped); PathFileError naming the file and line otherwise."""
+    import csv
+
+    try:
+        with open(file, newline="") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError) as e:
+        raise PathFileError(f"{file}: cannot read ({e})") from None
+    if not rows or [c.strip() for c in rows[0][:2]] != ["x", "y"]:
+        raise PathFileError(f"{file}: line 1: expected the header x,y")
+    pts = []
+    for k, r in enumerate(rows[1:], start=2):
+        if not r:
+            continue
+        try:
+            x, y = float(r[0]), float(r[1])
+        except (ValueError, IndexError):
+            raise PathFileError(f"{file}: line {k}: expected two numbers x,y, got {','.join(r)!r}") from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise PathFileError(f"{file}: line {k}: non-finite coordinate")
+        pts.append((x, y))
+    if len(pts) < 2:
+        raise PathFileError(f"{file}: a path needs at least 2 points")
+    return np.array(pts)

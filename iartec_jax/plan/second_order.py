@@ -25,6 +25,8 @@ Grid convention and units as in `plan.eikonal`: T [cost units], J [cost/m], h [m
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -125,18 +127,36 @@ def _shift(S, k, fill):
     return jnp.concatenate([S[k:], pad]) if k > 0 else jnp.concatenate([pad, S[:k]])
 
 
-def prepare2(J, fac: E.Factor, fixed, orientations=E.ORIENTATIONS):
-    """Per orientation, the sheared statics of a second-order sweep: cost, fixed mask, T0,
-    gradient, and T0 and cost on the diagonals d−1, d−2, d+1, d+2."""
+class Sheared2(NamedTuple):
+    """The static arrays of one second-order sweep orientation, sheared so that each row is one
+    anti-diagonal: cost, fixed mask, T0 and its gradient (gy, gx), and T0 and cost on the
+    diagonals d−1, d−2 (m1, m2) and d+1, d+2 (p1, p2)."""
+
+    cost: jax.Array
+    fixed: jax.Array
+    T0: jax.Array
+    gy: jax.Array
+    gx: jax.Array
+    T0_m1: jax.Array
+    T0_m2: jax.Array
+    T0_p1: jax.Array
+    T0_p2: jax.Array
+    cost_m1: jax.Array
+    cost_m2: jax.Array
+    cost_p1: jax.Array
+    cost_p2: jax.Array
+
+
+def prepare2(J, fac: E.Factor, fixed, orientations=E.ORIENTATIONS) -> tuple:
+    """Per orientation, the Sheared2 arrays of a second-order sweep."""
     out = []
     for fr, fc in orientations:
-        gy = E._flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
-        gx = E._flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
-        S0 = E._shear(E._flip(fac.T0, fr, fc), 1.0)
-        Sj = E._shear(E._flip(J, fr, fc), INF)
-        out.append((Sj, E._shear(E._flip(fixed, fr, fc), True), S0, E._shear(gy, 0.0), E._shear(gx, 0.0))
-                   + tuple(_shift(S0, k, 1.0) for k in (-1, -2, 1, 2))
-                   + tuple(_shift(Sj, k, INF) for k in (-1, -2, 1, 2)))
+        gy = E.flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
+        gx = E.flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
+        S0 = E.shear(E.flip(fac.T0, fr, fc), 1.0)
+        Sj = E.shear(E.flip(J, fr, fc), INF)
+        out.append(Sheared2(Sj, E.shear(E.flip(fixed, fr, fc), True), S0, E.shear(gy, 0.0), E.shear(gx, 0.0),
+                            *(_shift(S0, k, 1.0) for k in (-1, -2, 1, 2)), *(_shift(Sj, k, INF) for k in (-1, -2, 1, 2))))
     return tuple(out)
 
 
@@ -148,26 +168,26 @@ def _nbrs(m1, m2, p1, p2, fill):
             jnp.concatenate([p1[1:], f1]), jnp.concatenate([p2[2:], f2]), m1, m2, p1, p2)
 
 
-def _sweep2(T, static, h):
+def _sweep2(T, static: Sheared2, h):
     """One second-order Gauss–Seidel sweep in the (+row, +col) order of T. Values are replaced by
     their update (not min'ed: the second-order update may raise a first-order value)."""
     H, W = T.shape
-    St = E._shear(T, INF)
-    xs = (St, _shift(St, 1, INF), _shift(St, 2, INF)) + static
+    St = E.shear(T, INF)
+    xs = ((St, _shift(St, 1, INF), _shift(St, 2, INF)), static)
 
     def step(carry, x):
         m1, m2 = carry
-        tc, p1, p2, jc, fc, t0c, gyc, gxc = x[:8]
+        (tc, p1, p2), s = x
         nb = _nbrs(m1, m2, p1, p2, INF)
-        T0nb = _nbrs(*x[8:12], 1.0)
-        Jnb = _nbrs(*x[12:16], INF)
-        cand = local_update2(tc, nb, T0nb, Jnb, jc, t0c, gyc, gxc, h)
-        new = jnp.where(fc | ~jnp.isfinite(cand), tc, cand)
+        T0nb = _nbrs(s.T0_m1, s.T0_m2, s.T0_p1, s.T0_p2, 1.0)
+        Jnb = _nbrs(s.cost_m1, s.cost_m2, s.cost_p1, s.cost_p2, INF)
+        cand = local_update2(tc, nb, T0nb, Jnb, s.cost, s.T0, s.gy, s.gx, h)
+        new = jnp.where(s.fixed | ~jnp.isfinite(cand), tc, cand)
         return (new, m1), new
 
     init = (jnp.full((H,), INF), jnp.full((H,), INF))
     _, out = jax.lax.scan(step, init, xs)
-    return E._unshear(out, H, W)
+    return E.unshear(out, H, W)
 
 
 def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
@@ -183,7 +203,7 @@ def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rou
     def body(c):
         T, k, _ = c
         for (fr, fc), st in zip(orientations, prepared):
-            T = E._flip(_sweep2(E._flip(T, fr, fc), st, h), fr, fc)
+            T = E.flip(_sweep2(E.flip(T, fr, fc), st, h), fr, fc)
         Tj = jacobi_update2(T, J, fac, fixed, h)
         both = jnp.isfinite(Tj) & jnp.isfinite(T)
         d = jnp.where(both, jnp.abs(Tj - jnp.where(both, T, 0.0)), 0.0)

@@ -1,4 +1,10 @@
-"""The CREX-like hexapod in MuJoCo MJX on soil (thesis §3.3, §8.3)."""
+"""The CREX-like hexapod in MuJoCo MJX on soil (thesis §3.3, §8.3): the model, the gait layer,
+terrain worlds, rollouts (jit/vmap/sharded, differentiable in soil and gait), the 215 sensor
+channels and walk runs to CSV. Uses `soil`.
+
+The modules are the API (`sim.rollout.rollout`, `sim.world.make_world`, …); the names below are
+the ones most callers need (the function `rollout` stays `sim.rollout.rollout`: `sim.rollout`
+is its module)."""
 import contextlib as _contextlib
 import sys as _sys
 
@@ -6,3 +12,12 @@ import sys as _sys
 # send it to stderr so that `--json` output stays clean (the first import of mjx happens here)
 with _contextlib.redirect_stdout(_sys.stderr):
     from mujoco import mjx as _mjx  # noqa: F401
+
+from iartec_jax.sim import blocks, crex, gait, rollout, runs, sensors, world  # noqa: E402
+from iartec_jax.sim.gait import GaitParams, gait_params  # noqa: E402
+from iartec_jax.sim.rollout import (Sim, SimParams, SimState, WalkLog, make_sim, metrics, rollout_batch,  # noqa: E402
+                                    sim_params, walker)
+from iartec_jax.sim.sensors import channel_names  # noqa: E402
+from iartec_jax.sim.world import TERRAINS, World, WorldError, load_world, make_world, uniform_world  # noqa: E402
+
+__all__ = [n for n in dir() if not n.startswith("_")]

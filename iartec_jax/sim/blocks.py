@@ -72,25 +72,60 @@ class PTPLog(NamedTuple):
     foot_force: jax.Array
 
 
-def ptp_feet_step(params, bed, feet_state, low, yaw, dt, *, grid, shape, smooth, cls=None):
-    """Advance one shared soil bed under six feet, one foot after another (each updates its own
-    window of the same N / zb_prev / zs arrays). With `cls` (6,) ints, `params` holds one set per
-    class (leading axis) and foot i uses class cls[i]. Returns (bed, feet_state, forces (6, 3))."""
+class Bed(NamedTuple):
+    """The particle bed the feet share (the soil part of soil.ptp.PTPState): N particles per cell
+    (nx, ny, nz), zb_prev (nx, ny) [m], zs plastic surface height (nx, ny) [m]."""
+
+    N: jax.Array
+    zb_prev: jax.Array
+    zs: jax.Array
+
+
+class Feet(NamedTuple):
+    """Each foot's own PTP state, stacked over the feet: lowest point pos (6, 3) [m], yaw (6,)
+    [rad], translation slip (6, 2) [m], twist (6,) [rad]."""
+
+    pos: jax.Array
+    yaw: jax.Array
+    slip: jax.Array
+    twist: jax.Array
+
+
+class FeetOnBed(NamedTuple):
+    """The PTP contact state of a walk: the shared Bed and the Feet on it."""
+
+    bed: Bed
+    feet: Feet
+
+
+def feet_on_bed(grid, low, dtype=jnp.float32) -> FeetOnBed:
+    """A fresh bed (every cell below the surface one particle) with the feet at `low` (6, 3) [m]."""
     from iartec_jax.soil import ptp
 
-    N, zb_prev, zs = bed
-    forces = []
-    new_feet = []
+    st = ptp.init_state(grid, dtype=dtype)
+    n = low.shape[0]
+    return FeetOnBed(Bed(st.N, st.zb_prev, st.zs), Feet(jnp.asarray(low, dtype), jnp.zeros(n, dtype),
+                                                        jnp.zeros((n, 2), dtype), jnp.zeros(n, dtype)))
+
+
+def ptp_feet_step(params, state: FeetOnBed, low, yaw, dt, *, grid, shape, smooth, cls=None):
+    """Advance one shared soil bed under six feet, one foot after another (each updates its own
+    window of the same bed). With `cls` (6,) ints, `params` holds one set per class (leading axis)
+    and foot i uses class cls[i]. Returns (FeetOnBed, forces (6, 3) [N])."""
+    from iartec_jax.soil import ptp
+
+    bed = state.bed
+    forces, new_feet = [], []
     for i in range(low.shape[0]):
         prm = params if cls is None else jax.tree_util.tree_map(lambda v: v[cls[i]], params)
-        fs = jax.tree_util.tree_map(lambda v: v[i], feet_state)
-        st = ptp.PTPState(N=N, zb_prev=zb_prev, zs=zs, pos=fs[0], yaw=fs[1], slip=fs[2], twist=fs[3])
+        fs = jax.tree_util.tree_map(lambda v: v[i], state.feet)
+        st = ptp.PTPState(N=bed.N, zb_prev=bed.zb_prev, zs=bed.zs, pos=fs.pos, yaw=fs.yaw, slip=fs.slip, twist=fs.twist)
         st, out = ptp.ptp_step(prm, st, low[i], yaw[i], dt, grid=grid, shape=shape, smooth=smooth)
-        N, zb_prev, zs = st.N, st.zb_prev, st.zs
-        new_feet.append((st.pos, st.yaw, st.slip, st.twist))
+        bed = Bed(st.N, st.zb_prev, st.zs)
+        new_feet.append(Feet(st.pos, st.yaw, st.slip, st.twist))
         forces.append(out.force)
-    feet_state = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new_feet)
-    return (N, zb_prev, zs), feet_state, jnp.stack(forces)
+    feet = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new_feet)
+    return FeetOnBed(bed, feet), jnp.stack(forces)
 
 
 def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *, feet, shape,
@@ -100,28 +135,23 @@ def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *
 
     Args: params: PTPParams; grid: the bed's ptp.Grid (it must cover the walk); ctrl: (nu,) or a
     function of time; feet: foot body ids; shape: the foot's soil.objects.Shape.
-    Returns (final mjx.Data, final bed (N, zb_prev, zs), PTPLog).
+    Returns (final mjx.Data, final Bed, PTPLog).
     """
-    from iartec_jax.soil import ptp
-
     feet = jnp.asarray(feet)
     dt = mx.opt.timestep
     ctrl_at = ctrl if callable(ctrl) else (lambda t, c=jnp.asarray(ctrl, dx.qpos.dtype): c)
-    st0 = ptp.init_state(grid)
-    bed0 = (st0.N, st0.zb_prev, st0.zs)
-    low0 = dx.xpos[feet] - jnp.array([0.0, 0.0, radius])
-    f0 = (low0, jnp.zeros(6), jnp.zeros((6, 2)), jnp.zeros(6))
+    state0 = feet_on_bed(grid, (dx.xpos[feet] - jnp.array([0.0, 0.0, radius])).astype(jnp.float32))
 
     def body(carry, _):
-        d, bed, fs = carry
+        d, state = carry
         low = d.xpos[feet] - jnp.array([0.0, 0.0, radius])
-        bed, fs, f = ptp_feet_step(params, bed, fs, low.astype(jnp.float32), jnp.zeros(6), dt,
-                                   grid=grid, shape=shape, smooth=smooth)
+        state, f = ptp_feet_step(params, state, low.astype(jnp.float32), jnp.zeros(6), dt, grid=grid, shape=shape,
+                                 smooth=smooth)
         f = f.astype(d.qpos.dtype)
         w = foot_wrench(f, low, d.xipos[feet], xp=jnp)
         d = d.replace(xfrc_applied=d.xfrc_applied.at[feet].set(w), ctrl=ctrl_at(d.time).astype(d.qpos.dtype))
         d = mjx.step(mx, d)
-        return (d, bed, fs), PTPLog(d.qpos[:3], d.xmat[1, 2, 2], jnp.maximum(-low[:, 2], 0.0), f)
+        return (d, state), PTPLog(d.qpos[:3], d.xmat[1, 2, 2], jnp.maximum(-low[:, 2], 0.0), f)
 
-    (d, bed, _), log = jax.lax.scan(body, (dx, bed0, f0), None, length=n_steps)
-    return d, bed, log
+    (d, state), log = jax.lax.scan(body, (dx, state0), None, length=n_steps)
+    return d, state.bed, log

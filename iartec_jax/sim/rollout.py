@@ -8,6 +8,8 @@ a fixed control live in sim.blocks. Units: m, s, N, rad.
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -17,12 +19,12 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from iartec_jax.sim.blocks import ptp_feet_step
+from iartec_jax.sim.blocks import FeetOnBed, feet_on_bed, ptp_feet_step
 from iartec_jax.sim.crex import (JOINTS, LEG_NAMES, CrexGeometry, foot_body_ids, foot_wrench, load_model,
                                  stand_ctrl, stand_qpos)
 from iartec_jax.sim.gait import GaitParams, actuator_index, ctrl_vector, foot_targets, gait_params, leg_ik
 from iartec_jax.sim.sensors import T_AMB, measure
-from iartec_jax.sim.world import World, cell_of, ground, soft_soil_at, soil_at
+from iartec_jax.sim.world import World, cell_of, ground, is_exact, soft_soil_at, soil_at
 from iartec_jax.soil.bekker import BekkerSoil
 from iartec_jax.soil.penalty import PenaltyState, penalty_step
 
@@ -44,14 +46,24 @@ def sim_params(gait_name: str = "tripod", noise: float = 1.0, **gait_kw) -> SimP
 BELLY_R = 0.04    # radius of the four belly contact spheres [m]
 
 
+class Contact(NamedTuple):
+    """The contact state of a walk: penalty: PenaltyState of the 6 feet and 4 belly points (fields
+    (10, …)); ptp: the feet on the shared particle bed (blocks.FeetOnBed) or None (penalty contact);
+    held: the class each point stands in (10,) int32, −1 in the air (a foot keeps the soil it
+    touched down on until it lifts off)."""
+
+    penalty: PenaltyState
+    ptp: FeetOnBed | None
+    held: jax.Array
+
+
 class SimState(NamedTuple):
-    """State of a walk: MJX data d; contact: ((PenaltyState of the 6 feet and 4 belly points with
-    fields (10, …), the PTP bed or None), class each point stands in (10,), −1 in the air);
-    winding temperatures temp (24,) [°C]; clock: gait cycles walked () (the integrated 1/cycle, so
-    a gait whose cycle changes during the walk keeps a continuous phase)."""
+    """State of a walk: MJX data d; contact: Contact; winding temperatures temp (24,) [°C]; clock:
+    gait cycles walked () (the integrated 1/cycle, so a gait whose cycle changes during the walk
+    keeps a continuous phase)."""
 
     d: mjx.Data
-    contact: PenaltyState
+    contact: Contact
     temp: jax.Array
     clock: jax.Array
 
@@ -82,12 +94,11 @@ def ptp_class_params(soil: BekkerSoil, hz: float, n_levels: int):
     """Stacked PTPParams (fields (C, …)) of the world's class soils: λ tables of the Bekker law
     quantised to cell height hz (Eq 4.27), c, tan φ, K, k_e, and a Rankine bulldozing coefficient
     B = γ tan²(45° + φ/2) [Pa/m]. Differentiable in the soil parameters."""
-    from iartec_jax.soil import fit, lookup
+    from iartec_jax.soil import fit, soilfit
 
     def one(s):
-        zr = lookup.Z_REF ** s.n
-        p = dict(kphi_ref=s.k_phi * zr, kc_ref=s.k_c * zr, n=s.n, c=s.c, tan_phi=jnp.tan(s.phi), K=s.K,
-                 B=s.gamma * jnp.tan(jnp.pi / 4 + s.phi / 2) ** 2, k_e=s.k_e)
+        p = dict(soilfit.law_of_bekker(s.k_c, s.k_phi, s.n)._asdict(), c=s.c, tan_phi=jnp.tan(s.phi), K=s.K,
+                 B=soilfit.rankine_B(s.gamma, s.phi), k_e=s.k_e)
         return fit.ptp_params(p, hz, n_levels)
 
     return jax.vmap(one)(soil)
@@ -215,40 +226,37 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
 
     use_ptp = sim.contact == "ptp"
     if use_ptp:
-        from iartec_jax.soil import objects, ptp
+        from iartec_jax.soil import objects
 
         foot_shape = objects.OBJECTS["S60F"]
         class_ptp = ptp_class_params(world.soil, sim.ptp_grid.h[2], sim.ptp_levels)
 
-    def foot_contact(d, cs, held):
+    def foot_contact(d, contact: Contact):
         # a foot keeps the soil it touched down on until it leaves the ground (a foot sunk into sand
         # that slides over a class edge stays in its footprint instead of meeting tile at depth)
-        pen, bed = cs
         low = points(d)
         h, cls_now = ground(world, low[:, :2])
-        cls = jnp.where(held >= 0, held, cls_now)
-        if soft_edges > 0:
+        cls = jnp.where(contact.held >= 0, contact.held, cls_now)
+        if not is_exact(soft_edges):
             soil, damp = soft_soil_at(world, low[:, :2], soft_edges)
         else:
             soil, damp = soil_at(world, cls)
         rel = low - jnp.stack([jnp.zeros(10), jnp.zeros(10), h], 1).astype(dtype)
-        pen, f = contact_step(soil, pen, rel, damp, radii)
+        pen, f = contact_step(soil, contact.penalty, rel, damp, radii)
         sink = jnp.maximum(-rel[:, 2], 0.0)
+        bed = contact.ptp
         if use_ptp:   # the feet on the shared particle bed (the belly keeps the penalty model)
-            beds, feet_st = bed
-            beds, feet_st, f_ptp = ptp_feet_step(class_ptp, beds, feet_st, rel[:6].astype(jnp.float32),
-                                                 jnp.zeros(6, jnp.float32), dt, grid=sim.ptp_grid, shape=foot_shape,
-                                                 smooth=sim.ptp_smooth, cls=cls[:6])
+            bed, f_ptp = ptp_feet_step(class_ptp, bed, rel[:6].astype(jnp.float32), jnp.zeros(6, jnp.float32), dt,
+                                       grid=sim.ptp_grid, shape=foot_shape, smooth=sim.ptp_smooth, cls=cls[:6])
             f = f.at[:6].set(f_ptp.astype(dtype))
-            bed = (beds, feet_st)
         w_feet = foot_wrench(f[:6], low[:6], d.xipos[feet], xp=jnp)
         w_body = jnp.sum(foot_wrench(f[6:], low[6:], d.xipos[1], xp=jnp), 0)
         xfrc = d.xfrc_applied.at[feet].set(w_feet).at[1].set(w_body)
-        return (pen, bed), xfrc, f[:6], low[:6], sink[:6], jnp.where(sink > 0, cls, -1)
+        return Contact(pen, bed, jnp.where(sink > 0, cls, -1)), xfrc, f[:6], low[:6], sink[:6]
 
     def physics(carry, _, c, g):
-        d, (cs, held), e, clk = carry
-        cs, xfrc, f, low, sink, held = foot_contact(d, cs, held)
+        d, contact, e, clk = carry
+        contact, xfrc, f, low, sink = foot_contact(d, contact)
         scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
         gp = params.gait if g is None else g
         t_gait = d.time if g is None else clk * gp.cycle
@@ -257,14 +265,14 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         d = d.replace(xfrc_applied=xfrc, ctrl=ctrl)
         d = mjx.step(mx, d)
         pw = jnp.abs(d.actuator_force[sim.idx["act"]] * d.qvel[sim.idx["jv"]])
-        return (d, (cs, held), e + jnp.sum(pw) * dt, clk + dt / gp.cycle), (f, low, sink)
+        return (d, contact, e + jnp.sum(pw) * dt, clk + dt / gp.cycle), (f, low, sink)
 
     def sample(state: SimState, c, k, gait=None):
-        d, cs, temp, clk = state
+        d, contact, temp, clk = state
         c = jnp.asarray(c, dtype)
         v_feet, v_body = foot_velocity(d), d.qvel[:3]
-        (d, cs, e, clk), (f, low, sink) = jax.lax.scan(
-            lambda cr, x: physics(cr, x, c, gait), (d, cs, jnp.zeros((), dtype), clk), None, length=K)
+        (d, contact, e, clk), (f, low, sink) = jax.lax.scan(
+            lambda cr, x: physics(cr, x, c, gait), (d, contact, jnp.zeros((), dtype), clk), None, length=K)
         f, low, sink = f[-1], low[-1], sink[-1]
         # accelerometers read the mean acceleration over the sample period (anti-aliased)
         acc = (foot_velocity(d) - v_feet) / (K * dt)
@@ -276,18 +284,13 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         out = WalkLog(t=d.time, channels=ch, body_pos=body, up_z=xm[2, 2], sinkage=sink,
                       contact=(sink > 0).astype(dtype), foot_force=f, cls=cls, cell=cell_of(world, body[:2]), energy=e,
                       foot_pos=low, body_yaw=jnp.arctan2(xm[1, 0], xm[0, 0]))
-        return SimState(d, cs, temp, clk), out
+        return SimState(d, contact, temp, clk), out
 
     def init(start) -> SimState:
         d0 = _start(sim, world, jnp.asarray(start, dtype), dtype)
-        bed0 = None
-        if use_ptp:
-            st = ptp.init_state(sim.ptp_grid, dtype=jnp.float32)
-            low6 = points(d0)[:6]
-            bed0 = ((st.N, st.zb_prev, st.zs), (low6.astype(jnp.float32), jnp.zeros(6, jnp.float32),
-                                                jnp.zeros((6, 2), jnp.float32), jnp.zeros(6, jnp.float32)))
-        cs0 = ((PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), bed0), jnp.full(10, -1, jnp.int32))
-        return SimState(d0, cs0, jnp.full(24, T_AMB, dtype), jnp.zeros((), dtype))
+        bed0 = feet_on_bed(sim.ptp_grid, points(d0)[:6]) if use_ptp else None
+        c0 = Contact(PenaltyState(slip=jnp.zeros((10, 2), dtype), pos=points(d0)), bed0, jnp.full(10, -1, jnp.int32))
+        return SimState(d0, c0, jnp.full(24, T_AMB, dtype), jnp.zeros((), dtype))
 
     return init, sample
 
@@ -329,17 +332,12 @@ def metrics(sim: Sim, log: WalkLog, start=None) -> dict:
                 cost_of_transport=jnp.sum(log.energy) / (sim.mass * 9.81 * jnp.maximum(dist, 1e-3)))
 
 
-_JITTED: dict = {}
-
-
+@functools.lru_cache(maxsize=8)
 def batched_rollout(sim: Sim, n_steps: int):
     """jit(vmap(rollout)) over a leading batch axis of params, world, command, key and start;
-    cached per (Sim, n_steps) so repeated calls share one compilation."""
-    k = (id(sim), n_steps)
-    if k not in _JITTED:
-        fn = jax.vmap(lambda p, w, c, key, s: rollout(sim, p, w, c, key, n_steps, s))
-        _JITTED[k] = (sim, jax.jit(fn))
-    return _JITTED[k][1]
+    cached per (Sim, n_steps) (Sims hash by identity; the 8 most recent are kept, and with them
+    their compilations) so repeated calls share one compilation."""
+    return jax.jit(jax.vmap(lambda p, w, c, key, s: rollout(sim, p, w, c, key, n_steps, s)))
 
 
 def rollout_batch(sim: Sim, params, worlds, commands, keys, n_steps: int, starts=None, devices=None):

@@ -43,19 +43,22 @@ def n_steps_for(sim: rollout.Sim, seconds: float) -> int:
 
 
 def world_layout(terrain: str | None, seconds: float, speed: float, world_file=None, seed: int = 0, soil=None):
-    """(layout, terrain entries) of a walk's world (see world.layout): the world file, or a square
-    of one terrain centred on the start, big enough for `seconds` at `speed` [m/s] in any direction
-    (at least 6 m). `soil` (a soil name, soil JSON or fit file) replaces the terrain's soil."""
+    """(layout, terrain entries, start (x, y, yaw) [m, m, rad]) of a walk's world (see
+    world.layout): the world file (and its `start`), or a square of one terrain centred on the start
+    (0, 0, 0), big enough for `seconds` at `speed` [m/s] in any direction (at least 6 m). `soil` (a
+    soil name, soil JSON or fit file) replaces the terrain's soil."""
+    start = (0.0, 0.0, 0.0)
     if world_file is not None:
         d = world.read_world_file(world_file)
         entries, cm, cell, origin, hc = d["terrains"], d["map"], d["cell"], d["origin"], d["height_cell"]
         seed = d["seed"] if seed is None else seed
+        start = d["start"]
     else:
         cells = _cells(speed, seconds)
         entries = [terrain if soil is None else dict(like=terrain, name=terrain, soil=soil)]
         cm, cell, origin, hc = np.zeros((cells, cells), int), 0.5, (-cells * 0.25, -cells * 0.25), 0.02
     where = str(world_file) if world_file is not None else "--soil" if soil is not None else "terrain"
-    return world.layout(entries, cm, cell, origin, height_cell=hc, seed=seed, where=where), entries
+    return world.layout(entries, cm, cell, origin, height_cell=hc, seed=seed, where=where), entries, start
 
 
 def _cells(speed: float, seconds: float) -> int:
@@ -102,18 +105,18 @@ def walk(rate: float, terrain: str | None, seconds: float, *, gait: str = "tripo
     """One walk (jitted) logged at `rate` [Hz] with `contact` "penalty" or "ptp"; `soil` replaces the
     terrain's soil; `gait_fields` (cycle, lift, body_height, duty …) override the gait's defaults;
     returns a WalkResult (log as numpy, settings in `meta`)."""
-    lay, entries = world_layout(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed, soil)
+    lay, entries, start = world_layout(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed, soil)
     w, names = world.make_world(entries, np.asarray(lay["map"]), lay["cell"], lay["origin"],
                                 height_cell=lay["height_cell"], seed=lay["seed"], where=str(world_file or "terrain"))
     sim = sim_for(rate, contact, w)
     n_steps = n_steps_for(sim, seconds)
     params = rollout.sim_params(gait, noise=noise, **(gait_fields or {}))
-    run = jax.jit(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps))
-    _, log = run(params, w, jnp.asarray(command, jnp.float32), jax.random.PRNGKey(seed))
-    m = metrics_of(sim, log)
+    run = jax.jit(lambda p, w, c, k, s: rollout.rollout(sim, p, w, c, k, n_steps, s))
+    _, log = run(params, w, jnp.asarray(command, jnp.float32), jax.random.PRNGKey(seed), jnp.asarray(start, jnp.float32))
+    m = metrics_of(sim, log, start)
     log = jax.tree_util.tree_map(np.asarray, log)
     label = terrain if world_file is None else Path(world_file).stem
-    meta = walk_meta(sim, params, gait, command, seed, n_steps, lay)
+    meta = walk_meta(sim, params, gait, command, seed, n_steps, lay, start)
     return WalkResult(label, tuple(float(c) for c in command), gait, seed, m, log, names, meta)
 
 
@@ -211,8 +214,12 @@ def plot_walk(path, res: WalkResult) -> None:
     ax[0].set(xlabel="x [m]", ylabel="y [m]", title=f"trajectory on {res.terrain}", aspect="equal")
     ax[1].plot(lg.t, lg.body_pos[:, 2], "k")
     ax[1].set(xlabel="t [s]", ylabel="body height [m]")
-    ax[2].plot(lg.t, lg.sinkage * 1e3, lw=0.7)
+    from iartec_jax.sim.crex import LEG_NAMES
+
+    for i, leg in enumerate(LEG_NAMES):
+        ax[2].plot(lg.t, lg.sinkage[:, i] * 1e3, lw=0.7, label=leg)
     ax[2].set(xlabel="t [s]", ylabel="foot sinkage [mm]", title=f"mean {res.metrics['mean_sinkage_m'] * 1e3:.1f} mm")
+    ax[2].legend(title="foot (left/right, front/middle/rear)", fontsize=7, ncol=2)
     fig.tight_layout()
     atomic_savefig(fig, path)
     plt.close(fig)

@@ -74,7 +74,10 @@ class World:
 
 
 def _is_fit(path: str) -> bool:
-    p = Path(path)
+    """Whether a soil string names a fit file (a path, or a shipped fit's name)."""
+    from iartec_jax.soil.soilfit import fit_path
+
+    p = fit_path(path)
     if p.suffix.lower() != ".json" or not p.is_file():
         return False
     try:
@@ -84,13 +87,16 @@ def _is_fit(path: str) -> bool:
 
 
 def soil_from_fit(path) -> BekkerSoil:
-    """The Bekker soil of a fit file from `iartec soil fit` (fits/*.json): its fitted law
-    p = (k_c/b + k_phi) z^n, c, φ, K, k_e; unit weight γ (not fitted) is the dry-sand value."""
-    from iartec_jax.soil.lookup import load_fit
+    """The Bekker soil of a fit file from `iartec soil fit` (a path, or a shipped fit's name such as
+    `S60F_lete_sand`: see soil.soilfit.fit_path): its fitted law p = (k_c/b + k_phi) z^n, c, φ, K,
+    k_e; unit weight γ (not fitted) is the dry-sand value."""
+    from iartec_jax.soil.soilfit import read_fit
 
-    doc = load_fit(path)
-    fields = {k: doc["soil"][k] for k in ("k_c", "k_phi", "n", "c", "phi", "K", "k_e")}
-    return soils.soil_from_dict({**fields, "gamma": soils.SOILS["dry_sand"]["gamma"]}, where=f"{path}: field 'soil'")
+    sf = read_fit(path)
+    fields = sf.bekker(gamma=soils.SOILS["dry_sand"]["gamma"])
+    if fields is None:
+        raise soils.SoilError(f"{path}: a table fit (no pressure law) has no Bekker soil; fit with --method lm or adam")
+    return soils.soil_from_dict(fields, where=f"{path}: field 'soil'")
 
 
 def terrain_spec(entry, where: str = "terrain") -> dict:
@@ -172,7 +178,7 @@ def make_world(terrains, class_map, cell: float = 0.5, origin=None, *, height_ce
         raise WorldError(f"{where}: cell must be a positive number of metres, got {cell!r}")
     H, W = cm.shape
     if origin is None:
-        origin = (-2.0, -H * cell / 2)
+        origin = default_origin(cm, cell)
     ox, oy = (float(v) for v in origin)
     nx, ny = int(math.ceil(W * cell / height_cell)) + 1, int(math.ceil(H * cell / height_cell)) + 1
     rng = np.random.default_rng(seed)
@@ -211,7 +217,7 @@ def layout(terrains, class_map, cell: float, origin=None, *, height_cell: float 
     specs = [terrain_spec(t, f"{where}.terrains[{i}]") for i, t in enumerate(terrains)]
     cm = np.asarray(class_map)
     if origin is None:
-        origin = (-2.0, -cm.shape[0] * cell / 2)
+        origin = default_origin(cm, cell)
     return dict(terrains=[{k: sp[k] for k in ("name", "damping", "roughness", "correlation")} for sp in specs],
                 map=cm.astype(int).tolist(), cell=float(cell), origin=[float(v) for v in origin],
                 height_cell=float(height_cell), seed=int(seed))
@@ -230,9 +236,35 @@ def from_layout(lay: dict, class_soils, where: str = "layout"):
         raise WorldError(f"{where}: not a world layout ({e})") from None
 
 
+def default_origin(class_map, cell: float) -> tuple:
+    """The corner (x, y) [m] of a map given without an origin: centred on y = 0, starting 2 m behind
+    x = 0 (so that a walk from (0, 0) heading +x crosses it)."""
+    return (-2.0, -np.asarray(class_map).shape[0] * float(cell) / 2)
+
+
+def require_on_map(xy, class_map, cell: float, origin, what: str) -> None:
+    """WorldError naming `what` when the point xy [m] lies off the map of `class_map` (H, W) cells of
+    `cell` [m] from `origin` (x, y) [m] (None: default_origin)."""
+    H, W = np.asarray(class_map).shape
+    ox, oy = default_origin(class_map, cell) if origin is None else (float(v) for v in origin)
+    x1, y1 = ox + W * float(cell), oy + H * float(cell)
+    if not (ox <= xy[0] < x1 and oy <= xy[1] < y1):
+        raise WorldError(f"{what} ({xy[0]:g}, {xy[1]:g}) m lies off the map [{ox:g}, {x1:g}] × [{oy:g}, {y1:g}] m")
+
+
+def _start_field(v, where: str) -> tuple:
+    """(x, y, yaw) of a world file's 'start' ([x, y] or [x, y, yaw], metres and radians)."""
+    ok = (isinstance(v, list) and len(v) in (2, 3)
+          and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v))
+    if not ok:
+        raise WorldError(f"{where}: field 'start' must be [x, y] or [x, y, yaw] (finite numbers: m, m, rad), got {v!r}")
+    return (float(v[0]), float(v[1]), float(v[2]) if len(v) == 3 else 0.0)
+
+
 def read_world_file(path) -> dict:
     """The validated top-level fields of a world JSON file (terrains, map rows, cell, origin,
-    height_cell, seed)."""
+    height_cell, seed, start). `start` [x, y, yaw] (m, m, rad; default [0, 0, 0]) is where a walk
+    in this world begins; it must lie on the map."""
     p = Path(path)
     d = read_json(p, WorldError, "world file")
     if not isinstance(d, dict):
@@ -242,13 +274,27 @@ def read_world_file(path) -> dict:
             raise WorldError(f"{p}: missing field '{f}'")
     if not isinstance(d["terrains"], list):
         raise WorldError(f"{p}: field 'terrains' must be a list")
-    return dict(terrains=d["terrains"], map=map_rows(d["map"], str(p)), cell=d["cell"], origin=d.get("origin"),
-                height_cell=float(d.get("height_cell", 0.02)), seed=int(d.get("seed", 0)))
+    rows = map_rows(d["map"], str(p))
+    if rows.min() < 0 or rows.max() >= len(d["terrains"]):
+        raise WorldError(f"{p}: class map indices must lie in [0, {len(d['terrains']) - 1}] (one per terrain)")
+    cell = d["cell"]
+    if not (isinstance(cell, (int, float)) and not isinstance(cell, bool) and math.isfinite(cell) and cell > 0):
+        raise WorldError(f"{p}: cell must be a positive number of metres, got {cell!r}")
+    origin = d.get("origin")
+    if origin is not None and not (isinstance(origin, list) and len(origin) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in origin)):
+        raise WorldError(f"{p}: field 'origin' must be [x, y] (finite numbers, m), got {origin!r}")
+    start = _start_field(d.get("start", [0.0, 0.0, 0.0]), str(p))
+    require_on_map(start, rows, cell, origin, f"{p}: field 'start'" if "start" in d else
+                   f"{p}: no field 'start' [x, y, yaw], and the default start")
+    return dict(terrains=d["terrains"], map=rows, cell=cell, origin=origin,
+                height_cell=float(d.get("height_cell", 0.02)), seed=int(d.get("seed", 0)), start=start)
 
 
 def load_world(path, seed: int | None = None):
     """A world from JSON: {"terrains": [...], "map": [[class index, ...], ...] (rows = y),
-    "cell": m, optional "origin": [x, y], "height_cell": m, "seed": int}."""
+    "cell": m, optional "origin": [x, y], "height_cell": m, "seed": int, "start": [x, y, yaw]}
+    (see read_world_file)."""
     d = read_world_file(path)
     return make_world(d["terrains"], d["map"], d["cell"], d["origin"], height_cell=d["height_cell"],
                       seed=d["seed"] if seed is None else int(seed), where=str(path))
@@ -291,6 +337,14 @@ def soil_at(world: World, cls):
     return jax.tree_util.tree_map(lambda v: v[cls], world.soil), world.damping[cls]
 
 
+def is_exact(tau) -> bool:
+    """Whether a relaxation temperature asks for the exact step: a concrete number ≤ 0. A traced
+    temperature (one jit serving several temperatures) is taken as positive."""
+    if isinstance(tau, jax.core.Tracer):
+        return False
+    return float(tau) <= 0
+
+
 def soft_cell_lookup(P, origin, h, xy, tau: float):
     """Cell values P (H, W, C) "at" a point xy (2,) [m] on cells of h [m] from `origin` (x, y) [m]:
     the Gaussian-weighted mix of the 3 × 3 cells around it, weights ∝ exp(−|xy − centre|² /
@@ -300,7 +354,7 @@ def soft_cell_lookup(P, origin, h, xy, tau: float):
     u = (jnp.asarray(xy) - jnp.asarray(origin)) / h - 0.5            # in cell-centre units
     i0 = jnp.clip(jnp.round(u[1]), 0, H - 1).astype(jnp.int32)
     j0 = jnp.clip(jnp.round(u[0]), 0, W - 1).astype(jnp.int32)
-    if tau <= 0:
+    if is_exact(tau):
         return P[i0, j0]
     off = jnp.asarray([[di, dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)])
     ii, jj = jnp.clip(i0 + off[:, 0], 0, H - 1), jnp.clip(j0 + off[:, 1], 0, W - 1)

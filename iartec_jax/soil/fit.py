@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from iartec_jax.soil import lookup, ptp
+from iartec_jax.soil import lookup, soilfit, ptp
 from iartec_jax.soil.logs import trajectory_of
 from iartec_jax.soil.objects import Shape
 
@@ -54,11 +54,8 @@ def encode(kphi_ref, kc_ref, n, c, tan_phi, K, B, k_e):
 
 def soil_table(p, hz, n_levels):
     """Tables (λ_φ [Pa], λ_c [Pa·m]) of decoded params (Eq 4.27), each jnp (n_levels,):
-    λ(N, b) = λ_φ(N) + λ_c(N)/b = (k_phi' + k_c'/b) ((N − 1) h_z / Z_REF)^n."""
-    N = jnp.arange(n_levels, dtype=jnp.float32)
-    z = jnp.maximum(N - 1.0, 0.0) * hz
-    shape_fn = jnp.where(z > 0, (jnp.where(z > 0, z, 1.0) / lookup.Z_REF) ** p["n"], 0.0)
-    return p["kphi_ref"] * shape_fn, p["kc_ref"] * shape_fn
+    λ(N, b) = λ_φ(N) + λ_c(N)/b = (k_phi' + k_c'/b) ((N − 1) h_z / Z_REF)^n (soilfit.quantise_law)."""
+    return soilfit.quantise_law(soilfit.Law(p["kphi_ref"], p["kc_ref"], p["n"]), hz, n_levels)
 
 
 @dataclass(frozen=True)
@@ -92,7 +89,7 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> Log
     use = np.array([rng[0] > 0.1 * rng[2], rng[1] > 0.1 * rng[2], True])
     weight = np.where(use, 1.0 / (np.maximum(rng, 1e-6) * math.sqrt(len(idx))), 0.0)
     grid = ptp.grid_for(traj, shape, h)
-    n_levels = int(math.ceil(max(0.0, -traj[:, 2].min()) / h)) + 6
+    n_levels = soilfit.n_levels_for(-traj[:, 2].min(), h)
     return LogCase(shape, grid, n_levels, traj[idx].astype(np.float32), dts.astype(np.float32),
                    target.astype(np.float32), weight.astype(np.float32), stride, log)
 
@@ -132,7 +129,7 @@ def _with_value(*args):
 _jac = jax.jit(jax.jacfwd(_with_value, has_aux=True), static_argnums=(5, 6, 7))
 
 
-def _residual_fn(case: LogCase):
+def residual_fn(case: LogCase):
     """θ → (weighted residual vector, predicted forces (T, 3)) of a prepared log."""
     return lambda theta: _residual(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
                                    case.n_levels)
@@ -222,7 +219,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     elif method == "adam":
         opt = optax.adam(0.03)
         state = opt.init(theta)
-        fns = [_residual_fn(c) for c in cases]
+        fns = [residual_fn(c) for c in cases]
         vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th)[0] ** 2) for f in fns)))
         history, times = [], []
         for it in range(iters):
@@ -317,38 +314,35 @@ def evaluate(p: dict, cases: list[LogCase], smooth: bool = True) -> dict:
     return out
 
 
-def prediction_cell(doc: dict, log: dict, min_cell: float = 0.002) -> float:
-    """Cell size [m] for predicting `log` with fit `doc`: the fit's own, refined for logs shallower
-    than three fit cells (never below `min_cell`) when the fit carries its pressure law."""
-    h = float(doc["h"][2])
-    if doc.get("law") is None:
+def prediction_cell(sf: soilfit.SoilFit, log: dict, min_cell: float = 0.002) -> float:
+    """Cell size [m] for predicting `log` with the fit `sf`: the fit's own, refined for logs
+    shallower than three fit cells (never below `min_cell`) when the fit carries its pressure law."""
+    h = float(sf.h[2])
+    if sf.law is None:
         return h
     depth = max(0.0, -float(np.min(log["z"])))
     return float(np.clip(depth / 3.0, min(min_cell, h), h))
 
 
-def predict(doc: dict, log: dict, *, cell: float | None = None, smooth: bool | None = None):
-    """Replay a log's trajectory through a fitted model (a loaded fit file, see lookup.load_fit).
+def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth: bool | None = None):
+    """Replay a log's trajectory through a fitted soil (soilfit.SoilFit, e.g. soilfit.read_fit).
 
-    With the fit's pressure law (`law`) the tables are re-quantised (Eq 4.27) to `cell` [m]
-    (default `prediction_cell`); otherwise the stored tables are used at the fit's density.
-    Returns (forces (T, 3) [N], dict(cell=…, form=…)).
+    With the fit's pressure law the tables are re-quantised (Eq 4.27) to `cell` [m] (default
+    `prediction_cell`); a table fit predicts with its stored tables at its own cell size only
+    (ValueError for another `cell`). Returns (forces (T, 3) [N], dict(cell=…, form=…)).
     """
-    smooth = (doc.get("form", "smooth") == "smooth") if smooth is None else smooth
-    shape = doc["shape"]
-    pr = doc["params"]
-    law = doc.get("law")
-    h = float(doc["h"][2]) if (cell is None and law is None) else float(cell or prediction_cell(doc, log))
-    case = prepare(log, shape, h, stride=1)
-    if law is not None:
-        p = {k: jnp.asarray(v, jnp.float32) for k, v in {**pr, **law}.items()}
-        params = model_params(p, case)
-    else:
-        tab_c = doc.get("table_c_pa_m")
-        params = ptp.PTPParams(table=jnp.asarray(doc["table_pa"], jnp.float32),
-                               c=jnp.asarray(pr["c"]), tan_phi=jnp.asarray(pr["tan_phi"]), K=jnp.asarray(pr["K"]),
-                               B=jnp.asarray(pr["B"]), k_e=jnp.asarray(pr.get("k_e", 1e8)),
-                               table_c=None if tab_c is None else jnp.asarray(tab_c, jnp.float32))
-        case = LogCase(shape, case.grid, int(params.table.shape[0]), case.traj, case.dt, case.target, case.weight,
+    smooth = (sf.form == "smooth") if smooth is None else smooth
+    if sf.law is None:
+        h = float(sf.h[2])
+        if cell is not None and abs(float(cell) - h) > 1e-12:
+            raise ValueError(f"a table fit predicts at its own cell size {h * 1e3:g} mm only (asked for "
+                             f"{float(cell) * 1e3:g} mm)")
+        params = sf.ptp_params()
+        case = prepare(log, sf.shape, h, stride=1)
+        case = LogCase(sf.shape, case.grid, int(params.table.shape[0]), case.traj, case.dt, case.target, case.weight,
                        1, log)
+    else:
+        h = float(cell or prediction_cell(sf, log))
+        case = prepare(log, sf.shape, h, stride=1)
+        params = sf.ptp_params(h, case.n_levels)
     return np.asarray(forces(params, case, smooth=smooth)), dict(cell=h, form="smooth" if smooth else "discrete")

@@ -1,4 +1,4 @@
-"""PTP lookup tables λ(N) (thesis §8.2.6, Fig 4.8, Eq 4.27) and their JSON files with provenance.
+"""PTP lookup tables λ(N) (thesis §8.2.6, Fig 4.8, Eq 4.27); their fit files are `soil.soilfit`.
 
 Quantisation (Eq 4.27): a cell holding N particles beneath a foot has been compacted by N − 1
 cells of height h_z, so λ(N) = p((N − 1) h_z) with p the fitted pressure–sinkage curve.
@@ -8,17 +8,13 @@ Units: m, Pa, N.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import math
-from pathlib import Path
 
 import numpy as np
 import scipy.optimize
 
-from iartec_jax.io import atomic_write_json, read_json
-from iartec_jax.soil.objects import Shape, shape_from_dict, underside
+from iartec_jax.soil.objects import Shape, underside
 
-FORMAT = "iartec-ptp-fit/1"
 Z_REF = 0.02  # reference sinkage of the normalised Bekker form [m]
 
 
@@ -74,76 +70,3 @@ def fit_curve(shape: Shape, z, fz):
 
     sol = scipy.optimize.least_squares(res, x0=[math.log(2e4), 1.0], bounds=([0.0, 0.1], [30.0, 2.5]))
     return dict(p_ref=float(math.exp(sol.x[0])), n=float(sol.x[1]), nrmse=float(np.sqrt(np.mean(sol.fun**2))))
-
-
-# ----------------------------------------------------------------------------------------------
-# fit files
-# ----------------------------------------------------------------------------------------------
-class FitFileError(ValueError):
-    """Malformed fit JSON; names the file and field."""
-
-
-def save_fit(path, *, shape: Shape, h, table, params: dict, table_c=None, law: dict | None = None, soil: dict | None,
-             logs: list[dict], errors: dict, method: str, smooth: bool) -> dict:
-    """Write a fitted PTP model atomically as JSON: lookup tables λ_φ(N) [Pa] (`table_pa`) and,
-    optionally, λ_c(N) [Pa·m] (`table_c_pa_m`, divided by the contact patch's diameter), parameters
-    and provenance."""
-    doc = {
-        "format": FORMAT,
-        "object": shape.to_dict(),
-        "density": {"cell_size_m": [float(v) for v in h], "particles_per_m3": 1.0 / float(np.prod(h))},
-        "form": "smooth" if smooth else "discrete",
-        "table_pa": [float(v) for v in np.asarray(table)],
-        "table_c_pa_m": None if table_c is None else [float(v) for v in np.asarray(table_c)],
-        "params": {k: float(v) for k, v in params.items()},
-        # the fitted pressure law λ(N, b) = (kphi_ref + kc_ref/b)((N − 1)h/Z_REF)^n: re-quantisable
-        "law": None if law is None else {**{k: float(v) for k, v in law.items()}, "z_ref_m": Z_REF},
-        "soil": soil,
-        "provenance": {
-            "logs": [{"path": lg["path"], "sha256": lg["sha256"], "rows": int(len(lg["t"]))} for lg in logs],
-            "fit_error_nrmse": errors,
-            "method": method,
-            "code_version": code_version(),
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        },
-    }
-    atomic_write_json(path, doc)
-    return doc
-
-
-def load_fit(path) -> dict:
-    """Read and validate a fit file; returns the document with `shape` (Shape) and `h` (tuple) added."""
-    path = Path(path)
-    doc = read_json(path, FitFileError, "fit file")
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise FitFileError(f"{path}: field 'format' must be '{FORMAT}'")
-    for key in ("object", "density", "table_pa", "params"):
-        if key not in doc:
-            raise FitFileError(f"{path}: missing field '{key}'")
-    shape = shape_from_dict(doc["object"], where=f"{path}: field 'object'")
-    h = doc["density"].get("cell_size_m")
-    if not (isinstance(h, list) and len(h) == 3 and all(isinstance(v, (int, float)) and v > 0 for v in h)):
-        raise FitFileError(f"{path}: field 'density.cell_size_m' must be 3 positive numbers")
-    table = doc["table_pa"]
-    if not (isinstance(table, list) and len(table) >= 2 and all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                                 for v in table)):
-        raise FitFileError(f"{path}: field 'table_pa' must be a list of ≥2 finite numbers")
-    tc = doc.get("table_c_pa_m")
-    if tc is not None and not (isinstance(tc, list) and len(tc) == len(table)
-                               and all(isinstance(v, (int, float)) and math.isfinite(v) for v in tc)):
-        raise FitFileError(f"{path}: field 'table_c_pa_m' must be null or {len(table)} finite numbers")
-    for k in ("c", "tan_phi", "K", "B"):
-        v = doc["params"].get(k)
-        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise FitFileError(f"{path}: field 'params.{k}' must be a finite number ≥ 0")
-    law = doc.get("law")
-    if law is not None:
-        for k in ("kphi_ref", "kc_ref", "n"):
-            if not isinstance(law, dict) or not isinstance(law.get(k), (int, float)) or not math.isfinite(law[k]):
-                raise FitFileError(f"{path}: field 'law.{k}' must be a finite number")
-        if abs(float(law.get("z_ref_m", Z_REF)) - Z_REF) > 1e-12:
-            raise FitFileError(f"{path}: field 'law.z_ref_m' must be {Z_REF}")
-        doc["law"] = {k: float(law[k]) for k in ("kphi_ref", "kc_ref", "n")}
-    doc["shape"] = shape
-    doc["h"] = tuple(float(v) for v in h)
-    return doc

@@ -124,14 +124,6 @@ def get_object(name_or_path: str) -> Shape:
     raise ObjectError(f"unknown object '{name_or_path}' (built-in: {', '.join(OBJECTS)}; or a JSON spec)")
 
 
-def object_name(shape: Shape) -> str:
-    """Built-in name of a shape, or its JSON spec."""
-    for k, v in OBJECTS.items():
-        if v == shape:
-            return k
-    return json.dumps(shape.to_dict())
-
-
 def footprint(shape: Shape, x, y, xp=jnp):
     """Footprint of the shape seen from below, at points (x, y) of its frame [m].
 

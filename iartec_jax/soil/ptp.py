@@ -164,7 +164,35 @@ def _deposit(D, mass_line, axis, sign):
     return w * mass_line
 
 
-def _smooth_columns(N, zb_prev, d_xy, zb, cz, press_z, grid: Grid):
+class Columns(NamedTuple):
+    """What a form (smooth or discrete) makes of the foot over the window's columns: cov (wx, wy)
+    coverage weight; N (wx, wy, nz) the particles after the push; zs (wx, wy) plastic surface [m];
+    chi (wx, wy) contact weight of each column; sigma (wx, wy) its normal stress [Pa]; contact ()
+    in [0, 1]; bull (4,) face-pressure sums behind the foot along +x, −x, +y, −y [Pa·cells];
+    direction (2,) sign of the horizontal motion (smooth: tanh(v/v0))."""
+
+    cov: jax.Array
+    N: jax.Array
+    zs: jax.Array
+    chi: jax.Array
+    sigma: jax.Array
+    contact: jax.Array
+    bull: jax.Array
+    direction: jax.Array
+
+
+def _pressure(params: PTPParams, lam_arg, loaded, grid: Grid, shape: Shape):
+    """λ of each column at its particle count `lam_arg` (Eq 4.27); with a cohesive table, λ_φ +
+    λ_c/b for the contact width b of the loaded patch (weights `loaded`) [Pa]."""
+    hx, hy, _ = grid.h
+    if params.table_c is None:
+        return table_lookup(params.table, lam_arg)
+    area = jnp.maximum(hx * hy * jnp.sum(loaded), math.pi * min(hx, hy) ** 2)
+    b = jnp.minimum(2.0 * jnp.sqrt(area / math.pi), max(shape.width, 2.0 * min(hx, hy)))
+    return jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b, 0.0)
+
+
+def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, grid: Grid, shape: Shape) -> Columns:
     """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
     hx, hy, hz = grid.h
     # column coverage weights the forces (continuous in x, y); inside any touched column the
@@ -180,11 +208,24 @@ def _smooth_columns(N, zb_prev, d_xy, zb, cz, press_z, grid: Grid):
     Ob = cov[:, :, None] * O
     press = soil_here * press_z
     free = 1.0 - Ob
-    bull = [jnp.sum(free * _behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))]
-    return cov, N_new, None, None, None, bull
+    bull = jnp.stack([jnp.sum(free * _behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))])
+    zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
+    gap = jnp.maximum(zb - zs_new, 0.0)
+    chi = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
+    # relaxation: particles are conserved per column, so the compaction beneath the foot is the
+    # depth of the column's plastic surface, N_front − 1 = −zs/hz in the continuous limit; the
+    # column unloads elastically (k_e) as the underside rises above that surface
+    lam_arg = 1.0 - zs_new / hz
+    loaded = None
+    if params.table_c is not None:   # the loaded patch: columns whose elastic pressure has not yet vanished
+        lam_phi = jnp.maximum(table_lookup(params.table, lam_arg), 1.0)
+        loaded = cov * jnp.clip(1.0 - params.k_e * gap / lam_phi, 0.0, 1.0) * (zs_new < 0)
+    lam = _pressure(params, lam_arg, loaded, grid, shape)
+    sigma = cov * jnp.maximum(lam - params.k_e * gap, 0.0)
+    return Columns(cov, N_new, zs_new, chi, sigma, jnp.clip(jnp.sum(chi), 0.0, 1.0), bull, jnp.tanh(vel / v0))
 
 
-def _discrete_columns(N, zb_prev, d_xy, zb, cz, press_z, grid: Grid):
+def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, grid: Grid, shape: Shape) -> Columns:
     """Discrete form on column indices: the foot occupies cells k >= kb of each covered column
     (extruded underside), so pushes, contact cells and front faces are index ranges."""
     nz = N.shape[2]
@@ -199,18 +240,20 @@ def _discrete_columns(N, zb_prev, d_xy, zb, cz, press_z, grid: Grid):
     front = covered & (kb >= 1) & (kb <= nz - 1)
     N_front = jnp.take_along_axis(N_new, kd[:, :, None], axis=2)[:, :, 0]
     front_w = front.astype(N.dtype)
-    chi_col = front_w * jnp.clip(N_front, 0.0, 1.0)
+    chi = front_w * jnp.clip(N_front, 0.0, 1.0)
     # front faces: cells k in [kb(behind), kb(here)) are free here and occupied behind; prefix sums
     # of the face pressure over z as a small triangular matmul, C[..., j] = Σ_{k<j}
     tri = (jnp.arange(nz)[:, None] < jnp.arange(nz + 1)[None, :]).astype(N.dtype)
     C = (jnp.clip(N_new, 0.0, 1.0) * press_z) @ tri
     at = lambda idx: jnp.take_along_axis(C, idx[:, :, None], axis=2)[:, :, 0]  # noqa: E731
-    wx, wy = kb.shape
     kb_pad = jnp.pad(kb, 1, constant_values=nz)            # no foot beyond the window edge
     behind = (kb_pad[:-2, 1:-1], kb_pad[2:, 1:-1], kb_pad[1:-1, :-2], kb_pad[1:-1, 2:])   # +x, -x, +y, -y
     here = at(kb)
-    bull = [jnp.sum(here - at(jnp.minimum(kb_b, kb))) for kb_b in behind]
-    return covered.astype(N.dtype), N_new, N_front, front_w, chi_col, bull
+    bull = jnp.stack([jnp.sum(here - at(jnp.minimum(kb_b, kb))) for kb_b in behind])
+    cov = covered.astype(N.dtype)
+    zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
+    sigma = front_w * _pressure(params, N_front, chi, grid, shape)   # λ(N) of the contact cells
+    return Columns(cov, N_new, zs_new, chi, sigma, (jnp.sum(chi) > 0.5).astype(jnp.float32), bull, jnp.sign(vel))
 
 
 def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
@@ -221,7 +264,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     move less than one cell per step (sub-sample or refine the trajectory otherwise).
 
     Args:
-      params: PTPParams; state: PTPState; grid, shape, smooth: static.
+      params: PTPParams; state: PTPState; grid, shape, smooth: static (the form: `_smooth_columns`
+      or `_discrete_columns`, the one place the two differ).
       v0: velocity scale [m/s] of the smooth sign in the bulldozing direction.
     Returns:
       (new PTPState, StepOut).
@@ -252,64 +296,38 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     d_xy, u = footprint(shape, c * dxw + s_ * dyw, -s_ * dxw + c * dyw)
     zb = pos[2] + u                                        # (wx, wy) underside height [m]
     press_z = params.B * jnp.maximum(-cz, 0.0)            # bulldozing pressure B·depth (nz,) [Pa]
+    vel = delta / jnp.maximum(dt, 1e-9)
     columns = _smooth_columns if smooth else _discrete_columns
-    cov, N_new, lam_arg, front_w, chi_col, bull = columns(N, zb_prev, d_xy, zb, cz, press_z, grid)
-    zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)   # plastic surface of the touched columns
+    col = columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel[:2], v0, grid, shape)
     A_xy = hx * hy
-    if smooth:
-        gap = jnp.maximum(zb - zs_new, 0.0)
-        chi_col = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
-        # relaxation: particles are conserved per column, so the compaction beneath the foot is the
-        # depth of the column's plastic surface, N_front − 1 = −zs/hz in the continuous limit; the
-        # column unloads elastically (k_e) as the underside rises above that surface
-        lam_arg = 1.0 - zs_new / hz
-    if params.table_c is None:
-        lam = table_lookup(params.table, lam_arg)
-    else:
-        if smooth:   # the loaded patch: columns whose elastic pressure has not yet vanished
-            lam_phi = jnp.maximum(table_lookup(params.table, lam_arg), 1.0)
-            loaded = cov * jnp.clip(1.0 - params.k_e * gap / lam_phi, 0.0, 1.0) * (zs_new < 0)
-        else:
-            loaded = chi_col
-        area = jnp.maximum(A_xy * jnp.sum(loaded), math.pi * min(hx, hy) ** 2)
-        b = jnp.minimum(2.0 * jnp.sqrt(area / math.pi), max(shape.width, 2.0 * min(hx, hy)))
-        lam = jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b,
-                          0.0)
-    if smooth:
-        sigma_col = cov * jnp.maximum(lam - params.k_e * gap, 0.0)
-    else:
-        sigma_col = front_w * lam                          # λ(N) of the contact cells
-    fz_col = A_xy * sigma_col
-    n_contact = jnp.sum(chi_col)
-    contact = jnp.clip(n_contact, 0.0, 1.0) if smooth else (n_contact > 0.5).astype(jnp.float32)
+    fz_col = A_xy * col.sigma
 
-    slip = (state.slip + delta[:2]) * contact
-    twist = (state.twist + dyaw) * contact
+    slip = (state.slip + delta[:2]) * col.contact
+    twist = (state.twist + dyaw) * col.contact
     rx = (cx - pos[0])[:, None] * jnp.ones((1, wy))
     ry = jnp.ones((wx, 1)) * (cy - pos[1])[None, :]
     sx = slip[0] - twist * ry
     sy = slip[1] + twist * rx
     smag = jnp.sqrt(sx * sx + sy * sy + 1e-14)
-    tau = (params.c * chi_col + sigma_col * params.tan_phi) * (1.0 - jnp.exp(-smag / params.K))
+    tau = (params.c * col.chi + col.sigma * params.tan_phi) * (1.0 - jnp.exp(-smag / params.K))
     fsx = -A_xy * tau * sx / smag
     fsy = -A_xy * tau * sy / smag
 
-    vel = delta / jnp.maximum(dt, 1e-9)
-    g = jnp.tanh(vel[:2] / v0) if smooth else jnp.sign(vel[:2])
+    g = col.direction
     gp, gm = jnp.maximum(g, 0.0), jnp.maximum(-g, 0.0)
-    fbx = -(hy * hz) * (gp[0] * bull[0] - gm[0] * bull[1])
-    fby = -(hx * hz) * (gp[1] * bull[2] - gm[1] * bull[3])
+    fbx = -(hy * hz) * (gp[0] * col.bull[0] - gm[0] * col.bull[1])
+    fby = -(hx * hz) * (gp[1] * col.bull[2] - gm[1] * col.bull[3])
 
     fx = jnp.sum(fsx) + fbx
     fy = jnp.sum(fsy) + fby
     fz = jnp.sum(fz_col)
     tq = jnp.stack([jnp.sum(ry * fz_col), -jnp.sum(rx * fz_col), jnp.sum(rx * fsy - ry * fsx)])
-    out = StepOut(force=jnp.stack([fx, fy, fz]), torque=tq, contact_area=A_xy * jnp.sum(chi_col),
+    out = StepOut(force=jnp.stack([fx, fy, fz]), torque=tq, contact_area=A_xy * jnp.sum(col.chi),
                   sinkage=jnp.maximum(-pos[2], 0.0))
 
-    new = PTPState(N=jax.lax.dynamic_update_slice(state.N, N_new, (ix0, iy0, zero)),
-                   zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, jnp.where(cov > 0, zb, NO_FOOT), (ix0, iy0)),
-                   zs=jax.lax.dynamic_update_slice(state.zs, zs_new, (ix0, iy0)),
+    new = PTPState(N=jax.lax.dynamic_update_slice(state.N, col.N, (ix0, iy0, zero)),
+                   zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, jnp.where(col.cov > 0, zb, NO_FOOT), (ix0, iy0)),
+                   zs=jax.lax.dynamic_update_slice(state.zs, col.zs, (ix0, iy0)),
                    pos=pos, yaw=yaw, slip=slip, twist=twist)
     return new, out
 

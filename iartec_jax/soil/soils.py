@@ -99,11 +99,6 @@ def get_soil(name_or_path: str) -> BekkerSoil:
     raise SoilError(f"unknown soil '{name_or_path}' (built-in: {', '.join(SOILS)}; or a .json file)")
 
 
-def soil_to_dict(soil: BekkerSoil) -> dict:
-    """Plain-float dict of a BekkerSoil (SI units), JSON-serialisable."""
-    return {f: float(getattr(soil, f)) for f in FIELDS}
-
-
 def write_soil(path, fields: dict, extra: dict | None = None) -> None:
     """A soil JSON file (atomically) that `get_soil` reads: the FIELDS in SI units, phi_deg beside
     phi for people, and `extra` (provenance) keys."""

@@ -13,11 +13,13 @@ the goal [s] (each sample's indicator relaxed to a sigmoid of width τ_arrive [m
 squared body angular rate [rad²/s²], d_end the distance left at the end [m]. Every τ = 0 is the
 exact mission step (see tune.relax); the relaxed cost converges to the exact one as they fall.
 
-`mission_cost(params, problem, temps)` is pure; jit it with problem and temps static
-(`cost_fn`). Sensor noise is off (the cost is deterministic). Units: SI.
+`mission_cost(params, problem, temps)` is pure; jit it with problem static and temps static or
+traced (`cost_fn` traces the positive ones: one compilation per annealing schedule). Sensor noise
+is off (the cost is deterministic). Units: SI.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -31,6 +33,7 @@ from iartec_jax.plan import follow, navfn
 from iartec_jax.sim import rollout
 from iartec_jax.sim.gait import GaitParams
 from iartec_jax.sim.sensors import channel_names
+from iartec_jax.sim.world import is_exact
 from iartec_jax.soil.bekker import BekkerSoil
 from iartec_jax.tune import relax
 
@@ -162,7 +165,7 @@ def mission_cost(params: TuneParams, problem: MissionProblem, temps: Temps = Tem
     st0 = init(jnp.asarray(problem.start, dtype))
     _, log = jax.lax.scan(step, (st0, jnp.zeros((), dtype)), keys)
     dist = jnp.sqrt(jnp.sum((log.body_pos[:, :2] - goal) ** 2, 1) + 1e-12)
-    if temps.arrive > 0:
+    if not is_exact(temps.arrive):
         away = jax.nn.sigmoid((dist - problem.goal_tol) / temps.arrive)
     else:
         away = (dist > problem.goal_tol).astype(dtype)
@@ -175,7 +178,20 @@ def mission_cost(params: TuneParams, problem: MissionProblem, temps: Temps = Tem
                       track=log.body_pos[:, :2])
 
 
-def cost_fn(problem: MissionProblem, temps: Temps = Temps(), grad: bool = False):
-    """jit of params → cost (and with grad=True, (cost, ∂cost/∂params)) for one problem."""
-    f = lambda p: mission_cost(p, problem, temps)[0]  # noqa: E731
+@functools.lru_cache(maxsize=8)
+def _jitted(problem: MissionProblem, positive: tuple, plan: float, grad: bool):
+    """One compilation per problem, pattern of positive temperatures, planner softness and mode:
+    the positive temperatures are traced (`tv`), so their values can change without recompiling."""
+    def f(p, tv):
+        t = Temps(*[tv[i] if on else 0.0 for i, on in enumerate(positive)])
+        return mission_cost(p, problem, t._replace(plan=plan))[0]
     return jax.jit(jax.value_and_grad(f) if grad else f)
+
+
+def cost_fn(problem: MissionProblem, temps: Temps = Temps(), grad: bool = False):
+    """jit of params → cost (and with grad=True, (cost, ∂cost/∂params)) for one problem. Calls with
+    other values of the same positive temperatures (an annealing schedule) reuse one compilation;
+    temps.plan (the planner's soft-min) is static."""
+    positive = tuple(bool(float(t) > 0) for t in temps)
+    fn = _jitted(problem, positive, float(temps.plan), bool(grad))
+    return lambda p: fn(p, jnp.asarray([float(t) for t in temps], p.lam.dtype))

@@ -13,7 +13,8 @@ whose limit τ → 0 is the exact step the mission loop takes.
   branch (its 8-neighbour fallback for plateaus is not relaxed: a path that needs it is reported).
 - `path_of(points, n)`: a `plan.follow.Path` of n points evenly spaced by arc length along a
   polyline, in jnp (differentiable), for the path-following law.
-All points in metres; planner frame for T (cell centres at (ix·h, iy·h)).
+All points in metres; planner frame for T (cell centres at (ix·h, iy·h)). A temperature may be a
+traced value (one compilation for a whole annealing schedule); it then counts as positive.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import numpy as np
 
 from iartec_jax.plan import follow
 from iartec_jax.plan.path import bilinear
-from iartec_jax.sim.world import soft_cell_lookup
+from iartec_jax.sim.world import is_exact, soft_cell_lookup
 
 _RING = np.array([[0.0, 0.0]] + [[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])
 
@@ -31,7 +32,7 @@ _RING = np.array([[0.0, 0.0]] + [[np.cos(a), np.sin(a)] for a in np.arange(8) * 
 def sharpen(p, tau: float):
     """p (…, C) class distribution → p^(1/τ) / Σ p^(1/τ) (τ > 0); τ = 0: one-hot of the arg-max."""
     p = jnp.asarray(p)
-    if tau <= 0:
+    if is_exact(tau):
         return jax.nn.one_hot(jnp.argmax(p, -1), p.shape[-1], dtype=p.dtype)
     logp = jnp.log(jnp.clip(p, 1e-12, 1.0)) / tau
     return jax.nn.softmax(logp, axis=-1)
@@ -57,7 +58,7 @@ def soft_path(T, start, goal, h: float, n: int, step: float = 0.5, tau: float = 
     ring = jnp.asarray(_RING, T.dtype) * (tau * h)
 
     def grad_at(p):
-        if tau <= 0:
+        if is_exact(tau):
             return _bilinear_grad(T, p, h)
         return jnp.mean(jax.vmap(lambda o: _bilinear_grad(T, p + o, h))(ring), 0)
 

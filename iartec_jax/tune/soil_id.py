@@ -55,7 +55,8 @@ class WalkRecord(NamedTuple):
 
 class Replay(NamedTuple):
     """What a replay needs: the Sim, SimParams (noiseless), the World (soils to be replaced), the
-    number of physics steps, the class index walked on, channel weights 1/σ (215,)."""
+    number of physics steps, the class index walked on, channel weights 1/σ (215,), the walk's
+    start (x, y, yaw) [m, m, rad]."""
 
     sim: object
     params: object
@@ -63,6 +64,7 @@ class Replay(NamedTuple):
     n_steps: int
     cls: int
     inv_sigma: np.ndarray
+    start: tuple = (0.0, 0.0, 0.0)
 
 
 class SoilId(NamedTuple):
@@ -162,7 +164,10 @@ def replay_of(rec: WalkRecord, seconds: float | None = None, dtype=jnp.float32) 
                       f"({n_logged // sim.substeps} samples at {rate:g} Hz)")
     noise = _field(m, "noise", p)
     inv = 1.0 / (sensors.SIGMAS * (noise if noise > 0 else 1.0))
-    return Replay(sim, params, w, S * sim.substeps, names.index(walked[0]), inv)
+    st = m.get("start", [0.0, 0.0, 0.0])
+    if not (isinstance(st, list) and len(st) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in st)):
+        raise IdError(f"{p}: line 1: walk settings field 'start' must be [x, y, yaw] (finite numbers), got {st!r}")
+    return Replay(sim, params, w, S * sim.substeps, names.index(walked[0]), inv, tuple(float(v) for v in st))
 
 
 Z_REF = 0.01                          # [m] reference sinkage of the pressure-law parametrisation
@@ -202,12 +207,12 @@ def soil_to_theta(soil: dict, R: float) -> np.ndarray:
                      math.log(soil["K"])])
 
 
-def _residuals(sim, n_steps: int, theta, command, y, inv, params, world, cls):
-    """Residuals (S·215,) of the replay of θ (THETA order) against channels y (S, 215)."""
+def _residuals(sim, n_steps: int, theta, command, y, inv, params, world, cls, start):
+    """Residuals (S·215,) of the replay of θ (THETA order) from start (3,) against channels y (S, 215)."""
     vals = theta_to_soil(theta.astype(jnp.float32), sim.radius)
     base = world.soil
     soil = base.replace(**{f: getattr(base, f).at[cls].set(v) for f, v in vals.items()})
-    _, log = rollout.rollout(sim, params, world.replace(soil=soil), command, jax.random.PRNGKey(0), n_steps)
+    _, log = rollout.rollout(sim, params, world.replace(soil=soil), command, jax.random.PRNGKey(0), n_steps, start)
     return ((log.channels - y) * inv).reshape(-1)
 
 
@@ -227,7 +232,7 @@ def compiled(sim, n_steps: int):
 def compiled_batch(sim, n_steps: int):
     """The loss vmapped over a batch of θ (B, 6) for population searches (CMA-ES, random search)."""
     r = functools.partial(_residuals, sim, n_steps)
-    return jax.jit(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 6))
+    return jax.jit(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 7))
 
 
 @functools.lru_cache(maxsize=4)
@@ -239,7 +244,7 @@ def residual_fn(rp: Replay, y_log, command):
     """θ (6,) in THETA order → residuals (S·215,) of the replay against the logged channels y_log."""
     S = rp.n_steps // rp.sim.substeps
     args = (jnp.asarray(command, jnp.float32), jnp.asarray(y_log[:S], jnp.float32),
-            jnp.asarray(rp.inv_sigma, jnp.float32), rp.params, rp.world, rp.cls)
+            jnp.asarray(rp.inv_sigma, jnp.float32), rp.params, rp.world, rp.cls, jnp.asarray(rp.start, jnp.float32))
     return lambda theta: _residuals(rp.sim, rp.n_steps, theta, *args), args
 
 

@@ -111,3 +111,47 @@ def calibrate(images, squares=(9, 6), square: float = 0.035, names=None) -> dict
         per_view.append(float(np.mean(np.linalg.norm(proj.reshape(-1, 2) - pts.reshape(-1, 2), axis=1))))
     return dict(K=K, dist=dist.ravel(), rms=float(rms), mean_error=float(np.mean(per_view)), per_view=per_view,
                 used=used, skipped=skipped, rvecs=rvecs, tvecs=tvecs)
+
+
+FORMAT = "iartec-camera/1"
+
+
+def save_calibration(path, res: dict, image_size, squares, square: float, names=None) -> None:
+    """Write a `calibrate` result as JSON (format iartec-camera/1): K (3 × 3) [px], dist (k1, k2,
+    p1, p2, k3) (OpenCV's model), image_size (width, height) [px], the board (squares, square [m]),
+    the reprojection errors [px] and the images used / skipped. Atomic."""
+    from iartec_jax.io import atomic_write_json
+
+    names = names or [f"image {i}" for i in range(max(res["used"], default=-1) + 1)]
+    atomic_write_json(path, dict(format=FORMAT, K=np.asarray(res["K"]).tolist(), dist=np.asarray(res["dist"]).tolist(),
+                                 image_size=[int(v) for v in image_size], squares=[int(v) for v in squares],
+                                 square_m=float(square), rms_px=float(res["rms"]), mean_error_px=float(res["mean_error"]),
+                                 per_view_px=[float(v) for v in res["per_view"]], used=[names[i] for i in res["used"]],
+                                 skipped=list(res["skipped"])))
+
+
+def load_calibration(path) -> dict:
+    """{K (3, 3), dist (5,), image_size (w, h), …} of a calibration JSON; CalibrationError naming
+    the file and field otherwise."""
+    from iartec_jax.io import read_json
+
+    d = read_json(path, CalibrationError, "camera calibration")
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise CalibrationError(f"{path}: not a camera calibration (expected \"format\": \"{FORMAT}\")")
+    try:
+        K, dist = np.asarray(d["K"], float), np.asarray(d["dist"], float)
+        size = tuple(int(v) for v in d["image_size"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CalibrationError(f"{path}: field {e} missing or not numbers") from None
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise CalibrationError(f"{path}: field 'K' must be a 3 × 3 matrix of finite numbers with fx, fy > 0")
+    if dist.ndim != 1 or not np.all(np.isfinite(dist)) or len(size) != 2:
+        raise CalibrationError(f"{path}: fields 'dist' (finite numbers) and 'image_size' ([width, height]) expected")
+    return dict(d, K=K, dist=dist, image_size=size)
+
+
+def board_image(squares=(9, 6), px: int = 80, margin: int = 1) -> np.ndarray:
+    """A printable board (uint8 grey, black and white squares of `px` pixels, a white margin of
+    `margin` squares): print it flat, measure one square's side, pass that as the square size."""
+    tex, _ = board_texture(squares, 1.0, px, margin)
+    return np.where(tex < 0.5, 0, 255).astype(np.uint8)

@@ -99,3 +99,33 @@ def scores(pred, mask, n_classes: int, class_names=None) -> dict:
     m = validate.metrics(mask[ok], pred[ok], n_classes, class_names)
     return dict(precision=m["precision"], recall=m["recall"], confusion=m["confusion"], accuracy=m["accuracy"],
                 n_pixels=int(ok.sum()), classes=m["classes"])
+
+
+#: overlay colours (RGB in [0, 1]) of class indices 0, 1, … (cycled past 8)
+PALETTE = np.array([[60, 180, 75], [230, 25, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180],
+                    [70, 240, 240], [240, 50, 230]]) / 255.0
+
+
+def overlay(image, labels, classes) -> np.ndarray:
+    """The image (H, W, 3) RGB in [0, 1] blended half and half with the class colours of `labels`
+    (H, W), with a key strip (one colour swatch and name per class) below it: (H + k, W, 3) uint8
+    BGR, ready for cv2.imwrite."""
+    import cv2
+
+    img = np.asarray(image, float)
+    lab = np.asarray(labels, int)
+    blend = np.clip(0.5 * img + 0.5 * PALETTE[lab % len(PALETTE)], 0, 1)
+    out = (blend[..., ::-1] * 255).astype(np.uint8)
+    W = out.shape[1]
+    scale = max(0.4, min(1.2, W / 900))
+    row_h = int(28 * scale) + 6
+    per_row = max(1, W // int(220 * scale))
+    rows = -(-len(classes) // per_row)
+    key = np.full((rows * row_h + 6, W, 3), 255, np.uint8)
+    for i, name in enumerate(classes):
+        x, y = (i % per_row) * (W // per_row) + 6, (i // per_row) * row_h + 6
+        bgr = tuple(int(v) for v in (PALETTE[i % len(PALETTE)][::-1] * 255))
+        cv2.rectangle(key, (x, y), (x + row_h - 8, y + row_h - 8), bgr, -1)
+        cv2.putText(key, str(name), (x + row_h, y + row_h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0),
+                    max(1, int(round(scale))), cv2.LINE_AA)
+    return np.concatenate([out, key], 0)

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.classify import nodes, svm
-from iartec_jax.classify.chain import in_chunks
+from iartec_jax.batching import in_chunks
 from iartec_jax.vision import bow, surf
 
 LUMA = np.array([0.299, 0.587, 0.114], np.float32)
@@ -128,17 +128,27 @@ class VisualModel:
     params: dict = field(default_factory=dict)
 
 
-def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None) -> VisualModel:
+#: the stages of `fit`, in order (its progress callback receives each name as it starts)
+FIT_STAGES = ("descriptors", "vocabularies", "features", "choosing C", "final SVM")
+
+
+def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None, progress=None) -> VisualModel:
     """Train on views (N, H, W, 3) with class indices `labels` (N,). Several C values are chosen by
-    3-fold CV over `groups` (e.g. source photo; default: every view its own group)."""
+    3-fold CV over `groups` (e.g. source photo; default: every view its own group). `progress`:
+    called with (stage index, stage name) as each of FIT_STAGES starts."""
     from iartec_jax.classify import validate
 
+    step = progress or (lambda i, name: None)
     y = np.asarray(labels)
+    step(0, FIT_STAGES[0])
     descs = descriptors_of(spec, views)
+    step(1, FIT_STAGES[1])
     vocabs = vocabularies(spec, descs, seed)
+    step(2, FIT_STAGES[2])
     F = features(spec, vocabs, views, descs)
     best = {"C": spec.C[0]}
     if len(spec.C) > 1:
+        step(3, FIT_STAGES[3])
         g = np.arange(len(y)) if groups is None else np.asarray(groups)
 
         def score(p, tr, te):
@@ -147,6 +157,7 @@ def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None) ->
             return float(np.mean(m.predict(np.asarray(nodes.normalize(n, F[te]))) == y[te]))
 
         best, _ = validate.grid_search(score, y, g, {"C": list(spec.C)}, 3, seed)
+    step(4, FIT_STAGES[4])
     norm = nodes.fit_normalization(F)
     est = svm.LinearSVM(C=best["C"]).fit(np.asarray(nodes.normalize(norm, F)), y)
     return VisualModel(spec, list(classes), vocabs, norm, est, best)
@@ -156,3 +167,28 @@ def predict(model: VisualModel, views) -> np.ndarray:
     """Class indices (N,) of views."""
     F = features(model.spec, model.vocabs, views)
     return np.asarray(model.estimator.predict(np.asarray(nodes.normalize(model.norm, F))))
+
+
+def evaluate_photos(model: VisualModel, photos, progress=None) -> dict:
+    """Classify every photo (views.Photo with a label the model knows) cut into tiles of the
+    model's window size; returns validate.metrics of the tiles plus n_tiles, n_images and
+    ms_per_tile (classification time only). `progress(i, n)` after each photo. One photo's
+    tiles are held at a time."""
+    import time
+
+    from iartec_jax.classify import validate
+    from iartec_jax.vision import views
+
+    y, pred, t_cls, n_tiles = [], [], 0.0, 0
+    for i, ph in enumerate(photos):
+        T = views.tiles(ph.image, model.spec.size)
+        t0 = time.perf_counter()
+        pred += list(predict(model, T))
+        t_cls += time.perf_counter() - t0
+        n_tiles += len(T)
+        y += [model.classes.index(ph.label)] * len(T)
+        if progress:
+            progress(i + 1, len(photos))
+    met = validate.metrics(np.array(y), np.array(pred), len(model.classes), model.classes)
+    met.update(n_tiles=n_tiles, n_images=len(photos), ms_per_tile=1e3 * t_cls / max(n_tiles, 1))
+    return met

@@ -172,3 +172,16 @@ def tiles(img, size: int) -> np.ndarray:
     y0, x0 = (H - ny * size) // 2, (W - nx * size) // 2
     out = [img[y0 + i * size: y0 + (i + 1) * size, x0 + j * size: x0 + (j + 1) * size] for i in range(ny) for j in range(nx)]
     return np.stack(out).astype(np.float32)
+
+
+def training_views(photos, classes, n_views: int, size: int, boundary: int = 0, seed: int = 0):
+    """The training set of `iartec classify visual train`: `n_views` augmented views per photo
+    (make_views) followed by `boundary` boundary views per photo (boundary_views, seed + 1).
+    Returns (views (N, size, size, 3), class indices (N,) into `classes`, photo index (N,),
+    n_plain: how many of them are plain views)."""
+    V, lab, src = make_views(photos, n_views, size, seed)
+    n_plain = len(V)
+    if boundary > 0:
+        Vb, lb, sb = boundary_views(photos, boundary, size, seed + 1)
+        V, lab, src = np.concatenate([V, Vb]), np.concatenate([lab, lb]), np.concatenate([src, sb])
+    return V, np.array([list(classes).index(v) for v in lab]), src, n_plain

@@ -85,3 +85,18 @@ def test_grid_search_picks_the_best_and_breaks_ties_to_the_first():
     assert best == {"C": 0.01}
     with pytest.raises(ValueError, match="non-empty list"):
         validate.grid({"C": []})
+
+
+def test_channel_curve_ticks_only_whole_channel_counts(monkeypatch, tmp_path):
+    from iartec_jax.classify import report
+
+    seen = {}
+
+    def keep(fig, path, **kw):
+        fig.canvas.draw()
+        seen["ticks"] = [t for t in fig.axes[0].get_xticks() if 6 <= t <= 8]
+    monkeypatch.setattr(report, "atomic_savefig", keep)
+    report.curve_png(tmp_path / "c.png", [8, 7, 6], {"a": [0.5, 0.6, 0.7]}, "channels kept", integer_x=True)
+    assert seen["ticks"] and all(float(t).is_integer() for t in seen["ticks"])
+    report.curve_png(tmp_path / "c.png", [8, 7, 6], {"a": [0.5, 0.6, 0.7]}, "channels kept")
+    assert not all(float(t).is_integer() for t in seen["ticks"])          # the default locator: halves

@@ -75,3 +75,41 @@ def test_error_texts_speak_of_the_users_input(ws, capsys, tmp_path):
         logs.read_log(ws / "log.csv")
     assert main(["classify", "visual", "train", str(ws), "--out", str(tmp_path / "vm"), "--views", "-3"]) == 2
     assert capsys.readouterr().err.strip().splitlines()[-1] == "iartec: error: --views must be ≥ 1 (got -3)"
+
+
+def test_progress_keeps_counting_through_a_long_step_and_stops_on_close(capsys):
+    import time
+
+    from iartec_jax.cli.common import Progress, plural
+
+    p = Progress("fit", 3, quiet_s=0.2)
+    p.update(1, "compiling")
+    time.sleep(0.7)
+    p.close()
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "fit: 1/3 compiling" and any(e.startswith("fit: 1/3 compiling … ") for e in err[1:])
+    time.sleep(0.5)
+    assert capsys.readouterr().err == ""                      # closed: the ticker is gone
+    q = Progress("walks", 2, quiet_s=0.1)
+    Progress.close_all()                                      # what the CLI's exit path does
+    assert q._stop.is_set() and not q._thread.is_alive()
+    assert (plural(1, "group"), plural(3, "group"), plural(0, "mosaic")) == ("1 group", "3 groups", "0 mosaics")
+
+
+def test_figures_carry_their_keys(monkeypatch, tmp_path):
+    """sim walk --plot names its six foot curves (the overlay key is tested in tests/vision)."""
+    import types
+
+    import numpy as np
+
+    import iartec_jax.io
+    from iartec_jax.sim import runs
+
+    seen = {}
+    monkeypatch.setattr(iartec_jax.io, "atomic_savefig", lambda fig, path, **kw: seen.update(fig=fig))
+    t = np.linspace(0.01, 1.0, 100)
+    log = types.SimpleNamespace(t=t, body_pos=np.c_[0.1 * t, 0 * t, 0.1 + 0 * t], sinkage=np.abs(np.random.rand(100, 6)) * 1e-3)
+    res = runs.WalkResult("tile", (0.1, 0, 0), "tripod", 0, {"mean_sinkage_m": 1e-3}, log, ("tile",), {})
+    runs.plot_walk(tmp_path / "w.png", res)
+    legend = seen["fig"].axes[2].get_legend()
+    assert legend is not None and [t.get_text() for t in legend.get_texts()] == ["lf", "lm", "lr", "rf", "rm", "rr"]

@@ -13,18 +13,24 @@ def last_json(capsys):
 
 @pytest.mark.slow
 def test_walk_writes_log_metrics_and_figure(tmp_path, capsys):
-    out, png = tmp_path / "run.csv", tmp_path / "run.png"
-    assert main(["sim", "walk", "--terrain", "gravel", "--seconds", "1.5", "--out", str(out), "--plot", str(png),
+    out, png, wf = tmp_path / "run.csv", tmp_path / "run.png", tmp_path / "gravel_field.json"
+    # a world file with its own start (the 12 × 12 square of a 1.5 s terrain walk: the same compiled walk)
+    wf.write_text(json.dumps(dict(terrains=["gravel"], map=[[0] * 12] * 12, cell=0.5, origin=[-3, -3],
+                                  start=[0.4, -0.3, 0.5])))
+    assert main(["sim", "walk", "--world", str(wf), "--seconds", "1.5", "--out", str(out), "--plot", str(png),
                  "--json"]) == 0
     s = last_json(capsys)
     assert set(s) >= {"distance_m", "speed_m_s", "mean_sinkage_m", "cost_of_transport"}
     assert s["samples"] == 150 and s["channels"] >= 150 and 0 < s["mean_sinkage_m"] < 0.02
     meta = sensors.read_meta(out)                     # the settings line: enough to replay the walk
     assert meta["gait"] == "tripod" and meta["n_steps"] == 750 and meta["world"]["terrains"][0]["name"] == "gravel"
-    assert "soil" not in meta["world"]["terrains"][0]
+    assert "soil" not in meta["world"]["terrains"][0] and meta["start"] == [0.4, -0.3, 0.5]
     rows = list(csv.reader(out.open()))[1:]
     assert rows[0][0] == "t" and rows[0][-3:] == ["terrain", "cell_x", "cell_y"] and len(rows) == 151
     assert {r[-3] for r in rows[1:]} == {"gravel"}
+    yaw, cx, cy = rows[0].index("body_yaw"), rows[0].index("cell_x"), rows[0].index("cell_y")
+    assert abs(float(rows[1][yaw]) - 0.5) < 0.05                           # from the world's start heading
+    assert (int(rows[1][cx]), int(rows[1][cy])) == (6, 5)                   # and its cell: (0.4, -0.3) m
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 

@@ -19,12 +19,20 @@ def test_experiment_fit_predict_round_trip(tmp_path, capsys):
     assert main(["soil", "experiment", "RE45", "--soil", "lete_sand", "--out", str(other), "--seed", "2"]) == 0
     capsys.readouterr()
     fitp = tmp_path / "fit.json"
+    fig = tmp_path / "fit.png"
     assert main(["soil", "fit", str(pen), str(drag), "--object", "S60F", "--out", str(fitp), "--cell", "0.005",
-                 "--iters", "15", "--json"]) == 0
-    s = last_json(capsys)
+                 "--iters", "15", "--plot", str(fig), "--json"]) == 0
+    out, err = capsys.readouterr()
+    s = json.loads(out.strip().splitlines()[-1])
     doc = json.loads(fitp.read_text())
     assert doc["provenance"]["logs"][0]["sha256"] and doc["object"]["kind"] == "capsule"
-    assert s["fit_s"] > 0
+    assert s["fit_s"] > 0 and fig.read_bytes()[:4] == b"\x89PNG"
+    last = [ln for ln in err.splitlines() if ln.startswith("fit: ")][-1]     # the progress says how it ended
+    assert ("converged" in last) == (s["iterations"] < 15) and ("iteration limit" in last) == (s["iterations"] == 15)
+    # one row of panels per fitted log (the figure's height: 4 in per row at 100 dpi)
+    import matplotlib.image
+
+    assert matplotlib.image.imread(str(fig)).shape[0] == 800
     pred, png = tmp_path / "pred.csv", tmp_path / "pred.png"
     assert main(["soil", "predict", str(fitp), "--log", str(other), "--out", str(pred), "--plot", str(png), "--json"]) == 0
     s = last_json(capsys)

@@ -55,14 +55,44 @@ def test_visual_bad_input(tmp_path, capsys):
 def test_camera_calibrate(tmp_path, capsys):
     K = camera.intrinsics(420.0, 420.0, 199.5, 149.5)
     imgs, _ = calibrate.render_views(K, (300, 400), n_views=5, seed=2, supersample=3)
+    shots = tmp_path / "shots"
+    shots.mkdir()
     for i, im in enumerate(imgs):
-        cv2.imwrite(str(tmp_path / f"v{i}.png"), np.round(im * 255).astype(np.uint8))
-    cv2.imwrite(str(tmp_path / "blank.png"), np.full((300, 400), 200, np.uint8))
-    assert main(["camera", "calibrate", str(tmp_path), "--pattern", "9x6", "--square", "0.035", "--json"]) == 0
+        cv2.imwrite(str(shots / f"v{i}.png"), np.round(im * 255).astype(np.uint8))
+    cv2.imwrite(str(shots / "blank.png"), np.full((300, 400), 200, np.uint8))
+    cal = tmp_path / "cam.json"
+    assert main(["camera", "calibrate", str(shots), "--pattern", "9x6", "--square", "0.035", "--out", str(cal),
+                 "--json"]) == 0
     s = last_json(capsys)
-    assert s["mean_error_px"] <= 0.15 and len(s["used"]) == 5 and s["skipped"] == [str(tmp_path / "blank.png")]
-    assert s["K"][0][0] == pytest.approx(420, rel=0.02)
-    assert main(["camera", "calibrate", str(tmp_path / "blank.png"), "--pattern", "9by6"]) == 2
+    assert s["mean_error_px"] <= 0.15 and len(s["used"]) == 5 and s["skipped"] == [str(shots / "blank.png")]
+    assert s["K"][0][0] == pytest.approx(420, rel=0.02) and s["out"] == str(cal)
+    doc = calibrate.load_calibration(cal)                                  # the written calibration
+    np.testing.assert_allclose(doc["K"], s["K"])
+    assert doc["image_size"] == (400, 300) and doc["squares"] == [9, 6] and len(doc["used"]) == 5
+    assert main(["camera", "calibrate", str(shots / "blank.png"), "--pattern", "9by6", "--out", str(cal)]) == 2
+    assert main(["camera", "calibrate", str(shots), "--out", str(tmp_path)]) == 2           # a folder: up front
+    assert "is a folder" in capsys.readouterr().err
+    cal.write_text('{"format": "iartec-camera/1", "K": [[1, 0], [0, 1]], "dist": [], "image_size": [4, 3]}')
+    with pytest.raises(calibrate.CalibrationError, match="field 'K'"):
+        calibrate.load_calibration(cal)
+
+
+def test_camera_board_prints_and_renders_a_calibratable_board(tmp_path, capsys):
+    board, views = tmp_path / "board.png", tmp_path / "views"
+    assert main(["camera", "board", "--out", str(board), "--pattern", "7x5", "--px", "40", "--views", str(views),
+                 "--n", "4", "--json"]) == 0
+    s = last_json(capsys)
+    img = cv2.imread(str(board), cv2.IMREAD_GRAYSCALE)
+    assert img.shape == (7 * 40, 9 * 40) and s["n_views"] == 4                   # a one-square white margin
+    assert cv2.findChessboardCorners(img, (6, 4))[0]
+    assert main(["camera", "calibrate", str(views), "--pattern", "7x5", "--out", str(tmp_path / "c.json"),
+                 "--json"]) == 0
+    assert last_json(capsys)["K"][0][0] == pytest.approx(600, rel=0.03)      # the documented camera
+    for argv, msg in ((["--px", "2"], "--px must"), (["--views", str(views)], "not an empty folder"),
+                      (["--pattern", "2x9"], "at least 3x3")):
+        assert main(["camera", "board", "--out", str(tmp_path / "b2.png"), *argv]) == 2
+        assert msg in capsys.readouterr().err
+    assert not (tmp_path / "b2.png").exists()
 
 
 def test_segment_mosaic_and_eval_seg(tmp_path, capsys):

@@ -24,18 +24,15 @@ def test_point_goal_in_uniform_cost_is_exact_and_beats_skfmm():
     assert np.abs(S - exact).mean() > 100 * np.abs(T - exact).mean()
 
 
-def test_plain_scheme_matches_a_direct_numpy_e_star():
-    """Gauss–Seidel in plain numpy with E*'s update, iterated to convergence, on a random map."""
-    rng = np.random.default_rng(3)
-    n, h = 14, 0.5
-    J = rng.uniform(1.0, 4.0, (n, n))
-    J[5:9, 6] = np.inf
+def _numpy_e_star(J, h, goal):
+    """Gauss–Seidel in plain numpy with E*'s update, iterated to convergence (goal: (row, col))."""
+    n = J.shape[0]
     T = np.full((n, n), np.inf)
-    T[2, 3] = 0.0
+    T[goal] = 0.0
     for _ in range(60):
         for i in range(n):
             for j in range(n):
-                if (i, j) == (2, 3) or not np.isfinite(J[i, j]):
+                if (i, j) == goal or not np.isfinite(J[i, j]):
                     continue
                 a = min(T[i - 1, j] if i > 0 else np.inf, T[i + 1, j] if i < n - 1 else np.inf)
                 b = min(T[i, j - 1] if j > 0 else np.inf, T[i, j + 1] if j < n - 1 else np.inf)
@@ -45,10 +42,39 @@ def test_plain_scheme_matches_a_direct_numpy_e_star():
                 else:
                     t = min(a, b) + hj
                 T[i, j] = min(T[i, j], t)
+    return T
+
+
+def _random_map():
+    rng = np.random.default_rng(3)
+    J = rng.uniform(1.0, 4.0, (14, 14))
+    J[5:9, 6] = np.inf
+    return J
+
+
+def test_plain_scheme_matches_a_direct_numpy_e_star():
+    J, h = _random_map(), 0.5
+    T = _numpy_e_star(J, h, (2, 3))
     ours = np.asarray(navfn.navigation(J, (3 * h, 2 * h), h, factored=False))
     # the goal cell's 4 neighbours start at J·h in ours (cells within one cell of the goal)
     np.testing.assert_allclose(ours[np.isfinite(T)], T[np.isfinite(T)], rtol=2e-5)
     assert np.array_equal(np.isinf(ours), np.isinf(T))
+
+
+@pytest.mark.parametrize("together", [True, False])
+def test_sweeps_together_or_in_turn_reach_the_numpy_field(together):
+    """The sweep order of a round is an explicit option; both orders converge to E*'s field."""
+    J, h = _random_map(), 0.5
+    T = _numpy_e_star(J, h, (2, 3))
+    fixed = np.zeros(J.shape, bool)
+    fixed[2, 3] = True
+    one, zero = jnp.ones(J.shape), jnp.zeros(J.shape)
+    T_init = jnp.where(jnp.asarray(fixed), 0.0, jnp.inf)
+    ours, rounds = eikonal.sweep_solve(T_init, jnp.asarray(J), eikonal.Factor(one, zero, zero), jnp.asarray(fixed), h,
+                                       1e-7, 64, together=together)
+    ours = np.asarray(ours)
+    np.testing.assert_allclose(ours[np.isfinite(T)], T[np.isfinite(T)], rtol=2e-5)
+    assert np.array_equal(np.isinf(ours), np.isinf(T)) and 1 <= int(rounds) < 64
 
 
 @pytest.mark.parametrize("n", [48, 96])
@@ -255,15 +281,15 @@ def test_goal_cells_against_brute_force(H, W, h, k, u, snap):
 def test_shear_layout_against_loops(H, W, seed):
     """S[d, i] = A[i, d − i] (the anti-diagonal layout of the sweeps), fill outside; unshear inverts."""
     A = np.random.default_rng(seed).random((H, W)).astype(np.float32)
-    S = np.asarray(eikonal._shear(jnp.asarray(A), np.inf))
+    S = np.asarray(eikonal.shear(jnp.asarray(A), np.inf))
     ref = np.full((H + W - 1, H), np.inf, np.float32)
     for i in range(H):
         for j in range(W):
             ref[i + j, i] = A[i, j]
     assert np.array_equal(S, ref)
-    assert np.array_equal(np.asarray(eikonal._unshear(jnp.asarray(S), H, W)), A)
+    assert np.array_equal(np.asarray(eikonal.unshear(jnp.asarray(S), H, W)), A)
     M = A > 0.5
-    Sb = np.asarray(eikonal._shear(jnp.asarray(M), True))
+    Sb = np.asarray(eikonal.shear(jnp.asarray(M), True))
     refb = np.ones((H + W - 1, H), bool)
     for i in range(H):
         for j in range(W):

@@ -61,3 +61,17 @@ def test_bad_starts_are_refused():
         path.extract(T, (15.0, 5.0), (2.0, 2.0), 1.0)
     with pytest.raises(ValueError, match="outside"):
         path.extract(T, (50.0, 5.0), (2.0, 2.0), 1.0)
+
+
+def test_path_csv_round_trip_and_errors(tmp_path):
+    P = np.array([[0.0, 0.0], [0.5, 0.25], [1.0, 1.0 / 3.0]])
+    f = tmp_path / "p.csv"
+    path.write_path_csv(f, P)
+    np.testing.assert_allclose(path.read_path_csv(f), P, atol=1e-6)
+    for text, msg in (("a,b\n1,2\n", "line 1: expected the header x,y"), ("x,y\n1,2\n1,z\n", "line 3"),
+                      ("x,y\n1,2\n", "at least 2 points"), ("x,y\n1,2\nnan,3\n", "line 3: non-finite")):
+        f.write_text(text)
+        with pytest.raises(path.PathFileError, match=msg):
+            path.read_path_csv(f)
+    with pytest.raises(path.PathFileError, match="cannot read"):
+        path.read_path_csv(tmp_path / "none.csv")

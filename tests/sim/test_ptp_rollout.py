@@ -9,7 +9,7 @@ import pytest
 
 from tests.sim.helpers import standing_mjx
 from iartec_jax.sim import blocks, crex
-from iartec_jax.soil import fit, lookup, objects, ptp
+from iartec_jax.soil import objects, ptp, soilfit
 
 # one worker runs this module, so its module fixture (a batched walk and its compile) runs once
 pytestmark = pytest.mark.slow
@@ -26,9 +26,7 @@ def runs():
                                                      shape=objects.OBJECTS["S60F"]))
     out = {}
     for soil in ("dry_sand", "lete_sand"):
-        doc = lookup.load_fit(FITS / f"S60F_{soil}.json")
-        p = {k: jnp.asarray(v) for k, v in {**doc["params"], **doc["law"]}.items()}
-        out[soil] = run(fit.ptp_params(p, GRID.h[2], 16))
+        out[soil] = run(soilfit.read_fit(FITS / f"S60F_{soil}.json").ptp_params(GRID.h[2], 16))
     return out
 
 
@@ -62,8 +60,7 @@ def test_walks_on_ptp_soil_with_the_default_gait():
                                                      shape=objects.OBJECTS["S60F"]))
     res = {}
     for soil in ("lete_sand", "dry_sand"):
-        doc = lookup.load_fit(FITS / f"S60F_{soil}.json")
-        prm = fit.ptp_params({k: jnp.asarray(v) for k, v in {**doc["params"], **doc["law"]}.items()}, grid.h[2], 16)
+        prm = soilfit.read_fit(FITS / f"S60F_{soil}.json").ptp_params(grid.h[2], 16)
         _, _, log = run(prm)
         x = np.asarray(log.body_pos)
         res[soil] = ((x[-1, 0] - x[-1500, 0]) / 3.0, float(np.mean(log.sinkage[-500:])), float(np.min(log.up_z)))

@@ -37,7 +37,8 @@ def test_walks_on_the_particle_bed(ptp_walks):
 
 def test_particles_conserved_and_footprints_kept(ptp_walks):
     _, state, _ = ptp_walks
-    (N, _, zs), _ = state.contact[0][1]
+    bed = state.contact.ptp.bed
+    N, zs = bed.N, bed.zs
     total = float(jnp.sum(ptp.init_state(GRID).N))
     np.testing.assert_allclose(np.asarray(N.sum(axis=(1, 2, 3))), total, rtol=1e-6)
     zs = np.asarray(zs)

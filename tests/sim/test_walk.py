@@ -13,16 +13,21 @@ from iartec_jax.sim import rollout, sensors
 pytestmark = pytest.mark.slow
 
 N_STEPS = 2000                       # 4 s at 500 Hz, logged at 100 Hz
-CASES = [("tile", 0.1, 1.0), ("sand", 0.1, 1.0), ("grass", 0.1, 1.0), ("gravel", 0.1, 1.0), ("tile", 0.0, 0.0)]
+# (terrain, forward speed [m/s], noise, key): walks 5–7 stand on tile, two with key 1 (the same
+# noise), one with key 2 and one without noise under key 2 (the noise test's four walks)
+CASES = [("tile", 0.1, 1.0, 0), ("sand", 0.1, 1.0, 0), ("grass", 0.1, 1.0, 0), ("gravel", 0.1, 1.0, 0),
+         ("tile", 0.0, 0.0, 0), ("tile", 0.0, 1.0, 1), ("tile", 0.0, 1.0, 1), ("tile", 0.0, 1.0, 2),
+         ("tile", 0.0, 0.0, 2)]
 
 
 @pytest.fixture(scope="module")
 def walks():
     s = sim()
-    worlds = rollout.stack([uniform(t) for t, _, _ in CASES])
-    params = rollout.stack([rollout.sim_params(noise=n) for _, _, n in CASES])
-    cmds = jnp.array([[v, 0.0, 0.0] for _, v, _ in CASES])
-    keys = jax.random.split(jax.random.PRNGKey(0), len(CASES))
+    worlds = rollout.stack([uniform(t) for t, _, _, _ in CASES])
+    params = rollout.stack([rollout.sim_params(noise=n) for _, _, n, _ in CASES])
+    cmds = jnp.array([[v, 0.0, 0.0] for _, v, _, _ in CASES])
+    split = jax.random.split(jax.random.PRNGKey(0), len(CASES))
+    keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(0), k) if k else split[i] for i, (*_, k) in enumerate(CASES)])
     state, log = rollout.rollout_batch(s, params, worlds, cmds, keys, N_STEPS)
     return s, state, jax.tree_util.tree_map(np.asarray, log)
 
@@ -78,18 +83,15 @@ def test_channels_named_and_physical_at_rest(walks):
 
 
 def test_noise_is_seeded_and_scaled(walks):
-    s, _, log = walks
-    w = uniform("tile")
-    p = rollout.sim_params(noise=1.0)
-    run = jax.jit(lambda k, p: rollout.rollout(s, p, w, jnp.zeros(3), k, 250))
-    a, b = run(jax.random.PRNGKey(1), p)[1], run(jax.random.PRNGKey(1), p)[1]
-    c, q = run(jax.random.PRNGKey(2), p)[1], run(jax.random.PRNGKey(2), p.replace(noise=jnp.float32(0.0)))[1]
-    np.testing.assert_array_equal(np.asarray(a.channels), np.asarray(b.channels))
-    dev = np.asarray(c.channels - q.channels)
+    _, _, log = walks
+    a, b, c, q = (log.channels[i] for i in (5, 6, 7, 8))
+    np.testing.assert_array_equal(a, b)                                          # one key, one noise
+    assert np.abs(a - c).max() > 0                                               # another key, another
+    dev = (c - q)[:250]                                                          # noise 1 vs none, key 2
     assert np.all(np.abs(dev).std(axis=0) > 0)
     z = dev / sensors.SIGMAS
     assert z.std() == pytest.approx(1.0, rel=0.05) and abs(z.mean()) < 0.02     # pooled: unit Gaussian
-    np.testing.assert_allclose(z.std(axis=0), 1.0, rtol=0.6)                     # 50 samples per channel
+    np.testing.assert_allclose(z.std(axis=0), 1.0, rtol=0.6)                     # 250 samples per channel
 
 
 def test_csv_log(walks, tmp_path):

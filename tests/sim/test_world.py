@@ -84,15 +84,22 @@ def test_world_file_round_trip_and_errors(tmp_path):
     p.write_text(json.dumps(good))
     w, names = W.load_world(p)
     assert names == ("tile", "wet") and w.classes.shape == (2, 3)
+    assert W.read_world_file(p)["start"] == (0.0, 0.0, 0.0)                 # the default start
+    p.write_text(json.dumps({**good, "start": [0.7, 0.2]}))
+    assert W.read_world_file(p)["start"] == (0.7, 0.2, 0.0)
     cases = [
         ("{\n  \"terrains\": [}", "line 2"),
-        (json.dumps({**good, "terrains": ["lava"]}), "unknown terrain 'lava'"),
+        (json.dumps({**good, "terrains": ["lava", "tile"]}), "unknown terrain 'lava'"),
         (json.dumps({**good, "map": [[0, 1], [1]]}), "field 'map'"),
         (json.dumps({**good, "map": [[0, 5]]}), "indices must lie"),
         (json.dumps({k: v for k, v in good.items() if k != "cell"}), "missing field 'cell'"),
         (json.dumps({**good, "cell": -1}), "cell must be a positive"),
-        (json.dumps({**good, "terrains": [{"name": "x", "soil": {"k_c": 1}}]}), "missing field 'k_phi'"),
-        (json.dumps({**good, "terrains": [{"name": "x", "soil": "dry_sand", "roughness": "big"}]}), "roughness"),
+        (json.dumps({**good, "terrains": [{"name": "x", "soil": {"k_c": 1}}, "tile"]}), "missing field 'k_phi'"),
+        (json.dumps({**good, "terrains": [{"name": "x", "soil": "dry_sand", "roughness": "big"}, "tile"]}), "roughness"),
+        (json.dumps({**good, "start": [2.0, 0.0, 0.0]}), r"field 'start' \(2, 0\) m lies off the map \[-0.5, 1\]"),
+        (json.dumps({**good, "start": [0.0, "a"]}), "field 'start' must be"),
+        (json.dumps({**good, "origin": [-2, -1]}), r"no field 'start' \[x, y, yaw\], and the default start \(0, 0\) m lies off the map"),
+        (json.dumps({**good, "origin": [0, None]}), "field 'origin' must be"),
     ]
     for text, msg in cases:
         p.write_text(text)

@@ -40,25 +40,41 @@ def _with(p, th):
                                     cycle=g.cycle.at[0].set(th[9]), duty=g.duty.at[1].set(th[10])))
 
 
-@pytest.mark.slow
-def test_mission_cost_partials_match_finite_differences():
+def _partials(g, p0):
+    """∂cost/∂θ (θ of `_with`) from the gradient g (TuneParams) at p0, by the chain rule."""
+    return np.array([g.lam[0], g.lam[1], g.soil.k_phi[1] * p0.soil.k_phi[1], g.soil.phi[0], g.gains.k2, g.gains.k3,
+                     g.gains.v, g.gait.lift[0], g.gait.body_height[1], g.gait.cycle[0], g.gait.duty[1]], float)
+
+
+@pytest.fixture(scope="module")
+def short_mission():
+    """A 1.2 s mission in float64 shared by the two walking tests (one compiled relaxed cost)."""
     with enable_x64():
-        sim = tune.tune_sim()
-        m = _mission()
-        pb = dataclasses.replace(tune.problem_of(m, sim, speed=0.15), n_samples=60, plan_tol=1e-11)   # 1.2 s at 50 Hz
-        temps = tune.Temps(path=0.3, cls=0.4, edges=0.4, arrive=0.05)
-        p0 = _f64(tune.default_params(pb, [1.0, 0.4], gains=(1.0, 2.0, 0.15)))
+        pb = dataclasses.replace(tune.problem_of(_mission(), tune.tune_sim(), speed=0.15), n_samples=60,
+                                 plan_tol=1e-11)                  # 1.2 s at 50 Hz
+        return pb, _f64(tune.default_params(pb, [1.0, 0.4], gains=(1.0, 2.0, 0.15)))
+
+
+RELAXED = tune.Temps(path=0.3, cls=0.4, edges=0.4, arrive=0.05)
+
+
+@pytest.mark.slow
+def test_mission_cost_partials_match_finite_differences(short_mission):
+    pb, p_default = short_mission
+    with enable_x64():
         # a generic point: within ±1e-6 of cycle 0.9713 a kink, of 1.0371 a jump (a touchdown crossing a
         # physics step: the damping force starts with the contact) make the walk non-smooth
-        th0 = jnp.array([1.0, 0.4, 1.0, float(p0.soil.phi[0]), 1.0, 2.0, 0.15, 0.09, 0.23, 0.9431, 0.5])
-        f = jax.jit(lambda th: tune.mission_cost(_with(p0, th), pb, temps)[0])
-        g = np.asarray(jax.jit(jax.grad(lambda th: tune.mission_cost(_with(p0, th), pb, temps)[0]))(th0))
+        th0 = jnp.array([1.0, 0.4, 1.0, float(p_default.soil.phi[0]), 1.0, 2.0, 0.15, 0.09, 0.23, 0.9431, 0.5])
+        p0 = _with(p_default, th0)
+        f = tune.cost_fn(pb, RELAXED)
+        _, grads = tune.cost_fn(pb, RELAXED, grad=True)(p0)
+        g = _partials(grads, p0)
         assert np.all(np.isfinite(g))
         for i, name in enumerate(NAMES):
             fd = {}
             for eps in (1e-6, 1e-7):
                 e = jnp.zeros(len(th0)).at[i].set(eps * abs(float(th0[i])))
-                fd[eps] = float((f(th0 + e) - f(th0 - e)) / (2 * eps * abs(float(th0[i]))))
+                fd[eps] = float((f(_with(p_default, th0 + e)) - f(_with(p_default, th0 - e))) / (2 * eps * abs(float(th0[i]))))
             # the two step sizes agree (no contact event inside ±eps; 5e-4: the planner sweeps in
             # float32 internally, FD noise ~1e-4): AD must match them to 1e-3
             scale = max(abs(fd[1e-7]), 1e-6)
@@ -68,13 +84,13 @@ def test_mission_cost_partials_match_finite_differences():
 
 
 @pytest.mark.slow
-def test_relaxed_mission_cost_converges_to_the_exact_one():
-    sim = tune.tune_sim()
-    pb = dataclasses.replace(tune.problem_of(_mission(), sim, speed=0.15), n_samples=200)
-    p = tune.default_params(pb, [1.0, 0.4])
-    exact = float(tune.cost_fn(pb, tune.Temps())(p))
-    gaps = [abs(float(tune.cost_fn(pb, tune.Temps(path=t, cls=t, edges=t, arrive=0.1 * t))(p)) - exact)
-            for t in (0.4, 0.02)]
+def test_relaxed_mission_cost_converges_to_the_exact_one(short_mission):
+    pb, p = short_mission
+    with enable_x64():
+        exact = float(tune.cost_fn(pb, tune.Temps())(p))
+        # the relaxed temperatures are traced: both evaluations reuse the compilation of the test above
+        gaps = [abs(float(tune.cost_fn(pb, tune.Temps(path=t, cls=t, edges=t, arrive=0.1 * t))(p)) - exact)
+                for t in (0.4, 0.02)]
     assert gaps[1] < gaps[0] and gaps[1] <= 0.02 * abs(exact), (exact, gaps)
 
 

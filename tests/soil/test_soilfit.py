@@ -1,0 +1,79 @@
+"""The fitted-soil contract (soil.soilfit): one object, one file format, its conversions to Bekker
+and to PTP tables at any cell height, checked against the closed forms."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from iartec_jax.soil import lookup, objects, soilfit
+
+
+def _fit(**kw):
+    args = dict(shape=objects.OBJECTS["S60"], h=(0.004,) * 3, params=dict(c=1.0, tan_phi=0.5, K=0.01, B=1e5, k_e=1e8),
+                law=soilfit.Law(2e4, 300.0, 1.2), table=np.arange(8.0), table_c=np.zeros(8),
+                provenance=dict(logs=[dict(path="a.csv", sha256="f" * 64, rows=3)], method="lm",
+                                code_version=lookup.code_version()))
+    args.update(kw)
+    return soilfit.SoilFit(**args)
+
+
+def test_fit_file_round_trip_and_provenance(tmp_path):
+    p = tmp_path / "f.json"
+    doc = soilfit.write_fit(p, _fit())
+    sf = soilfit.read_fit(p)
+    assert sf.shape == objects.OBJECTS["S60"] and sf.h == (0.004,) * 3 and sf.law == soilfit.Law(2e4, 300.0, 1.2)
+    assert sf.provenance["logs"][0]["sha256"] == "f" * 64 and sf.provenance["code_version"]
+    assert doc["density"]["particles_per_m3"] == pytest.approx(1 / 0.004**3) and doc["format"] == soilfit.FORMAT
+    np.testing.assert_array_equal(sf.table, np.arange(8.0))
+    assert doc["soil"]["k_phi"] == pytest.approx(2e4 / 0.02**1.2) and doc["soil"]["phi"] == pytest.approx(math.atan(0.5))
+
+
+def test_bekker_and_law_convert_both_ways():
+    law = soilfit.law_of_bekker(k_c=1.5e3, k_phi=8e5, n=1.1)
+    assert law.kphi_ref == pytest.approx(8e5 * 0.02**1.1) and law.kc_ref == pytest.approx(1.5e3 * 0.02**1.1)
+    back = soilfit.bekker_of_law(law)
+    assert back["k_phi"] == pytest.approx(8e5) and back["k_c"] == pytest.approx(1.5e3) and back["n"] == 1.1
+    b = _fit(law=law).bekker(gamma=15e3)
+    assert b["k_phi"] == pytest.approx(8e5) and b["gamma"] == 15e3 and _fit(law=None).bekker() is None
+    # Rankine passive pressure coefficient: φ = 30° gives tan²(60°) = 3
+    assert float(soilfit.rankine_B(1e4, math.radians(30))) == pytest.approx(3e4, rel=1e-5)
+
+
+def test_ptp_tables_quantise_the_law_at_any_cell_height():
+    sf = _fit()
+    for hz in (0.004, 0.002):
+        p = sf.ptp_params(hz, 12)
+        N = np.arange(12)
+        z = np.maximum(N - 1, 0) * hz
+        want = 2e4 * (z / 0.02) ** 1.2
+        np.testing.assert_allclose(np.asarray(p.table), want, rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(p.table_c), want * 300.0 / 2e4, rtol=1e-5)
+    # the default length covers the fit's depth at the new height (twice the levels at half the cell)
+    assert sf.ptp_params(0.002).table.shape[0] == 2 * (8 - soilfit.TABLE_MARGIN) + soilfit.TABLE_MARGIN
+    tab = _fit(law=None)
+    np.testing.assert_array_equal(np.asarray(tab.ptp_params().table), np.arange(8.0))
+    with pytest.raises(ValueError, match="own cell height"):
+        tab.ptp_params(0.002)
+    assert soilfit.n_levels_for(0.03, 0.004) == 8 + soilfit.TABLE_MARGIN
+
+
+@pytest.mark.parametrize("mutate,needle", [
+    (lambda d: d.pop("table_pa"), "missing field 'table_pa'"),
+    (lambda d: d.update(format="x"), "field 'format'"),
+    (lambda d: d["params"].update(K=-1), "field 'params.K'"),
+    (lambda d: d["params"].update(k_e=0), "field 'params.k_e'"),
+    (lambda d: d.update(table_c_pa_m=[1.0]), "field 'table_c_pa_m'"),
+    (lambda d: d["law"].update(n="a"), "field 'law.n'"),
+    (lambda d: d.update(form="wavy"), "field 'form'"),
+    (lambda d: d["object"].update(kind="torus"), "field 'kind'"),
+])
+def test_bad_fit_files_name_the_field(tmp_path, mutate, needle):
+    p = tmp_path / "f.json"
+    soilfit.write_fit(p, _fit())
+    d = json.loads(p.read_text())
+    mutate(d)
+    p.write_text(json.dumps(d))
+    with pytest.raises(ValueError) as e:
+        soilfit.read_fit(p)
+    assert str(p) in str(e.value) and needle in str(e.value)
