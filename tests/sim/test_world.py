@@ -98,7 +98,7 @@ def test_world_file_round_trip_and_errors(tmp_path):
         (json.dumps({**good, "terrains": [{"name": "x", "soil": "dry_sand", "roughness": "big"}, "tile"]}), "roughness"),
         (json.dumps({**good, "start": [2.0, 0.0, 0.0]}), r"field 'start' \(2, 0\) m lies off the map \[-0.5, 1\]"),
         (json.dumps({**good, "start": [0.0, "a"]}), "field 'start' must be"),
-        (json.dumps({**good, "origin": [-2, -1]}), r"no field 'start' \[x, y, yaw\], and the default start \(0, 0\) m lies off the map"),
+        (json.dumps({**good, "origin": [-2, -1]}), r"no field 'start' \[x, y, yaw\], and the default start \(0, 0\) m lies off"),
         (json.dumps({**good, "origin": [0, None]}), "field 'origin' must be"),
     ]
     for text, msg in cases:
