@@ -6,26 +6,21 @@ Usage: python experiments/alpha_beta.py [--n 200] [--seed 0] [--out DIR] [--json
 """
 from __future__ import annotations
 
-import argparse
 import json
-from pathlib import Path
 
 import numpy as np
 
 from iartec_jax.io import atomic_savefig, atomic_write_text
 from iartec_jax.plan import alpha_beta as AB
+import expargs
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--band", type=float, default=0.05, help="relative band around the boundary left out of the score")
-    ap.add_argument("--out", default="alpha_beta_out")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, "alpha_beta_out")
     rng = np.random.default_rng(a.seed)
     rows = []
     for k in range(a.n):

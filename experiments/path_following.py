@@ -7,9 +7,7 @@ Usage: python experiments/path_following.py [--n 2000] [--out DIR] [--json]
 """
 from __future__ import annotations
 
-import argparse
 import json
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -17,6 +15,7 @@ import numpy as np
 
 from iartec_jax.io import atomic_savefig, atomic_write_text
 from iartec_jax.plan import follow as F
+import expargs
 
 
 def gps_path(seed=0, n_way=12, spacing=2.0, noise=0.15):
@@ -49,14 +48,10 @@ def summarise(r, tol=0.01):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--n", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="path_following_out")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, "path_following_out")
     rng = np.random.default_rng(a.seed)
     g = F.Gains(v=0.2, w_max=1.5)
     dt = 0.05

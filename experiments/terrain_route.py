@@ -10,14 +10,13 @@ Usage: python experiments/terrain_route.py [--cell 0.1] [--out DIR] [--json]
 """
 from __future__ import annotations
 
-import argparse
 import json
-from pathlib import Path
 
 import numpy as np
 
 from iartec_jax.io import atomic_savefig, atomic_write_text
 from iartec_jax.plan import follow, mtcn, navfn, path
+import expargs
 
 
 def layout(cell: float):
@@ -33,13 +32,9 @@ def layout(cell: float):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--cell", type=float, default=0.1, help="cell size [m]")
-    ap.add_argument("--out", default="terrain_route_out")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, "terrain_route_out")
     cls, names, start, goal = layout(a.cell)
     t_idx = names.index("tile")
     metrics = {"fig_8_49": [mtcn.FIG_8_49[n] for n in names],

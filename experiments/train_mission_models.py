@@ -13,7 +13,6 @@ Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
@@ -27,6 +26,7 @@ import numpy as np
 from iartec_jax.mission import remote, textures
 from iartec_jax.mission.grid import NavGrid
 from iartec_jax.vision import terrain, views
+import expargs
 
 ROOT = Path(__file__).resolve().parent.parent
 PATCH = 40
@@ -131,17 +131,13 @@ def train_proprio(out, walks_per_class, seed=0) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
-    ap.add_argument("--out", default=str(ROOT / "iartec_jax" / "data" / "models"))
     ap.add_argument("--walks-per-class", type=int, default=6)
     ap.add_argument("--views-per-photo", type=int, default=8)
     ap.add_argument("--skip-visual", action="store_true")
     ap.add_argument("--skip-proprio", action="store_true")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, str(ROOT / "iartec_jax" / "data" / "models"))
     res = {}
     if not a.skip_visual:
         res["visual"] = train_visual(a.photos, out, a.views_per_photo)

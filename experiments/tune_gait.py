@@ -8,10 +8,8 @@ Usage: python experiments/tune_gait.py [--terrains tile,grass,sand] [--iters 12]
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
-from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -20,17 +18,14 @@ from iartec_jax import tune
 from iartec_jax.io import atomic_savefig, atomic_write_text
 from iartec_jax.tune import gait_tune as GT
 from iartec_jax.tune import search
+import expargs
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--terrains", default="tile,grass,sand")
     ap.add_argument("--iters", type=int, default=12)
-    ap.add_argument("--out", default="tune_gait_out")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, "tune_gait_out")
     names = [t for t in a.terrains.split(",") if t]
     sim = tune.tune_sim()
     task = GT.GaitTask()

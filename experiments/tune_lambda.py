@@ -10,10 +10,8 @@ Usage: python experiments/tune_lambda.py [--train 8] [--eval 8] [--walks 6] [--i
 """
 from __future__ import annotations
 
-import argparse
 import json
 import time
-from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -23,19 +21,16 @@ from iartec_jax.io import atomic_savefig, atomic_write_text
 from iartec_jax.mission.scenario import DEFAULT_MTCN
 from iartec_jax.tune import lambda_tune as LT
 from iartec_jax.tune import search
+import expargs
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--train", type=int, default=8)
     ap.add_argument("--eval", type=int, default=8)
     ap.add_argument("--walks", type=int, default=6, help="held-out worlds judged by full MJX missions")
     ap.add_argument("--iters", type=int, default=30)
-    ap.add_argument("--out", default="tune_lambda_out")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, "tune_lambda_out")
     t0 = time.perf_counter()
     sim = tune.tune_sim()
     train = [tune.problem_of(tune.tune_world(s), sim) for s in range(a.train)]

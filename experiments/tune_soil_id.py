@@ -8,7 +8,6 @@ Usage: python experiments/tune_soil_id.py [--soils N] [--budget 200] [--seconds 
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import tempfile
@@ -22,6 +21,7 @@ from iartec_jax.io import atomic_savefig, atomic_write_text
 from iartec_jax.sim import runs
 from iartec_jax.soil import soils
 from iartec_jax.tune import search, soil_id
+import expargs
 
 PUBLISHED = ("sandy_loam", "clayey_soil", "snow", "lete_sand")
 
@@ -34,15 +34,11 @@ def random_soil(rng) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap = expargs.parser(__doc__)
     ap.add_argument("--soils", type=int, default=1, help="random soils besides the published ones (default 1)")
     ap.add_argument("--budget", type=int, default=200, help="rollouts of CMA-ES and of random search (default 200)")
     ap.add_argument("--seconds", type=float, default=4.0)
-    ap.add_argument("--out", default="tune_soil_id_out")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    a, out = expargs.parse(ap, argv, "tune_soil_id_out")
     rng = np.random.default_rng(7)
     cases = [(n, dict(soils.SOILS[n])) for n in PUBLISHED] + [(f"random_{i}", random_soil(rng)) for i in range(a.soils)]
     rows, curves = [], {}

@@ -1,0 +1,24 @@
+"""What the experiment scripts share: an argument parser described by the script's docstring (its
+first paragraph) and the output folder every script writes its recorded results to."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """An ArgumentParser whose description is the first paragraph of `doc`, as one line."""
+    return argparse.ArgumentParser(description=" ".join(doc.split("\n\n")[0].split()))
+
+
+def parse(ap: argparse.ArgumentParser, argv, out_default: str):
+    """Add --out (default `out_default`) and --json, parse argv, create the output folder; returns
+    (args, out folder). An --out that names a file is an error before any work."""
+    ap.add_argument("--out", default=out_default, help=f"output folder (default {out_default})")
+    ap.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        ap.error(f"--out {out}: is a file (it names a folder)")
+    out.mkdir(parents=True, exist_ok=True)
+    return a, out

@@ -1,0 +1,20 @@
+"""experiments/expargs.py: the experiment scripts' shared arguments and output folder."""
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+import expargs  # noqa: E402
+
+
+def test_parser_and_output_folder(tmp_path, capsys):
+    ap = expargs.parser("First paragraph,\n  on two lines.\n\nDetails.")
+    assert ap.description == "First paragraph, on two lines."
+    ap.add_argument("--n", type=int, default=3)
+    a, out = expargs.parse(ap, ["--out", str(tmp_path / "o" / "p"), "--n", "5"], "x_out")
+    assert out.is_dir() and a.n == 5 and a.json is False
+    (tmp_path / "f").write_text("")
+    with pytest.raises(SystemExit):
+        expargs.parse(expargs.parser("d"), ["--out", str(tmp_path / "f")], "x_out")
+    assert "is a file" in capsys.readouterr().err
