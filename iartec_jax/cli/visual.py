@@ -318,7 +318,10 @@ def cmd_calibrate(args) -> dict:
     check_outputs(out=args.out)
     files = args.images
     if len(files) == 1 and Path(files[0]).is_dir():
-        files = sorted(str(p) for p in Path(files[0]).iterdir() if p.suffix.lower() in views.EXTS)
+        folder = files[0]
+        files = sorted(str(p) for p in Path(folder).iterdir() if p.suffix.lower() in views.EXTS)
+        if not files:
+            raise CLIError(f"{folder}: no images ({', '.join(views.EXTS)})")
     try:
         imgs = [views.read_image(f).mean(2) for f in files]
         res = calibrate.calibrate(np.stack(imgs) if len({i.shape for i in imgs}) == 1 else imgs, (cols, rows),

@@ -135,8 +135,10 @@ def read_path_csv(file) -> np.ndarray:
     try:
         with open(file, newline="") as f:
             rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError) as e:
-        raise PathFileError(f"{file}: cannot read ({e})") from None
+    except OSError as e:
+        raise PathFileError(f"{file}: cannot read ({e.strerror or e})") from None
+    except UnicodeDecodeError:
+        raise PathFileError(f"{file}: not a text file (expected CSV with header x,y)") from None
     if not rows or [c.strip() for c in rows[0][:2]] != ["x", "y"]:
         raise PathFileError(f"{file}: line 1: expected the header x,y")
     pts = []

@@ -72,6 +72,9 @@ def test_camera_calibrate(tmp_path, capsys):
     assert main(["camera", "calibrate", str(shots / "blank.png"), "--pattern", "9by6", "--out", str(cal)]) == 2
     assert main(["camera", "calibrate", str(shots), "--out", str(tmp_path)]) == 2           # a folder: up front
     assert "is a folder" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["camera", "calibrate", str(tmp_path / "empty"), "--out", str(tmp_path / "c2.json")]) == 2
+    assert "empty: no images" in capsys.readouterr().err and not (tmp_path / "c2.json").exists()
     cal.write_text('{"format": "iartec-camera/1", "K": [[1, 0], [0, 1]], "dist": [], "image_size": [4, 3]}')
     with pytest.raises(calibrate.CalibrationError, match="field 'K'"):
         calibrate.load_calibration(cal)

@@ -73,5 +73,8 @@ def test_path_csv_round_trip_and_errors(tmp_path):
         f.write_text(text)
         with pytest.raises(path.PathFileError, match=msg):
             path.read_path_csv(f)
-    with pytest.raises(path.PathFileError, match="cannot read"):
+    with pytest.raises(path.PathFileError, match=r"cannot read \(No such file or directory\)"):
         path.read_path_csv(tmp_path / "none.csv")
+    f.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(path.PathFileError, match="not a text file"):
+        path.read_path_csv(f)
