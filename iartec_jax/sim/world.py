@@ -12,7 +12,6 @@ it, in the `names` tuple returned with it. Units: m, Pa, N·s/m.
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -23,6 +22,7 @@ import numpy as np
 
 from iartec_jax.io import read_json
 from iartec_jax.soil import soils
+from iartec_jax.soil.soilfit import is_fit
 from iartec_jax.soil.bekker import BekkerSoil
 
 _DEG = math.pi / 180.0
@@ -73,19 +73,6 @@ class World:
     height_cell: chex.Array
 
 
-def _is_fit(path: str) -> bool:
-    """Whether a soil string names a fit file (a path, or a shipped fit's name)."""
-    from iartec_jax.soil.soilfit import fit_path
-
-    p = fit_path(path)
-    if p.suffix.lower() != ".json" or not p.is_file():
-        return False
-    try:
-        return json.loads(p.read_text()).get("format", "").startswith("iartec-ptp-fit/")
-    except (OSError, ValueError, AttributeError):
-        return False
-
-
 def soil_from_fit(path) -> BekkerSoil:
     """The Bekker soil of a fit file from `iartec soil fit` (a path, or a shipped fit's name such as
     `S60F_lete_sand`: see soil.soilfit.fit_path): its fitted law p = (k_c/b + k_phi) z^n, c, φ, K,
@@ -119,7 +106,7 @@ def terrain_spec(entry, where: str = "terrain") -> dict:
         raise WorldError(f"{where}: expected a terrain name or object, got {type(entry).__name__}")
     s = spec["soil"]
     try:
-        if isinstance(s, str) and _is_fit(s):
+        if isinstance(s, str) and is_fit(s):
             spec["bekker"] = soil_from_fit(s)
         else:
             spec["bekker"] = soils.get_soil(s) if isinstance(s, str) else soils.soil_from_dict(s, where=f"{where}.soil")

@@ -96,8 +96,7 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> Log
 
 def ptp_params(p, hz, n_levels) -> ptp.PTPParams:
     """PTPParams of decoded soil parameters, tables quantised to cell height `hz` [m] (Eq 4.27)."""
-    tab, tab_c = soil_table(p, hz, n_levels)
-    return ptp.PTPParams(table=tab, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"], table_c=tab_c)
+    return soilfit.ptp_params_of(p, hz, n_levels)
 
 
 def model_params(p, case: LogCase) -> ptp.PTPParams:

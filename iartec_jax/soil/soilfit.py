@@ -77,6 +77,15 @@ def quantise_law(law, hz, n_levels: int):
     return law.kphi_ref * shape_fn, law.kc_ref * shape_fn
 
 
+def ptp_params_of(p: dict, hz, n_levels: int):
+    """PTPParams of law-and-params values p (kphi_ref, kc_ref, n, c, tan_phi, K, B, k_e; jnp or
+    float: differentiable), the law quantised to cell height hz [m] (Eq 4.27)."""
+    from iartec_jax.soil.ptp import PTPParams
+
+    tab, tab_c = quantise_law(Law(p["kphi_ref"], p["kc_ref"], p["n"]), hz, n_levels)
+    return PTPParams(table=tab, table_c=tab_c, **{k: p[k] for k in PARAMS})
+
+
 @dataclass(frozen=True)
 class SoilFit:
     """A fitted soil for one object `shape`: cell sizes h (3,) [m] of the fit, params (c, tan_phi,
@@ -120,8 +129,8 @@ class SoilFit:
                              jnp.asarray(self.table_c, jnp.float32), **p)
         if n_levels is None:
             n_levels = max(int(math.ceil((len(self.table) - TABLE_MARGIN) * h0 / hz)), 0) + TABLE_MARGIN
-        tab, tab_c = quantise_law(Law(*(jnp.asarray(v, jnp.float32) for v in self.law)), hz, n_levels)
-        return PTPParams(table=tab, table_c=tab_c, **p)
+        return ptp_params_of({**p, **{k: jnp.asarray(v, jnp.float32) for k, v in self.law._asdict().items()}}, hz,
+                             n_levels)
 
 
 def from_result(res, shape: Shape, h, logs, *, table=None, table_c=None) -> SoilFit:
@@ -186,6 +195,18 @@ def fit_path(name_or_path) -> Path:
     if (p.parent == Path(".") or p.parent.name == "fits") and stem in shipped_fits():
         return Path(str(resources.files("iartec_jax.fits") / f"{stem}.json"))
     return p
+
+
+def is_fit(name_or_path) -> bool:
+    """Whether a string names a fit file (a path, or a shipped fit's name) of this format."""
+    p = fit_path(name_or_path)
+    if p.suffix.lower() != ".json" or not p.is_file():
+        return False
+    try:
+        d = read_json(p, FitFileError, "fit file")
+    except FitFileError:
+        return False
+    return isinstance(d, dict) and str(d.get("format", "")).startswith(FORMAT.split("/")[0] + "/")
 
 
 def _finite(v) -> bool:
