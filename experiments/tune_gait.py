@@ -1,10 +1,10 @@
-"""A gait per terrain class (issue: gradients end to end, demonstration 2; thesis §9.2): cycle,
-lift, body height and duty of the tripod tuned per class by Adam through the MJX walk (cost of
-transport at 0.15 m/s, mean sinkage bounded at 2 cm), trained on two roughness seeds, judged on
-three others and on walks twice as long; CMA-ES and random search per class on the same training
-objective with three times the gradient's rollouts. Writes gaits.json (the file `--gaits` reads),
-gait.json (summary) and gait.png (cost vs rollouts per class).
-Usage: python experiments/tune_gait.py [--terrains tile,grass,sand] [--iters 12] [--out DIR] [--json]
+"""A gait per terrain class (issue: gradients end to end, demonstration 2; thesis §9.2): cycle, lift,
+body height and duty of the tripod tuned per class by Adam through the MJX walk from the best of a
+forward screen of 8 gaits (cost of transport at 0.15 m/s, mean sinkage bounded at 2 cm), trained on
+two roughness seeds, judged on three others and on walks twice as long; CMA-ES and random search per
+class on the same training objective with three times the gradient's rollouts. Writes gaits.json
+(the file `--gaits` reads), gait.json (summary) and gait.png (cost vs rollouts per class).
+Usage: python experiments/tune_gait.py [--terrains tile,grass,sand] [--iters 12] [--screen 8] [--out DIR] [--json]
 """
 from __future__ import annotations
 
@@ -25,13 +25,14 @@ def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--terrains", default="tile,grass,sand")
     ap.add_argument("--iters", type=int, default=12)
+    ap.add_argument("--screen", type=int, default=8, help="gaits screened before Adam (default 8)")
     a, out = expargs.parse(ap, argv, "tune_gait_out")
     names = [t for t in a.terrains.split(",") if t]
     sim = tune.tune_sim()
     task = GT.GaitTask()
     seeds = (0, 1)
     t0 = time.perf_counter()
-    res = GT.tune_gaits(sim, names, task, iters=a.iters, seeds=seeds,
+    res = GT.tune_gaits(sim, names, task, iters=a.iters, seeds=seeds, screen=a.screen,
                         progress=lambda i, c: print(f"  Adam {i}: mean training cost {c:.3f}", flush=True))
     t_grad = time.perf_counter() - t0
     budget = res.history[-1][0]                       # rollouts per class
@@ -45,12 +46,13 @@ def main(argv=None):
         cm = search.cma_es(None, x0, 0.5, 3 * budget, rollouts_per_eval=len(seeds), lo=-4.0, hi=4.0, batch=fb, seed=c)
         rs = search.random_search(None, np.full(4, -4.0), np.full(4, 4.0), 3 * budget, rollouts_per_eval=len(seeds),
                                   batch=fb, seed=c)
-        gh = [(k, float(v[c])) for k, v in res.history]
+        gh = [(0, float(res.start_cost[c]))] + [(k, float(v[c])) for k, v in res.history]
         per_class[n] = dict(gradient=gh, cma=cm, random=rs,
                             cma_reaches=search.rollouts_to_reach(cm.history, gh[-1][1]),
                             random_reaches=search.rollouts_to_reach(rs.history, gh[-1][1]),
                             gradient_reaches_cma=search.rollouts_to_reach(gh, cm.cost))
-        print(f"{n}: gradient {gh[0][1]:.3f} → {gh[-1][1]:.3f} in {budget} rollouts; CMA-ES {cm.cost:.3f} in "
+        print(f"{n}: gradient {gh[0][1]:.3f} → {gh[-1][1]:.3f} in {budget} rollouts (screen {gh[1][1]:.3f} after "
+              f"{gh[1][0]}; non-finite gradients {res.nonfinite[c]}); CMA-ES {cm.cost:.3f} in "
               f"{cm.history[-1][0]} (reaches the gradient's after {per_class[n]['cma_reaches']}; the gradient reaches "
               f"CMA-ES's after {per_class[n]['gradient_reaches_cma']}); random "
               f"{rs.cost:.3f} (after {per_class[n]['random_reaches']})", flush=True)

@@ -58,17 +58,18 @@ def main(argv=None):
         _, args = soil_id.residual_fn(rp, rec.channels, rec.meta["command"])
         batch = soil_id.compiled_batch(rp.sim, rp.n_steps)
         bf = lambda X: np.asarray(batch(jnp.asarray(X, jnp.float32), *args))      # noqa: E731
-        x0 = soil_id.soil_to_theta(soil_id.START, rp.sim.radius)
+        x0 = soil_id.soil_to_theta(soil_id.START, rp.sim.radius, soil_id.stance_force(rp.sim))
         t0 = time.perf_counter()
         cm = search.cma_es(None, x0 / soil_id.SCALE, 0.5, a.budget, lo=soil_id.LO / soil_id.SCALE,
                            hi=soil_id.HI / soil_id.SCALE, batch=lambda X: bf(X * soil_id.SCALE), seed=k)
         cm = cm._replace(x=cm.x * soil_id.SCALE)
         t_cma = time.perf_counter() - t0
         rs = search.random_search(None, soil_id.LO, soil_id.HI, a.budget, batch=bf, seed=k)
-        cma_soil = {f: float(v) for f, v in soil_id.theta_to_soil(jnp.asarray(cm.x, jnp.float32), rp.sim.radius).items()}
+        cma_soil = {f: float(v) for f, v in soil_id.theta_to_soil(jnp.asarray(cm.x, jnp.float32), rp.sim.radius,
+                                                                 soil_id.stance_force(rp.sim)).items()}
         err = {f: abs(lm.soil[f] - truth[f]) / abs(truth[f]) for f in ("k_phi", "n", "phi")}
         err_cma = {f: abs(cma_soil[f] - truth[f]) / abs(truth[f]) for f in ("k_phi", "n", "phi")}
-        lm_hist = [(lm.rollouts, lm.history[-1])]
+        lm_hist = lm.trace
         rows.append(dict(soil=name, **{f"true_{f}": truth[f] for f in ("k_phi", "n", "phi", "k_c", "c", "K")},
                          **{f"lm_{f}": lm.soil[f] for f in ("k_phi", "n", "phi", "k_c", "c", "K")},
                          lm_loss=lm.history[-1], lm_rollouts=lm.rollouts, lm_wall_s=t_lm,
@@ -76,14 +77,15 @@ def main(argv=None):
                          cma_loss=cm.cost, cma_rollouts=a.budget, cma_wall_s=t_cma,
                          cma_err_k_phi=err_cma["k_phi"], cma_err_n=err_cma["n"], cma_err_phi=err_cma["phi"],
                          cma_to_lm=search.rollouts_to_reach(cm.history, lm.history[-1]),
-                         lm_to_cma=lm.rollouts if lm.history[-1] <= cm.cost else None,
+                         lm_to_cma=search.rollouts_to_reach(lm.trace, cm.cost),
                          random_loss=rs.cost, random_to_lm=search.rollouts_to_reach(rs.history, lm.history[-1])))
         curves[name] = (lm_hist, cm.history, rs.history)
         r = rows[-1]
         print(f"{name:12s} k_phi {truth['k_phi']:.3g}→{lm.soil['k_phi']:.3g} ({err['k_phi']:.1%}), n {truth['n']:.3f}→"
               f"{lm.soil['n']:.3f} ({err['n']:.1%}), φ {math.degrees(truth['phi']):.1f}°→{math.degrees(lm.soil['phi']):.1f}° "
               f"({err['phi']:.1%}); LM loss {lm.history[-1]:.3f} in {lm.rollouts} rollouts ({t_lm:.0f} s); CMA-ES "
-              f"{cm.cost:.3f} in {a.budget} (reaches LM's: {r['cma_to_lm']}); random {rs.cost:.3f} "
+              f"{cm.cost:.3f} in {a.budget} (reaches LM's: {r['cma_to_lm']}; LM reaches CMA-ES's after {r['lm_to_cma']}); "
+              f"random {rs.cost:.3f} "
               f"(reaches: {r['random_to_lm']})", flush=True)
     keys = list(rows[0])
     atomic_write_text(out / "soil_id.csv", ",".join(keys) + "\n" + "\n".join(
@@ -98,14 +100,15 @@ def main(argv=None):
         x = ax[0, i]
         x.semilogy([n for n, _ in ch], [c for _, c in ch], label="CMA-ES")
         x.semilogy([n for n, _ in rh], [c for _, c in rh], label="random search")
-        x.semilogy([lmh[0][0]], [lmh[0][1]], "k*", ms=10, label="gradient (LM)")
+        x.semilogy([n for n, _ in lmh], [c for _, c in lmh], "k-", label="gradient (LM)")
         x.set(title=name, xlabel="rollouts", ylabel="loss (1 = sensor noise)" if i == 0 else None)
         x.legend(fontsize=7)
     fig.tight_layout()
     atomic_savefig(fig, out / "soil_id.png")
     worst = {f: max(r[f"err_{f}"] for r in rows) for f in ("k_phi", "n", "phi")}
     summary = dict(soils=len(rows), worst_error=worst, within_10pct=all(v <= 0.10 for v in worst.values()),
-                   cma_reaches_lm=[r["cma_to_lm"] for r in rows], lm_rollouts=[r["lm_rollouts"] for r in rows])
+                   cma_reaches_lm=[r["cma_to_lm"] for r in rows], lm_reaches_cma=[r["lm_to_cma"] for r in rows],
+                   lm_rollouts=[r["lm_rollouts"] for r in rows])
     print(f"worst relative error: k_phi {worst['k_phi']:.1%}, n {worst['n']:.1%}, φ {worst['phi']:.1%}")
     if a.json:
         print(json.dumps(summary))

@@ -37,6 +37,8 @@ def add_parser(sub) -> None:
     ga.add_argument("--terrains", default="tile,grass,sand", help="comma-separated terrain names (default tile,grass,sand)")
     ga.add_argument("--out", required=True, help="output gaits JSON (`iartec sim walk --gaits`)")
     ga.add_argument("--iters", type=int, default=12, help="Adam iterations (default 12)")
+    ga.add_argument("--screen", type=int, default=8,
+                    help="gaits screened by forward walks before Adam starts from the best (default 8; 1: the start only)")
     ga.add_argument("--speed", type=float, default=0.15, help="forward speed command [m/s] (default 0.15)")
     ga.add_argument("--max-sinkage", type=float, default=0.02, help="mean sinkage bound [m] (default 0.02)")
     ga.add_argument("--json", action="store_true")
@@ -140,6 +142,7 @@ def cmd_gait(args) -> dict:
 
     out = _out(args.out)
     _positive("--iters", args.iters, integer=True)
+    _positive("--screen", args.screen, integer=True)
     _positive("--speed", args.speed)
     _positive("--max-sinkage", args.max_sinkage)
     names = [t.strip() for t in args.terrains.split(",") if t.strip()]
@@ -155,7 +158,8 @@ def cmd_gait(args) -> dict:
     task = GT.GaitTask(speed=args.speed, max_sinkage=args.max_sinkage)
     print("tuning a gait per class through MJX walks (compiling the gradient first, ~1–2 min)…", file=sys.stderr)
     prog = Progress("Adam on the gaits", args.iters)
-    res = GT.tune_gaits(sim, names, task, iters=args.iters, progress=lambda i, c: prog.update(i, f"mean cost {c:.3f}"))
+    res = GT.tune_gaits(sim, names, task, iters=args.iters, screen=args.screen,
+                        progress=lambda i, c: prog.update(i, f"mean cost {c:.3f}"))
     prog.close()
     start = {n: dict(GT.START) for n in names}
     before, after = GT.evaluate(sim, names, start, task), GT.evaluate(sim, names, res.gaits, task)
@@ -166,6 +170,6 @@ def cmd_gait(args) -> dict:
     GT.write_gaits(out, res.gaits, provenance=dict(source="iartec tune gait", task=task._asdict()))
     wall = time.perf_counter() - t0
     print(f"gaits → {out} ({wall:.0f} s)")
-    return dict(out=str(out), gaits=res.gaits, initial_cost=float(res.history[0][1].mean()),
-                final_cost=float(res.history[-1][1].mean()), rollouts=len(res.history) * len(names),
+    return dict(out=str(out), gaits=res.gaits, initial_cost=float(res.start_cost.mean()),
+                final_cost=float(res.history[-1][1].mean()), rollouts=int(res.history[-1][0]) * len(names),
                 held_out_before=before.tolist(), held_out_after=after.tolist(), wall_s=wall)

@@ -93,9 +93,7 @@ def _photos(data):
 
 
 def cmd_train(args) -> dict:
-    import numpy as np
-
-    from iartec_jax.vision import model, terrain, views
+    from iartec_jax.vision import model, terrain, train, views
 
     for flag, v, lo in (("--views", args.views, 1), ("--size", args.size, 48), ("--boundary", args.boundary, 0)):
         if v is not None and v < lo:
@@ -112,24 +110,27 @@ def cmd_train(args) -> dict:
     print(f"{plural(len(photos), 'photograph')}, {len(classes)} classes → {plural(args.views, 'view')} each of "
           f"{args.size} px…", file=sys.stderr)
     t0 = time.perf_counter()
-    prog = Progress("visual train", 1 + len(terrain.FIT_STAGES))
-    prog.update(0, "cutting views")
-    V, y, src, n_plain = views.training_views(photos, classes, args.views, args.size, args.boundary, args.seed)
+    n = len(photos)
+    prog = Progress("visual train", 2 * n + 3)
+    at = {0: 0, 1: n, 2: n + 1, 3: 2 * n + 1, 4: 2 * n + 2}
+
+    def report(stage, name, done, total):
+        prog.update(at[stage] + done, f"{name} ({done}/{total} photos)" if stage in (0, 2) else name)
+
     try:
-        m = terrain.fit(spec, V, y, classes, seed=args.seed, groups=src,
-                        progress=lambda i, name: prog.update(i + 1, f"{name} ({len(V)} views)"))
-    except ValueError as e:
+        m, info = train.fit_photos(spec, photos, classes, args.views, args.boundary, args.seed, progress=report)
+    except (ValueError, views.ImageError) as e:
         raise CLIError(str(e)) from None
     finally:
         prog.close()
     t = time.perf_counter() - t0
-    acc = float(np.mean(terrain.predict(m, V[:n_plain]) == y[:n_plain]))
-    npz, js = model.save(m, out, dict(trained_on=str(args.data), n_views=int(len(V)), n_photos=len(photos),
-                                      n_boundary_views=int(len(V) - n_plain),
+    acc = info.training_accuracy
+    npz, js = model.save(m, out, dict(trained_on=str(args.data), n_views=info.n_views, n_photos=info.n_photos,
+                                      n_boundary_views=info.n_views - info.n_plain,
                                       train_time_s=t, training_accuracy=acc))
     print(f"classes {', '.join(classes)}; {args.pipeline} pipeline; C {m.params['C']}; training accuracy "
           f"{100 * acc:.1f} % ({t:.1f} s) → {npz}, {js}")
-    return dict(model=str(js), classes=classes, params=m.params, training_accuracy=acc, n_views=int(len(V)),
+    return dict(model=str(js), classes=classes, params=m.params, training_accuracy=acc, n_views=info.n_views,
                 train_time_s=t)
 
 

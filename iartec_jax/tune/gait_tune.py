@@ -88,43 +88,88 @@ def cost_fn(sim: rollout.Sim, task: GaitTask, base: G.GaitParams):
 
 
 class GaitResult(NamedTuple):
-    """x (C, 4) tuned; gaits: {class: {field: value}}; history: [(rollouts per class, costs (C,))]."""
+    """x (C, 4) tuned; gaits: {class: {field: value}}; history: [(rollouts per class, costs (C,))];
+    nonfinite (C,): Adam iterations per class whose gradient was not finite (that class's step is
+    then not taken); start_cost (C,): the starting gait's training cost."""
 
     x: np.ndarray
     gaits: dict
     history: list
+    nonfinite: np.ndarray
+    start_cost: np.ndarray
+
+
+def screen_points(m: int) -> np.ndarray:
+    """m points x (m, 4) of a Halton design over the inner 90 % of the gait box (the first is the
+    starting gait): the forward screen that picks where the gradient starts."""
+    def halton(i, b):
+        f, r = 1.0, 0.0
+        while i > 0:
+            f /= b
+            r += f * (i % b)
+            i //= b
+        return r
+
+    u = np.array([[halton(i + 1, b) for b in (2, 3, 5, 7)] for i in range(max(m - 1, 0))]).reshape(-1, 4)
+    u = 0.05 + 0.9 * u
+    return np.concatenate([x_of(start_gait())[None], np.log(u / (1 - u))])[:m]
 
 
 def tune_gaits(sim: rollout.Sim, names, task: GaitTask = GaitTask(), base: G.GaitParams | None = None,
-               iters: int = 20, lr: float = 0.1, seeds=(0, 1), progress=None) -> GaitResult:
-    """Adam (optax) per class on the mean cost over worlds of roughness `seeds`, every class and
-    seed in one vmapped gradient call per iteration (len(seeds) rollouts per class per iteration).
-    Returns the best x seen per class (by its training cost)."""
+               iters: int = 20, lr: float = 0.1, seeds=(0, 1), screen: int = 8, progress=None) -> GaitResult:
+    """A gait per class: a forward screen of `screen` gaits (screen_points; the cost over walks
+    short and discontinuous enough in the gait that it has several basins, so one start is not
+    enough), then Adam (optax) per class from the best of them on the mean cost over worlds of
+    roughness `seeds`, every class and seed in one vmapped forward-mode gradient call per iteration. Rollouts
+    per class: len(seeds) per screened gait and per iteration. Returns the best x seen per class
+    (by its training cost)."""
     import optax
 
     base = start_gait() if base is None else base
     C, S = len(names), len(seeds)
     worlds = rollout.stack([class_worlds(names, s) for s in seeds])          # (S, C, …)
     f = cost_fn(sim, task, base)
-    per = jax.vmap(jax.vmap(jax.value_and_grad(lambda x, w: f(x, w)[0])), in_axes=(None, 0))
-    vg = jax.jit(lambda x, w: jax.tree_util.tree_map(lambda v: jnp.mean(v, 0), per(x, w)))
     x = jnp.asarray(np.stack([x_of(base)] * C), jnp.float32)
+    best_c, best_x, hist, done, start_c = np.full(C, np.inf), np.asarray(x), [], 0, None
+    if screen > 1:
+        X = jnp.asarray(screen_points(screen), jnp.float32)
+        fwd = jax.jit(jax.vmap(jax.vmap(jax.vmap(lambda x, w: f(x, w)[0], in_axes=(0, None)), in_axes=(None, 0)),
+                               in_axes=(None, 0)))
+        c = np.nanmean(np.asarray(fwd(X, worlds), np.float64), 0)          # (C, M)
+        c = np.where(np.isfinite(c), c, np.inf)
+        start_c = c[:, 0]
+        k = np.argmin(c, 1)
+        best_c, best_x = c[np.arange(C), k], np.asarray(X)[k]
+        x = jnp.asarray(best_x)
+        done = S * screen
+        hist.append((done, best_c.copy()))
+    # forward mode: 4 tangents through the walk cost ~8× a forward rollout against ~23× for reverse
+    # mode (benchmarks/tune.py), so the value and the gradient come from one jacfwd
+    def twice(x, w):
+        c = f(x, w)[0]
+        return c, c
+
+    value_and_grad = jax.jacfwd(twice, has_aux=True)
+    per = jax.vmap(jax.vmap(lambda x, w: value_and_grad(x, w)[::-1]), in_axes=(None, 0))
+    vg = jax.jit(lambda x, w: jax.tree_util.tree_map(lambda v: jnp.mean(v, 0), per(x, w)))
     opt = optax.adam(lr)
     st = opt.init(x)
-    best_c, best_x, hist = np.full(C, np.inf), np.asarray(x), []
+    bad = np.zeros(C, int)
     for it in range(iters):
         c, g = vg(x, worlds)
         c = np.asarray(c, np.float64)
+        start_c = c if start_c is None else start_c
         better = c < best_c
         best_c, best_x = np.where(better, c, best_c), np.where(better[:, None], np.asarray(x), best_x)
-        hist.append((S * (it + 1), best_c.copy()))
+        hist.append((done + S * (it + 1), best_c.copy()))
         if progress:
             progress(it + 1, float(np.mean(best_c)))
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        upd, st = opt.update(g, st)
-        x = x + upd
+        ok = np.all(np.isfinite(np.asarray(g)), 1)
+        bad += ~ok
+        upd, st = opt.update(jnp.where(jnp.asarray(ok)[:, None], g, 0.0), st)
+        x = x + jnp.where(jnp.asarray(ok)[:, None], upd, 0.0)
     gaits = {n: {k: float(getattr(gait_of(best_x[i], base), k)) for k in FIELDS} for i, n in enumerate(names)}
-    return GaitResult(best_x, gaits, hist)
+    return GaitResult(best_x, gaits, hist, bad, start_c)
 
 
 def batch_cost(sim: rollout.Sim, task: GaitTask, base: G.GaitParams | None = None):

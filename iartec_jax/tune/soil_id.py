@@ -70,8 +70,9 @@ class Replay(NamedTuple):
 class SoilId(NamedTuple):
     """Result: soil (dict of the 8 BekkerSoil fields, SI), identified field names, the loss (mean
     squared normalised residual; ≈ 1 at the noise level) per iteration of the final LM run, rollouts
-    used, the standard error of each identified field from the Gauss–Newton covariance (SI), and
-    the loss at the starting soil."""
+    used, the standard error of each identified field from the Gauss–Newton covariance (SI), the
+    loss at the starting soil, and trace: (rollouts so far, best loss so far) after every replay (a
+    Jacobian evaluation — one replay carrying 6 tangents — counts as one rollout)."""
 
     soil: dict
     identified: tuple
@@ -79,6 +80,7 @@ class SoilId(NamedTuple):
     rollouts: int
     stderr: dict
     start_loss: float
+    trace: list = []
 
 
 def read_walk(path) -> WalkRecord:
@@ -170,46 +172,66 @@ def replay_of(rec: WalkRecord, seconds: float | None = None, dtype=jnp.float32) 
     return Replay(sim, params, w, S * sim.substeps, names.index(walked[0]), inv, tuple(float(v) for v in st))
 
 
-Z_REF = 0.01                          # [m] reference sinkage of the pressure-law parametrisation
-THETA = ("kc_share", "log_F_ref", "n", "c", "phi", "log_K")
+G = 9.81                              # [m/s²]
+THETA = ("kc_share", "log_z_s", "n", "c", "phi", "log_K")
 SCALE = np.array([0.2, 1.0, 0.3, 2e3, 0.1, 1.0])        # typical size of each θ (balances LM's damping)
-LO = np.array([0.0, math.log(1.0), 0.3, 0.0, math.radians(5), math.log(2e-3)])
-HI = np.array([0.9, math.log(5e4), 1.8, 2e4, math.radians(48), math.log(0.1)])
+LO = np.array([0.0, math.log(2e-4), 0.3, 0.0, math.radians(5), math.log(2e-3)])
+HI = np.array([0.9, math.log(0.6), 1.8, 2e4, math.radians(48), math.log(0.1)])
 
 
-def _unit_force(n, R):
-    """2π ∫ (z_ref − u)^n (R − u) du at Z_REF for k = 1 (the foot's normal force per unit k), and
-    the contact width b at Z_REF [m]."""
+def stance_force(sim) -> float:
+    """The foot's share of the robot's weight in a tripod stance, m g / 3 [N]: the force at which
+    the pressure law is parametrised (its static sinkage)."""
+    return sim.mass * G / 3.0
+
+
+def _unit_force(z, n, R):
+    """The foot's normal force per unit k at sinkage z [m] (k = 1: 2π ∫ (z − u)^n (R − u) du, with
+    the shaft past R), and the contact width b at z [m]."""
     from iartec_jax.soil.bekker import BekkerSoil
     from iartec_jax.soil.penalty import sphere_normal_force
 
     one = BekkerSoil(k_c=0.0 * n, k_phi=1.0 + 0.0 * n, n=n, c=0.0 * n, phi=0.0 * n, K=1.0 + 0.0 * n,
                      gamma=0.0 * n, k_e=1.0 + 0.0 * n)
-    b = 2 * math.sqrt(2 * R * Z_REF - Z_REF**2)
-    return sphere_normal_force(Z_REF, R, one), b
+    zc = jnp.minimum(z, R)
+    b = 2 * jnp.sqrt(2 * R * zc - zc * zc)
+    return sphere_normal_force(z, R, one), b
 
 
-def theta_to_soil(theta, R: float):
-    """Soil fields (dict of jnp scalars) of θ: the pressure law is parametrised by the foot's normal
-    force at Z_REF sinkage (F_ref), n, and the k_c share of k = k_c/b + k_phi at Z_REF — coordinates
-    far less correlated than (k_c, k_phi, n), which trade off along a narrow valley."""
-    rho, logf, n, c, phi, logk = (theta[i] for i in range(6))
-    unit, b = _unit_force(n, R)
-    k_eq = jnp.exp(logf) / unit
+def theta_to_soil(theta, R: float, force: float):
+    """Soil fields (dict of jnp scalars) of θ. The pressure law is parametrised by its static
+    sinkage z_s (the sinkage at which the foot carries `force` [N], its stance share: the walk's
+    posture), n (the law's shape about that posture) and the k_c share of k = k_c/b + k_phi at
+    z_s — coordinates far less correlated than (k_c, k_phi, n), which trade off along a narrow
+    valley. z_s spans stiff ground (0.2 mm) to snow, where a foot would sink 0.27 m."""
+    rho, logz, n, c, phi, logk = (theta[i] for i in range(6))
+    unit, b = _unit_force(jnp.exp(logz), n, R)
+    k_eq = force / unit
     return dict(k_c=rho * k_eq * b, k_phi=(1 - rho) * k_eq, n=n, c=c, phi=phi, K=jnp.exp(logk))
 
 
-def soil_to_theta(soil: dict, R: float) -> np.ndarray:
-    """θ of a soil dict (inverse of theta_to_soil)."""
-    unit, b = _unit_force(jnp.asarray(soil["n"], jnp.float32), R)
-    k_eq = soil["k_c"] / b + soil["k_phi"]
-    return np.array([soil["k_c"] / b / k_eq, math.log(float(unit) * k_eq), soil["n"], soil["c"], soil["phi"],
-                     math.log(soil["K"])])
+def soil_to_theta(soil: dict, R: float, force: float) -> np.ndarray:
+    """θ of a soil dict (inverse of theta_to_soil): z_s found on log-spaced grids, each the last
+    one's bracket (3 rounds of 64 points: log z to 1e-4)."""
+    from iartec_jax.soil.bekker import BekkerSoil
+    from iartec_jax.soil.penalty import sphere_normal_force
+
+    s = BekkerSoil(**{f: jnp.asarray(soil[f], jnp.float32) for f in ("k_c", "k_phi", "n", "c", "phi", "K", "gamma", "k_e")})
+    lo, hi = math.log(1e-6), math.log(5.0)
+    for _ in range(3):
+        u = np.linspace(lo, hi, 64)
+        f = np.asarray(sphere_normal_force(jnp.asarray(np.exp(u), jnp.float32), R, s), np.float64)
+        i = int(np.clip(np.searchsorted(f, force), 1, 63))
+        lo, hi = u[i - 1], u[i]
+    z = math.exp(lo + (hi - lo) * float(np.clip((force - f[i - 1]) / max(f[i] - f[i - 1], 1e-30), 0.0, 1.0)))
+    _, b = _unit_force(z, jnp.asarray(soil["n"], jnp.float32), R)
+    k_eq = soil["k_c"] / float(b) + soil["k_phi"]
+    return np.array([soil["k_c"] / float(b) / k_eq, math.log(z), soil["n"], soil["c"], soil["phi"], math.log(soil["K"])])
 
 
 def _residuals(sim, n_steps: int, theta, command, y, inv, params, world, cls, start):
     """Residuals (S·215,) of the replay of θ (THETA order) from start (3,) against channels y (S, 215)."""
-    vals = theta_to_soil(theta.astype(jnp.float32), sim.radius)
+    vals = theta_to_soil(theta.astype(jnp.float32), sim.radius, stance_force(sim))
     base = world.soil
     soil = base.replace(**{f: getattr(base, f).at[cls].set(v) for f, v in vals.items()})
     _, log = rollout.rollout(sim, params, world.replace(soil=soil), command, jax.random.PRNGKey(0), n_steps, start)
@@ -248,15 +270,16 @@ def residual_fn(rp: Replay, y_log, command):
     return lambda theta: _residuals(rp.sim, rp.n_steps, theta, *args), args
 
 
+Z_GRID = (0.003, 0.01, 0.03, 0.1, 0.3)     # [m] static sinkages of the coarse search
 FIT_LOSS = 1.15                      # loss (mean squared noise-normalised residual) of a converged fit
-HOP = np.array([0.08, 0.25, 0.08, 800.0, 0.04, 0.3])   # perturbation scale of a hop (THETA order)
+HOP = np.array([0.08, 0.12, 0.08, 800.0, 0.04, 0.3])   # perturbation scale of a hop (THETA order)
 
 
 def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, start: dict | None = None,
              hops: int = 3, progress=None) -> SoilId:
     """Identify the soil under a walk (see the module docstring): Levenberg–Marquardt on θ from
     `start`, or (default) from the 3 best points of a coarse forward-only search over the k_c share,
-    F_ref and n (4 iterations each), the best then on for up to `iters` iterations, and up to `hops`
+    static sinkage z_s and n (4 iterations each), the best then on for up to `iters` iterations, and up to `hops`
     hops out of a local minimum while the loss is above FIT_LOSS; replaying the walk's first
     `seconds` [s]. Returns SoilId (history: the losses of the LM runs kept)."""
     rp = replay_of(rec, seconds)
@@ -264,32 +287,39 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
     command = _field(m, "command", rec.path, lambda v: [float(c) for c in v][:3])
     _, args = residual_fn(rp, rec.channels, command)
     loss_c, jac_c = compiled(rp.sim, rp.n_steps)
-    loss = lambda th: loss_c(th, *args)          # noqa: E731
-    jac = lambda th: jac_c(th, *args)            # noqa: E731
-    losses_of = lambda X: np.array([float(loss(jnp.asarray(x, jnp.float32))) for x in X])   # noqa: E731
+    trace = []                  # (rollouts so far, best loss so far) after every replay
+
+    def note(f):
+        trace.append((len(trace) + 1, min(f, trace[-1][1]) if trace else f))
+        return f
+
+    def loss(th):
+        return note(float(loss_c(th, *args)))
+
+    def jac(th):
+        r, J = (np.asarray(a, np.float64) for a in jac_c(th, *args))
+        note(float(np.mean(r**2)))
+        return r, J
+
+    losses_of = lambda X: np.array([loss(jnp.asarray(x, jnp.float32)) for x in X])   # noqa: E731
     base = dict(START if start is None else start)
-    rollouts = 0
-    R = rp.sim.radius
-    theta = soil_to_theta(base, R)
-    start_loss = float(loss(jnp.asarray(theta, jnp.float32)))
-    rollouts += 1
+    R, F_s = rp.sim.radius, stance_force(rp.sim)
+    theta = soil_to_theta(base, R, F_s)
+    start_loss = loss(jnp.asarray(theta, jnp.float32))
     if start is None:               # coarse search: the sinkage law sets the walk's posture first
-        # k_c share, F_ref [N], n: LM from one start can end on the share's bound 0 (k_c and k_phi
-        # trade off), so the coarse search spans it
-        grid = [(r, f, n) for r in (0.05, 0.35) for f in (3.0, 15.0, 60.0, 250.0) for n in (0.5, 0.9, 1.3)]
+        # k_c share, static sinkage z_s [m], n: LM from one start can end on the share's bound 0
+        # (k_c and k_phi trade off), so the coarse search spans it; z_s spans stiff soils to snow
+        grid = [(r, z, n) for r in (0.05, 0.35) for z in Z_GRID for n in (0.5, 0.9, 1.3, 1.7)]
         ths = np.stack([theta] * len(grid))
-        for i, (r, f, n) in enumerate(grid):
-            ths[i, 0], ths[i, 1], ths[i, 2] = r, math.log(f), n
+        for i, (r, z, n) in enumerate(grid):
+            ths[i, 0], ths[i, 1], ths[i, 2] = r, math.log(z), n
         losses = losses_of(ths)
-        rollouts += len(grid)
         theta = ths[int(np.nanargmin(losses))]
-    counter = [rollouts]
 
     def lm(theta, n_iter, history, report=None):
         """Levenberg–Marquardt from θ: (θ, loss, residuals, Jacobian)."""
         lam = 1e-2
-        r, J = (np.asarray(a, np.float64) for a in jac(jnp.asarray(theta, jnp.float32)))
-        counter[0] += 1
+        r, J = jac(jnp.asarray(theta, jnp.float32))
         f0 = float(np.mean(r**2))
         history.append(f0)
         for it in range(n_iter):
@@ -299,16 +329,14 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
             for _ in range(6):
                 step = -np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), g) * SCALE
                 cand = np.clip(theta + step, LO, HI)
-                fc = float(loss(jnp.asarray(cand, jnp.float32)))
-                counter[0] += 1
+                fc = loss(jnp.asarray(cand, jnp.float32))
                 if np.isfinite(fc) and fc < f0:
                     theta, lam, improved = cand, max(lam / 3, 1e-6), True
                     break
                 lam *= 4
             if not improved:
                 break
-            r, J = (np.asarray(a, np.float64) for a in jac(jnp.asarray(theta, jnp.float32)))
-            counter[0] += 1
+            r, J = jac(jnp.asarray(theta, jnp.float32))
             f1 = float(np.mean(r**2))
             history.append(f1)
             if report:
@@ -342,20 +370,19 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
             break
         X = np.clip(theta + rng.normal(0.0, 1.0, (24, len(theta))) * HOP, LO, HI)
         fx = losses_of(X)
-        counter[0] += len(X)
         k = int(np.nanargmin(fx))
         if not fx[k] < f0:
             continue
         t2, f2, r2, J2 = lm(X[k], iters, h2 := [], report)
         if f2 < f0:
             theta, f0, r, J, history = t2, f2, r2, J2, history + h2
-    rollouts = counter[0]
+    rollouts = len(trace)
     cov = np.linalg.pinv(J.T @ J) * f0                       # Gauss–Newton covariance of θ
-    fields = jax.jacfwd(lambda th: jnp.stack([theta_to_soil(th, R)[f] for f in IDENTIFIED]))(jnp.asarray(theta, jnp.float32))
+    fields = jax.jacfwd(lambda th: jnp.stack([theta_to_soil(th, R, F_s)[f] for f in IDENTIFIED]))(jnp.asarray(theta, jnp.float32))
     G = np.asarray(fields, np.float64)
     sd = np.sqrt(np.maximum(np.diag(G @ cov @ G.T), 0.0))
-    soil = dict(base, **{f: float(v) for f, v in theta_to_soil(jnp.asarray(theta, jnp.float32), R).items()})
+    soil = dict(base, **{f: float(v) for f, v in theta_to_soil(jnp.asarray(theta, jnp.float32), R, F_s).items()})
     stderr = {f: float(sd[i]) for i, f in enumerate(IDENTIFIED)}
     for f, (lo, hi) in soils.RANGES.items():
         soil[f] = float(min(max(soil[f], lo), hi))
-    return SoilId(soil, IDENTIFIED, history, rollouts, stderr, start_loss)
+    return SoilId(soil, IDENTIFIED, history, rollouts, stderr, start_loss, trace)

@@ -88,15 +88,23 @@ def descriptors_of(spec: VisualSpec, views, batch: int = 64) -> list[np.ndarray]
 
 
 def vocabularies(spec: VisualSpec, descs, seed: int = 0) -> list[np.ndarray]:
-    """One k-means++ / k-means vocabulary (k, 64) per scale from training descriptors."""
+    """One k-means++ / k-means vocabulary (k, 64) per scale from training descriptors: up to
+    spec.vocab_sample of them drawn at random per scale."""
     rng = np.random.default_rng(seed)
-    out = []
-    for D, k in zip(descs, spec.words):
+    samples = []
+    for D in descs:
         flat = D.reshape(-1, D.shape[-1])
-        if len(flat) < k:
-            raise ValueError(f"{len(flat)} training descriptors are fewer than the {k} words asked for")
-        sample = flat[rng.choice(len(flat), min(spec.vocab_sample, len(flat)), replace=False)]
-        out.append(np.asarray(bow.kmeans(jax.random.PRNGKey(seed), sample, k, spec.kmeans_iter).centres))
+        samples.append(flat[rng.choice(len(flat), min(spec.vocab_sample, len(flat)), replace=False)])
+    return vocabularies_of_samples(spec, samples, seed)
+
+
+def vocabularies_of_samples(spec: VisualSpec, samples, seed: int = 0) -> list[np.ndarray]:
+    """k-means++ / k-means vocabularies (k, 64), one per scale, of descriptor samples (n_s, 64)."""
+    out = []
+    for S, k in zip(samples, spec.words):
+        if len(S) < k:
+            raise ValueError(f"{len(S)} training descriptors are fewer than the {k} words asked for")
+        out.append(np.asarray(bow.kmeans(jax.random.PRNGKey(seed), S, k, spec.kmeans_iter).centres))
     return out
 
 
@@ -135,9 +143,8 @@ FIT_STAGES = ("descriptors", "vocabularies", "features", "choosing C", "final SV
 def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None, progress=None) -> VisualModel:
     """Train on views (N, H, W, 3) with class indices `labels` (N,). Several C values are chosen by
     3-fold CV over `groups` (e.g. source photo; default: every view its own group). `progress`:
-    called with (stage index, stage name) as each of FIT_STAGES starts."""
-    from iartec_jax.classify import validate
-
+    called with (stage index, stage name) as each of FIT_STAGES starts. Holds all views: a folder of
+    photographs trains in bounded memory through `vision.train.fit_photos`."""
     step = progress or (lambda i, name: None)
     y = np.asarray(labels)
     step(0, FIT_STAGES[0])
@@ -146,6 +153,16 @@ def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None, pr
     vocabs = vocabularies(spec, descs, seed)
     step(2, FIT_STAGES[2])
     F = features(spec, vocabs, views, descs)
+    return fit_features(spec, F, y, classes, vocabs, seed, groups, step)
+
+
+def fit_features(spec: VisualSpec, F, y, classes, vocabs, seed: int = 0, groups=None, step=None) -> VisualModel:
+    """The classifier's last stages on a feature matrix F (N, F) of `features`: C chosen by 3-fold
+    CV over `groups` when the spec gives several, then the normalisation and the final SVM."""
+    from iartec_jax.classify import validate
+
+    step = step or (lambda i, name: None)
+    y = np.asarray(y)
     best = {"C": spec.C[0]}
     if len(spec.C) > 1:
         step(3, FIT_STAGES[3])
@@ -163,10 +180,14 @@ def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None, pr
     return VisualModel(spec, list(classes), vocabs, norm, est, best)
 
 
+def predict_features(model: VisualModel, F) -> np.ndarray:
+    """Class indices (N,) of a feature matrix of `features`."""
+    return np.asarray(model.estimator.predict(np.asarray(nodes.normalize(model.norm, F))))
+
+
 def predict(model: VisualModel, views) -> np.ndarray:
     """Class indices (N,) of views."""
-    F = features(model.spec, model.vocabs, views)
-    return np.asarray(model.estimator.predict(np.asarray(nodes.normalize(model.norm, F))))
+    return predict_features(model, features(model.spec, model.vocabs, views))
 
 
 def evaluate_photos(model: VisualModel, photos, progress=None) -> dict:

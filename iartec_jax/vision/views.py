@@ -8,7 +8,6 @@ Images are float32 RGB in [0, 1], (H, W, 3); seeds make every view reproducible.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -46,22 +45,53 @@ def read_image(path) -> np.ndarray:
     return img
 
 
-@dataclass
 class Photo:
-    label: str
-    path: str
-    image: np.ndarray
+    """A labelled photograph. `image` (RGB float32 (H, W, 3) in [0, 1]) is the array given, or —
+    for a photo of a folder — read from `path` each time it is asked for, so a dataset of any size
+    holds no pixels until a view is cut (read it once per use)."""
+
+    __slots__ = ("label", "path", "_image", "shape")
+
+    def __init__(self, label: str, path: str, image: np.ndarray | None = None, shape=None):
+        self.label, self.path, self._image = label, path, image
+        self.shape = tuple(image.shape) if image is not None else shape
+
+    @property
+    def image(self) -> np.ndarray:
+        return self._image if self._image is not None else read_image(self.path)
+
+    def __repr__(self):
+        return f"Photo({self.label!r}, {self.path!r})"
+
+
+def check_image(path) -> tuple:
+    """(H, W) of a readable image file (to 8 px: decoded at 1/8 scale, which is fast for JPEG;
+    exact near MIN_SIDE); ImageError naming the file otherwise."""
+    import cv2
+
+    p = Path(path)
+    data = np.fromfile(p, np.uint8) if p.is_file() else None
+    img = cv2.imdecode(data, cv2.IMREAD_REDUCED_GRAYSCALE_8) if data is not None and data.size else None
+    if img is None:
+        raise ImageError(f"{p}: not a readable image")
+    H, W = img.shape[0] * 8, img.shape[1] * 8                      # within 8 px of the true size
+    if min(H, W) < MIN_SIDE + 8:                                      # near the limit: the exact size
+        H, W = read_image(p).shape[:2]
+    if min(H, W) < MIN_SIDE:
+        raise ImageError(f"{p}: {W}×{H} px is too small (need ≥ {MIN_SIDE} px per side)")
+    return H, W
 
 
 def load_folder(root) -> tuple[list[Photo], list[str]]:
-    """Photos of a dataset folder `<class>/<image files>` (classes = sorted folder names)."""
+    """Photos of a dataset folder `<class>/<image files>` (classes = sorted folder names). Every
+    file is checked readable here, before any work; pixels are read when a view is cut."""
     root = Path(root)
     if not root.is_dir():
         raise ImageError(f"{root}: not a folder (expected <class>/<image files>)")
     classes = sorted(p.name for p in root.iterdir() if p.is_dir() and any(f.suffix.lower() in EXTS for f in p.iterdir()))
     if not classes:
         raise ImageError(f"{root}: no class sub-folders with images ({', '.join(EXTS)})")
-    photos = [Photo(c, str(f), read_image(f)) for c in classes for f in sorted((root / c).iterdir())
+    photos = [Photo(c, str(f), shape=check_image(f)) for c in classes for f in sorted((root / c).iterdir())
               if f.suffix.lower() in EXTS]
     return photos, classes
 
@@ -126,31 +156,42 @@ def make_views(photos, n_per_photo: int, size: int, seed: int = 0, **kw):
     rng = np.random.default_rng(seed)
     out, labels, src = [], [], []
     for i, ph in enumerate(photos):
+        img = ph.image
         for _ in range(n_per_photo):
-            out.append(random_view(ph.image, size, rng, **kw))
+            out.append(random_view(img, size, rng, **kw))
             labels.append(ph.label)
             src.append(i)
     return np.stack(out), np.array(labels), np.array(src)
 
 
+def straddle(a, b, rng) -> np.ndarray:
+    """View a (size, size, 3) with the part beyond a random straight line replaced by view b: the
+    line keeps a's centre on a's side, 8–40 % of the side away from it (a view across a terrain
+    boundary that answers for its centre)."""
+    size = a.shape[0]
+    yy, xx = np.mgrid[0:size, 0:size] - (size - 1) / 2
+    th, d = rng.uniform(0, 2 * np.pi), rng.uniform(0.08, 0.4) * size
+    keep = (np.cos(th) * xx + np.sin(th) * yy) < d
+    return np.where(keep[..., None], a, b).astype(np.float32)
+
+
 def boundary_views(photos, n_per_photo: int, size: int, seed: int = 0, **kw):
     """Views that straddle a terrain boundary, for training windows to answer for their centre:
     (views (N, size, size, 3), labels (N,), photo index (N,)). Each is a view of photo i cut by a
-    random straight line that keeps the centre on i's side, 8–40 % of the side away from it; the
-    other side is a view of a photo of another class. Labelled by photo i's class."""
+    random straight line (straddle); the other side is a view of a photo of another class.
+    Labelled by photo i's class. Holds every photo's pixels at once: for small sets (a folder of
+    any size trains through `vision.train`, which keeps a bounded pool of other-class views)."""
     rng = np.random.default_rng(seed)
-    yy, xx = np.mgrid[0:size, 0:size] - (size - 1) / 2
+    imgs = [ph.image for ph in photos]
     out, labels, src = [], [], []
     for i, ph in enumerate(photos):
         others = [k for k, p in enumerate(photos) if p.label != ph.label]
         if not others:
             continue
         for _ in range(n_per_photo):
-            a = random_view(ph.image, size, rng, **kw)
-            b = random_view(photos[int(rng.choice(others))].image, size, rng, **kw)
-            th, d = rng.uniform(0, 2 * np.pi), rng.uniform(0.08, 0.4) * size
-            keep = (np.cos(th) * xx + np.sin(th) * yy) < d
-            out.append(np.where(keep[..., None], a, b))
+            a = random_view(imgs[i], size, rng, **kw)
+            b = random_view(imgs[int(rng.choice(others))], size, rng, **kw)
+            out.append(straddle(a, b, rng))
             labels.append(ph.label)
             src.append(i)
     if not out:
