@@ -247,12 +247,14 @@ def vote_decisions(model: Model, d) -> np.ndarray:
     return np.asarray(svm.vote(jnp.asarray(d, jnp.float32), n_classes, mc))
 
 
-def cross_validate(spec, data: Data, progress=None) -> dict:
+def cross_validate(spec, data: Data, progress=None, folds=None) -> dict:
     """Outer run-grouped CV (CrossValidationSplitter): per fold a grid search on the training runs,
     a fit, and predictions for the test runs. Returns the PerformanceSink metrics of the pooled
-    test predictions, per-fold accuracies, chosen parameters, train and predict times [s]."""
+    test predictions, per-fold accuracies, chosen parameters, train and predict times [s].
+    `folds` [(train, test) window indices] replaces the run-grouped folds (classify.protocol)."""
     cv = spec["nodes"]["CrossValidationSplitter"]
-    folds = validate.grouped_folds(data.y, data.groups, cv["splits"], cv["seed"])
+    if folds is None:
+        folds = validate.grouped_folds(data.y, data.groups, cv["splits"], cv["seed"])
     if len(folds) < 2:
         raise datasets.DatasetError("cross-validation needs at least 2 runs (of each class)")
     pred = np.full(len(data.y), -1)

@@ -24,6 +24,9 @@ def add_parser(sub) -> None:
 
     cv = c.add_parser("cv", help="run-grouped cross-validation: metrics, confusion-matrix PNG")
     common(cv)
+    cv.add_argument("--protocol", choices=("runs", "borealtc"), default="runs",
+                    help="runs (default): whole runs per fold, the honest test of new places; borealtc: the "
+                         "publication's pooled 5 s partitions, StratifiedKFold(5, shuffle, seed 21), for its table")
     cv.add_argument("--out", default="iartec-proprio-cv", help="folder for metrics.json and confusion.png")
     cv.set_defaults(func=cmd_cv)
 
@@ -87,7 +90,7 @@ def _summary(m, extra=None) -> dict:
 
 
 def cmd_cv(args) -> dict:
-    from iartec_jax.classify import chain, report
+    from iartec_jax.classify import protocol, report
     from iartec_jax.io import atomic_write_json
 
     spec = _spec(args)
@@ -96,19 +99,24 @@ def cmd_cv(args) -> dict:
         raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
     prog = Progress("folds", spec["nodes"]["CrossValidationSplitter"]["splits"])
     try:
-        m = chain.cross_validate(spec, data, progress=lambda i, n: prog.update(i))
+        m = protocol.cross_validate(spec, data, args.protocol, progress=lambda i, n: prog.update(i))
     except ValueError as e:
         raise CLIError(str(e)) from None
-    prog.close()
+    finally:
+        prog.close()
     out = Path(args.out)
     m.pop("prediction")
     atomic_write_json(out / "metrics.json", m)
+    what = "run-grouped CV" if args.protocol == "runs" else "BorealTC protocol (pooled 5 s partitions)"
     report.confusion_png(out / "confusion.png", m["confusion"], m["classes"],
-                         f"{Path(args.data).name}: run-grouped CV, accuracy {100 * m['accuracy']:.1f} %")
+                         f"{Path(args.data).name}: {what}, accuracy {100 * m['accuracy']:.1f} %")
     print(report.summary_text(m))
+    if args.protocol == "borealtc":
+        print(f"{what}: {plural(m['n_partitions'], 'partition')}; partitions of one run lie on both sides of a "
+              "split, so this rewards recognising runs already seen (the run-grouped default does not)")
     print(f"chosen parameters per fold: {m['params']}")
     print(f"→ {out}/metrics.json, {out}/confusion.png")
-    return _summary(m, dict(fold_accuracy=m["fold_accuracy"], train_time_s=m["train_time_s"],
+    return _summary(m, dict(protocol=args.protocol, fold_accuracy=m["fold_accuracy"], train_time_s=m["train_time_s"],
                             predict_time_s=m["predict_time_s"], out=str(out)))
 
 
