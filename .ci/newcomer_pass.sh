@@ -11,6 +11,17 @@ printf 'x,y\n0,0\n' > onept.csv
 mkdir -p emptydir folder_out
 python -c "import numpy as np; np.save('cost.npy', np.ones((8,8)))"
 echo "abc" > text.npy
+python - <<'PY'
+import numpy as np, os
+for c, f in (("grass", 3.0), ("tile", 17.0)):
+    for r in range(2):
+        os.makedirs(f"short/{c}", exist_ok=True)
+        t = np.arange(800) / 100.0
+        np.savetxt(f"short/{c}/run_{r:02d}.csv", np.c_[t, np.sin(2 * np.pi * f * t) + 0.1 * np.random.default_rng(r).standard_normal(800)],
+                   delimiter=",", header="t,vib", comments="", fmt="%.6g")
+    os.makedirs(f"photos/{c}", exist_ok=True)
+    open(f"photos/{c}/x.jpg", "w").write("not an image")
+PY
 n=0; bad=0
 check() {  # check OUTPUT_PATH -- command...
   local out="$1"; shift; shift
@@ -48,6 +59,9 @@ check cvout -- iartec classify proprio cv nosuchdir --out cvout
 check model -- iartec classify proprio train emptydir --out model
 check - -- iartec classify proprio eval nosuch.npz emptydir
 check selout -- iartec classify proprio select emptydir --out selout
+check cvout -- iartec classify proprio cv short --protocol borealtc --out cvout
+check vm.json -- iartec classify visual train photos --out vm
+check gaits.json -- iartec tune gait --terrains tile --screen 0 --out gaits.json
 check vm -- iartec classify visual train emptydir --out vm
 check vm -- iartec classify visual train emptydir --out vm --views -3
 check - -- iartec classify visual eval nosuch emptydir
