@@ -117,12 +117,12 @@ def screen_points(m: int) -> np.ndarray:
 
 def tune_gaits(sim: rollout.Sim, names, task: GaitTask = GaitTask(), base: G.GaitParams | None = None,
                iters: int = 20, lr: float = 0.1, seeds=(0, 1), screen: int = 8, progress=None) -> GaitResult:
-    """A gait per class: a forward screen of `screen` gaits (screen_points; the cost over walks
-    short and discontinuous enough in the gait that it has several basins, so one start is not
-    enough), then Adam (optax) per class from the best of them on the mean cost over worlds of
-    roughness `seeds`, every class and seed in one vmapped forward-mode gradient call per iteration. Rollouts
-    per class: len(seeds) per screened gait and per iteration. Returns the best x seen per class
-    (by its training cost)."""
+    """A gait per class: a forward screen of `screen` gaits (screen_points: the cost of a short
+    walk is discontinuous in the gait at contact events and has several basins, so one start is
+    not enough), then Adam (optax) per class from the best of them on the mean cost over worlds of
+    roughness `seeds`, every class and seed in one vmapped forward-mode gradient call per
+    iteration. Rollouts per class: len(seeds) per screened gait and per iteration. Returns the
+    best x seen per class (by its training cost)."""
     import optax
 
     base = start_gait() if base is None else base

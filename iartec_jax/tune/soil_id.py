@@ -80,7 +80,7 @@ class SoilId(NamedTuple):
     rollouts: int
     stderr: dict
     start_loss: float
-    trace: list = []
+    trace: tuple = ()
 
 
 def read_walk(path) -> WalkRecord:
@@ -290,7 +290,8 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
     trace = []                  # (rollouts so far, best loss so far) after every replay
 
     def note(f):
-        trace.append((len(trace) + 1, min(f, trace[-1][1]) if trace else f))
+        prev = trace[-1][1] if trace else math.inf
+        trace.append((len(trace) + 1, f if f < prev else prev))       # a NaN loss never becomes the best
         return f
 
     def loss(th):
@@ -385,4 +386,4 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
     stderr = {f: float(sd[i]) for i, f in enumerate(IDENTIFIED)}
     for f, (lo, hi) in soils.RANGES.items():
         soil[f] = float(min(max(soil[f], lo), hi))
-    return SoilId(soil, IDENTIFIED, history, rollouts, stderr, start_loss, trace)
+    return SoilId(soil, IDENTIFIED, history, rollouts, stderr, start_loss, tuple(trace))
