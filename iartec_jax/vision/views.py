@@ -22,16 +22,24 @@ class ImageError(ValueError):
     """An unreadable or unusable image or dataset folder (the message names the file)."""
 
 
+def _decode(p: Path, flag: int) -> np.ndarray:
+    """The OpenCV decode of file p with `flag`; ImageError naming the file if it is not an image."""
+    import cv2
+
+    data = np.fromfile(p, np.uint8) if p.is_file() else None
+    img = cv2.imdecode(data, flag) if data is not None and data.size else None
+    if img is None:
+        raise ImageError(f"{p}: not a readable image")
+    return img
+
+
 def read_image(path) -> np.ndarray:
     """RGB float32 (H, W, 3) in [0, 1] of an image file (grey images are repeated to 3 channels,
     alpha dropped, 16-bit scaled)."""
     import cv2
 
     p = Path(path)
-    data = np.fromfile(p, np.uint8) if p.is_file() else None
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data is not None and data.size else None
-    if img is None:
-        raise ImageError(f"{p}: not a readable image")
+    img = _decode(p, cv2.IMREAD_UNCHANGED)
     scale = 65535.0 if img.dtype == np.uint16 else 255.0
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, 2)
@@ -50,11 +58,10 @@ class Photo:
     for a photo of a folder — read from `path` each time it is asked for, so a dataset of any size
     holds no pixels until a view is cut (read it once per use)."""
 
-    __slots__ = ("label", "path", "_image", "shape")
+    __slots__ = ("label", "path", "_image")
 
-    def __init__(self, label: str, path: str, image: np.ndarray | None = None, shape=None):
+    def __init__(self, label: str, path: str, image: np.ndarray | None = None):
         self.label, self.path, self._image = label, path, image
-        self.shape = tuple(image.shape) if image is not None else shape
 
     @property
     def image(self) -> np.ndarray:
@@ -70,10 +77,7 @@ def check_image(path) -> tuple:
     import cv2
 
     p = Path(path)
-    data = np.fromfile(p, np.uint8) if p.is_file() else None
-    img = cv2.imdecode(data, cv2.IMREAD_REDUCED_GRAYSCALE_8) if data is not None and data.size else None
-    if img is None:
-        raise ImageError(f"{p}: not a readable image")
+    img = _decode(p, cv2.IMREAD_REDUCED_GRAYSCALE_8)
     H, W = img.shape[0] * 8, img.shape[1] * 8                      # within 8 px of the true size
     if min(H, W) < MIN_SIDE + 8:                                      # near the limit: the exact size
         H, W = read_image(p).shape[:2]
@@ -91,9 +95,10 @@ def load_folder(root) -> tuple[list[Photo], list[str]]:
     classes = sorted(p.name for p in root.iterdir() if p.is_dir() and any(f.suffix.lower() in EXTS for f in p.iterdir()))
     if not classes:
         raise ImageError(f"{root}: no class sub-folders with images ({', '.join(EXTS)})")
-    photos = [Photo(c, str(f), shape=check_image(f)) for c in classes for f in sorted((root / c).iterdir())
-              if f.suffix.lower() in EXTS]
-    return photos, classes
+    files = [(c, f) for c in classes for f in sorted((root / c).iterdir()) if f.suffix.lower() in EXTS]
+    for _, f in files:
+        check_image(f)
+    return [Photo(c, str(f)) for c, f in files], classes
 
 
 def ground_homography(cam: camera.Camera, extent, tex_shape) -> np.ndarray:
@@ -213,16 +218,3 @@ def tiles(img, size: int) -> np.ndarray:
     y0, x0 = (H - ny * size) // 2, (W - nx * size) // 2
     out = [img[y0 + i * size: y0 + (i + 1) * size, x0 + j * size: x0 + (j + 1) * size] for i in range(ny) for j in range(nx)]
     return np.stack(out).astype(np.float32)
-
-
-def training_views(photos, classes, n_views: int, size: int, boundary: int = 0, seed: int = 0):
-    """The training set of `iartec classify visual train`: `n_views` augmented views per photo
-    (make_views) followed by `boundary` boundary views per photo (boundary_views, seed + 1).
-    Returns (views (N, size, size, 3), class indices (N,) into `classes`, photo index (N,),
-    n_plain: how many of them are plain views)."""
-    V, lab, src = make_views(photos, n_views, size, seed)
-    n_plain = len(V)
-    if boundary > 0:
-        Vb, lb, sb = boundary_views(photos, boundary, size, seed + 1)
-        V, lab, src = np.concatenate([V, Vb]), np.concatenate([lab, lb]), np.concatenate([src, sb])
-    return V, np.array([list(classes).index(v) for v in lab]), src, n_plain
