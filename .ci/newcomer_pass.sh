@@ -60,6 +60,7 @@ check model -- iartec classify proprio train emptydir --out model
 check - -- iartec classify proprio eval nosuch.npz emptydir
 check selout -- iartec classify proprio select emptydir --out selout
 check cvout -- iartec classify proprio cv short --protocol borealtc --out cvout
+check - -- iartec classify proprio cv short --out bad.csv
 check vm.json -- iartec classify visual train photos --out vm
 check gaits.json -- iartec tune gait --terrains tile --screen 0 --out gaits.json
 check vm -- iartec classify visual train emptydir --out vm

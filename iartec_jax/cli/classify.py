@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, plural
+from iartec_jax.cli.common import CLIError, Progress, check_output_folders, plural
 
 
 def add_parser(sub) -> None:
@@ -93,6 +93,7 @@ def cmd_cv(args) -> dict:
     from iartec_jax.classify import protocol, report
     from iartec_jax.io import atomic_write_json
 
+    check_output_folders(out=args.out)
     spec = _spec(args)
     data = _load(args.data, spec)
     if len(data.classes) < 2:
@@ -185,6 +186,7 @@ def cmd_select(args) -> dict:
 
     from iartec_jax.classify import datasets, report, select
 
+    check_output_folders(out=args.out)
     spec = _spec(args)
     try:
         lengths = [float(v) for v in args.windows.split(",") if v.strip()]

@@ -25,6 +25,14 @@ def check_outputs(**flags) -> None:
             raise CLIError(f"{name} {p}: output folder {p.parent} does not exist")
 
 
+def check_output_folders(**flags) -> None:
+    """Check output folders before any work (flag name → path, None skipped): an existing path
+    that is not a folder is a CLIError naming the flag."""
+    for flag, path in flags.items():
+        if path is not None and Path(path).exists() and not Path(path).is_dir():
+            raise CLIError(f"--{flag.replace('_', '-')} {path}: is a file (it names a folder)")
+
+
 def plural(n: int, word: str, many: str | None = None) -> str:
     """'1 group', '3 groups' (or `many` for an irregular plural)."""
     return f"{n} {word if n == 1 else (many or word + 's')}"

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, check_outputs, plural
+from iartec_jax.cli.common import CLIError, Progress, check_output_folders, check_outputs, plural
 
 
 def add_classify_parser(s) -> None:
@@ -254,6 +254,7 @@ def cmd_mosaic(args) -> dict:
 
     if args.n < 1 or args.size < 32 or args.regions < 1:
         raise CLIError("--n, --regions must be ≥ 1 and --size ≥ 32")
+    check_output_folders(out=args.out)
     photos, classes = _photos(args.data)
     out = Path(args.out)
     for k in range(args.n):

@@ -113,3 +113,16 @@ def test_figures_carry_their_keys(monkeypatch, tmp_path):
     runs.plot_walk(tmp_path / "w.png", res)
     legend = seen["fig"].axes[2].get_legend()
     assert legend is not None and [t.get_text() for t in legend.get_texts()] == ["lf", "lm", "lr", "rf", "rm", "rr"]
+
+
+@pytest.mark.parametrize("argv", [["classify", "proprio", "cv", "DATA", "--out", "FILE"],
+                                  ["classify", "proprio", "select", "DATA", "--out", "FILE"],
+                                  ["classify", "visual", "mosaic", "DATA", "--out", "FILE"]])
+def test_output_folder_named_as_a_file(tmp_path, capsys, argv):
+    (tmp_path / "d" / "a").mkdir(parents=True)
+    f = tmp_path / "taken.csv"
+    f.write_text("x\n")
+    argv = [str(tmp_path / "d") if a == "DATA" else str(f) if a == "FILE" else a for a in argv]
+    assert main(argv) == 2
+    assert "is a file (it names a folder)" in capsys.readouterr().err
+    assert f.read_text() == "x\n"
