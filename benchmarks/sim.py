@@ -64,6 +64,7 @@ def peer_numpy_loop(n_steps: int, seed: int = 0) -> float:
     dt = m.opt.timestep
     t0 = time.perf_counter()
     for k in range(n_steps):
+        mujoco.mj_kinematics(m, d)              # the points where they are now, as the walker does
         low = np.concatenate([d.xpos[feet], d.xpos[1] + corners @ d.xmat[1].reshape(3, 3).T]) - ez
         u = np.clip((low[:, :2] - org) / hc, 0, np.array(hh.shape[::-1]) - 1.001)
         i0 = u.astype(int)

@@ -2,7 +2,8 @@
 forward rollout measured in the same run: the full mission cost (planner → path → controller → MJX
 walk; reverse mode), a walk's cost of transport w.r.t. gait and soil (reverse mode, and forward
 mode with 1 and 4 tangents: the soil identification's Jacobian is forward mode), and the route
-cost of the Λ tuning (navfn adjoint). Batch 1 and a vmapped batch.
+cost of the Λ tuning (navfn adjoint); and bare mjx.step calls, forward and reverse, for the
+physics engine's own ratio. Batch 1 and a vmapped batch.
 Usage: python benchmarks/tune.py [--seconds 2] [--batch 4] [--json]
 """
 from __future__ import annotations
@@ -62,6 +63,17 @@ def main(argv=None):
         return rollout.metrics(sim, log)["cost_of_transport"]
 
     th = jnp.array([0.085, 0.97, 0.225, 1.0])
+    # MJX alone: the same number of bare mjx.step calls (no soil, no controller, no sensors), so
+    # the walk's ratio can be read against the physics engine's own reverse-mode cost
+    from mujoco import mjx
+
+    def bare(q):
+        d0 = sim.dx0.replace(qvel=sim.dx0.qvel.at[0].set(q[0]))
+        d, _ = jax.lax.scan(lambda d, _: (mjx.step(sim.mx, d), None), d0, None, length=n_steps)
+        return jnp.sum(d.qpos ** 2)
+
+    q0 = jnp.array([0.1])
+    add(f"bare mjx.step scan, reverse ({n_steps} steps)", _time(jax.jit(bare), q0), _time(jax.jit(jax.grad(bare)), q0))
     fwd = _time(jax.jit(cot), th)
     add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jax.jit(jax.grad(cot)), th))
     add("walk CoT, forward mode 1 tangent", fwd, _time(jax.jit(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))

@@ -8,7 +8,7 @@
 - proprio.{npz,json}: the default node chain (`classify.chain`) on simulated walks (`sim.runs`) on
   each terrain class, with the mission's speeds and turn rates, at the mission's log rate;
   run-grouped cross-validation accuracy recorded.
-Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 6]
+Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12]
        [--views-per-photo 8] [--skip-visual] [--skip-proprio] [--json]
 """
 from __future__ import annotations
@@ -133,7 +133,7 @@ def train_proprio(out, walks_per_class, seed=0) -> dict:
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
-    ap.add_argument("--walks-per-class", type=int, default=6)
+    ap.add_argument("--walks-per-class", type=int, default=12)
     ap.add_argument("--views-per-photo", type=int, default=8)
     ap.add_argument("--skip-visual", action="store_true")
     ap.add_argument("--skip-proprio", action="store_true")

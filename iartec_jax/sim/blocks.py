@@ -49,6 +49,7 @@ def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps
 
     def body(carry, _):
         d, s = carry
+        d = mjx.kinematics(mx, d)               # the feet where they are now (see rollout.walker)
         com = d.xipos[feet]
         low = d.xpos[feet] - jnp.array([0.0, 0.0, radius])   # the spheres' lowest points
         s, f = step_feet(s, low)
@@ -144,6 +145,7 @@ def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *
 
     def body(carry, _):
         d, state = carry
+        d = mjx.kinematics(mx, d)               # the feet where they are now (see rollout.walker)
         low = d.xpos[feet] - jnp.array([0.0, 0.0, radius])
         state, f = ptp_feet_step(params, state, low.astype(jnp.float32), jnp.zeros(6), dt, grid=grid, shape=shape,
                                  smooth=smooth)

@@ -256,7 +256,12 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
 
     def physics(carry, _, c, g):
         d, contact, e, clk = carry
-        contact, xfrc, f, low, sink = foot_contact(d, contact)
+        # the soil acts where the points are now: MJX's data after a step carry the kinematics
+        # (xpos, xmat) of the step's start, one step behind qpos; a soil force computed there lags
+        # the motion by a step, and on stiff floors that lag made the feet chatter (tile: 6–20
+        # touchdowns per foot per gait cycle, the sinkage jumping by up to 8 mm within one 2 ms
+        # step; now one touchdown per stance). Costs one kinematics pass (~15 % of a step).
+        contact, xfrc, f, low, sink = foot_contact(mjx.kinematics(mx, d), contact)
         scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
         gp = params.gait if g is None else g
         t_gait = d.time if g is None else clk * gp.cycle
@@ -272,7 +277,7 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         c = jnp.asarray(c, dtype)
         v_feet, v_body = foot_velocity(d), d.qvel[:3]
         (d, contact, e, clk), (f, low, sink) = jax.lax.scan(
-            lambda cr, x: physics(cr, x, c, gait), (d, contact, jnp.zeros((), dtype), clk), None, length=K)
+            jax.checkpoint(lambda cr, x: physics(cr, x, c, gait)), (d, contact, jnp.zeros((), dtype), clk), None, length=K)
         f, low, sink = f[-1], low[-1], sink[-1]
         # accelerometers read the mean acceleration over the sample period (anti-aliased)
         acc = (foot_velocity(d) - v_feet) / (K * dt)

@@ -223,7 +223,7 @@ def test_replan_on_random_obstacle_fields(seed, factored):
     """Plain scheme: equal to a full solve. Factored: the non-monotone update's converged state
     depends a little on the sweep order; within 2e-4 relative of a full solve."""
     rng = np.random.default_rng(100 + seed)
-    n = int(rng.integers(40, 120))
+    n = 53 if seed % 2 else 101           # two sizes, odd and not a power of two: shared compilations
     J = rng.uniform(1.0, 3.0, (n, n)).astype(np.float32)
     J[rng.random((n, n)) < 0.05] = np.inf
     goal = (float(rng.uniform(2, n - 3)), float(rng.uniform(2, n - 3)))

@@ -126,3 +126,18 @@ def test_bad_arguments(walks):
                               jax.random.split(jax.random.PRNGKey(0), 2), 50)
     with pytest.raises(ValueError, match="divide the physics rate"):
         rollout.make_sim(rate=300.0)
+
+
+def test_stance_on_tile_is_smooth(walks):
+    """No chatter on a rigid floor: each foot touches down once per stance and its sinkage changes
+    smoothly while it stands (before the soil force was taken where the feet are now, tile feet
+    bounced 6–20 times per gait cycle, their sinkage jumping by millimetres between samples)."""
+    s, _, log = walks
+    keep = log.t[0] > s.ramp_time + 0.5
+    c, z = log.contact[0][keep] > 0, log.sinkage[0][keep]
+    cycles = (log.t[0][keep][-1] - log.t[0][keep][0]) / float(rollout.sim_params().gait.cycle)
+    touchdowns = np.sum(~c[:-1] & c[1:], 0) / cycles
+    assert touchdowns.max() <= 1.5, touchdowns
+    steady = c[2:] & c[1:-1] & c[:-2]                       # samples inside a stance
+    jerk = np.abs(z[2:] - 2 * z[1:-1] + z[:-2])[steady]      # second difference [m]
+    assert np.percentile(jerk, 95) < 1e-3 and z[c].mean() < 0.006, (np.percentile(jerk, 95), z[c].mean())
