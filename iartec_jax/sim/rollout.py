@@ -260,7 +260,7 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         # (xpos, xmat) of the step's start, one step behind qpos; a soil force computed there lags
         # the motion by a step, and on stiff floors that lag made the feet chatter (tile: 6–20
         # touchdowns per foot per gait cycle, the sinkage jumping by up to 8 mm within one 2 ms
-        # step; now one touchdown per stance). Costs one kinematics pass (~15 % of a step).
+        # step; now one touchdown per stance). Costs one kinematics pass (~19 % more forward time).
         contact, xfrc, f, low, sink = foot_contact(mjx.kinematics(mx, d), contact)
         scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
         gp = params.gait if g is None else g
