@@ -7,6 +7,7 @@ Usage: python experiments/stance_smoothness.py [--terrains tile,pavement,grass,s
 """
 from __future__ import annotations
 
+import argparse
 import json
 
 import jax
@@ -32,14 +33,20 @@ def stance_stats(sim, log, cycle: float, settle: float) -> dict:
                 sinkage_max_mm=float(z[c].max() * 1e3), second_difference_p95_mm=float(np.percentile(jerk, 95) * 1e3))
 
 
+def _terrains(text: str) -> list:
+    names = [n for n in text.split(",") if n]
+    unknown = [n for n in names if n not in world.TERRAINS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"unknown {unknown or text!r} (built-in: {', '.join(sorted(world.TERRAINS))})")
+    return names
+
+
 def main(argv=None):
     ap = expargs.parser(__doc__)
-    ap.add_argument("--terrains", default="tile,pavement,grass,sand")
-    a, out = expargs.parse(ap, argv, "stance_out")
-    names = [n for n in a.terrains.split(",") if n]
-    unknown = [n for n in names if n not in world.TERRAINS]
-    if unknown:
-        ap.error(f"--terrains: unknown {unknown} (built-in: {sorted(world.TERRAINS)})")
+    ap.add_argument("--terrains", default="tile,pavement,grass,sand", type=_terrains,
+                    help="comma-separated built-in terrains (default tile,pavement,grass,sand)")
+    a, out = expargs.parse(ap, argv, "stance_out")             # a bad --terrains fails before --out is made
+    names = a.terrains
     sim = rollout.make_sim(rate=500.0, ramp_time=0.5)
     p = rollout.sim_params(noise=0.0)
     n_steps = 2000
