@@ -5,10 +5,13 @@
   photograph of a folder `<class>/<image>` (default ../shared/data/textures) laid on flat ground at
   random poses, pans, texture scales, lighting, blur and noise; accuracy on photographs held out
   (half of each class's photographs) is measured first and recorded, then the model is refitted on all.
-- proprio.{npz,json}: the default node chain (`classify.chain`) on simulated walks (`sim.runs`) on
-  each terrain class, with the mission's speeds and turn rates, at the mission's log rate;
-  run-grouped cross-validation accuracy recorded.
-Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12]
+- proprio.{npz,json} and feet/<leg>.{npz,json}: the default node chain (`classify.chain`), without
+  the heading and temperature channels (`mission.practice.HISTORY_CHANNELS`), on the whole body's
+  channels, and one per leg on that leg's channels in one-gait-cycle windows (`mission.feet`),
+  trained on closed-loop practice walks (`mission.practice`: the loop's path follower on random
+  paths over worlds of patches of the classes, at the loop's rate and speed); walk-grouped
+  cross-validation accuracy per window recorded.
+Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12] [--seconds 30]
        [--views-per-photo 8] [--skip-visual] [--skip-proprio] [--json]
 """
 from __future__ import annotations
@@ -16,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -34,6 +36,7 @@ VISUAL_SPEC = terrain.VisualSpec(pipeline="fused", size=PATCH, scales=(1.0, 1.5)
                                  kmeans_iter=30, vocab_sample=20000, C=(0.01, 0.1, 1.0))
 MISSION_TERRAINS = ("tile", "pavement", "grass", "sand", "gravel")
 MISSION_RATE = 50.0
+FEET_C = (0.003, 0.03)
 
 
 def photo_patches(photo, n_views: int, rng, head=remote.HeadCamera(), cell: float = 0.25, per_view: int = 40):
@@ -104,36 +107,58 @@ def _shrink(img, side: int = 256):
     return cv2.resize(img, (side, side), interpolation=cv2.INTER_AREA) if s > side else img
 
 
-def train_proprio(out, walks_per_class, seed=0) -> dict:
-    from iartec_jax.classify import chain, datasets, model, spec as cspec
-    from iartec_jax.sim import runs
+def train_proprio(out, walks_per_class, seconds, seed=0) -> dict:
+    """Whole-body and per-foot models on closed-loop practice walks over patch worlds (`mission.practice`)."""
+    from iartec_jax.classify import chain, model, spec as cspec
+    from iartec_jax.mission import feet, practice
 
-    plan = runs.batch_plan(walks_per_class * len(MISSION_TERRAINS), list(MISSION_TERRAINS), seed=seed,
-                           speed=(0.12, 0.25), lateral=0.0, turn=0.4)
-    sim = runs.batch_sim(MISSION_RATE, "penalty", plan, 20.0)
-    spec = cspec.load_spec(None)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        runs.run_batch(sim, plan, 20.0, tmp, chunk=10,
-                       progress=lambda i: print(f"  walks {i}/{len(plan)}", file=sys.stderr, flush=True))
-        print(f"proprio: {len(plan)} walks simulated in {time.perf_counter() - t0:.0f} s", flush=True)
-        rs, classes = datasets.load_dataset(tmp, min_seconds=spec["source"]["min_seconds"])
-        data = chain.extract(spec, rs, classes)
-    cv = chain.cross_validate(spec, data)
-    print(f"proprio: run-grouped CV accuracy {100 * cv['accuracy']:.1f} % (balanced {100 * cv['balanced_accuracy']:.1f} %)",
-          flush=True)
+    t0 = time.perf_counter()
+    n = walks_per_class * len(MISSION_TERRAINS)
+    walks = practice.practice_walks(MISSION_TERRAINS, walks=n, seconds=seconds, seed=seed,
+                                    progress=lambda i, k: print(f"  practice walks {i}/{k}", file=sys.stderr, flush=True))
+    fc = np.concatenate([w.foot_class for w in walks])
+    share = {c: float(np.mean(fc == i)) for i, c in enumerate(walks[0].names)}
+    print(f"proprio: {n} practice walks of {seconds:g} s simulated in {time.perf_counter() - t0:.0f} s; foot time per class "
+          + ", ".join(f"{c} {100 * v:.0f} %" for c, v in share.items())
+          + f"; all six feet on one class {100 * np.mean(np.all(fc == fc[:, :1], 1)):.0f} % of the time", flush=True)
+    classes = sorted(MISSION_TERRAINS)
+    spec = practice.practice_spec(cspec.load_spec(None))
+    runs = practice.body_runs(walks, spec["source"]["window"])
+    data = chain.extract(spec, runs, classes)
+    cvs = spec["nodes"]["CrossValidationSplitter"]
+    folds = practice.window_folds(data, practice.walk_folds(runs, cvs["splits"], cvs["seed"]))
+    cv = chain.cross_validate(spec, data, folds=folds)
+    print(f"proprio (whole body, all feet on one class): walk-grouped CV accuracy per window "
+          f"{100 * cv['window_accuracy']:.1f} %, "
+          f"smoothed {100 * cv['accuracy']:.1f} % (balanced {100 * cv['balanced_accuracy']:.1f} %)", flush=True)
     mdl = chain.fit(spec, data)
-    prov = dict(trained_by="experiments/train_mission_models.py", simulated_walks=len(plan), seconds=20.0,
-                log_rate=MISSION_RATE, terrains=list(MISSION_TERRAINS), seed=seed, cv_accuracy=float(cv["accuracy"]),
+    base = dict(trained_by="experiments/train_mission_models.py", practice_walks=n, seconds=seconds,
+                log_rate=MISSION_RATE, terrains=list(MISSION_TERRAINS), seed=seed, foot_time_share=share,
+                walks="closed-loop practice walks over patch worlds (iartec_jax.mission.practice), mission LoopConfig defaults")
+    prov = dict(base, cv_accuracy=float(cv["accuracy"]), cv_window_accuracy=float(cv["window_accuracy"]),
                 cv_balanced_accuracy=float(cv["balanced_accuracy"]))
     model.save(mdl, out / "proprio", prov)
-    return prov
+
+    def leg_done(i, k, leg, c):
+        print(f"feet: {leg} walk-grouped CV accuracy per window {100 * c['window_accuracy']:.1f} % "
+              f"(balanced {100 * c['balanced_accuracy']:.1f} %)", flush=True)
+
+    fspec = cspec.load_spec(None)
+    # a coarser C grid for the six leg chains (each CV is 5 outer folds of a grid search): the
+    # whole-body search above is flat from C = 0.003 up
+    fspec["nodes"]["SVM"]["C"] = list(FEET_C)
+    fspec["nodes"]["CrossValidationSplitter"]["inner_splits"] = 3
+    fm, legcv = feet.fit(fspec, walks, classes, progress=leg_done)
+    leg_acc = {leg: float(c["window_accuracy"]) for leg, c in legcv.items()}
+    feet.save(fm, out / "feet", dict(base, cv_window_accuracy=leg_acc))
+    return dict(prov, feet_cv_window_accuracy=leg_acc)
 
 
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
     ap.add_argument("--walks-per-class", type=int, default=12)
+    ap.add_argument("--seconds", type=float, default=30.0, help="length of each practice walk [s]")
     ap.add_argument("--views-per-photo", type=int, default=8)
     ap.add_argument("--skip-visual", action="store_true")
     ap.add_argument("--skip-proprio", action="store_true")
@@ -142,7 +167,7 @@ def main(argv=None):
     if not a.skip_visual:
         res["visual"] = train_visual(a.photos, out, a.views_per_photo)
     if not a.skip_proprio:
-        res["proprio"] = train_proprio(out, a.walks_per_class)
+        res["proprio"] = train_proprio(out, a.walks_per_class, a.seconds)
     if a.json:
         print(json.dumps(res, separators=(",", ":")))
     return res

@@ -4,7 +4,8 @@ While walking, every sample in which a foot is in contact with the ground adds t
 buffer of the cell under the foot. A cell's buffer is closed when no foot has touched it for
 `close_after` [s] (a gait cycle: a swing foot comes back); then the short-range classifier
 (`classify.chain`) labels the proprioceptive channels over the time span the feet were in the
-cell, and the cell's interaction metrics are recorded:
+cell (or, with per-foot models, `feet.classify_cells`: each leg's chain over its own stances in
+the cell), and the cell's interaction metrics are recorded:
 - sinkage [m]: mean sinkage of the feet in contact in the cell;
 - slip [m/s]: mean horizontal speed of those contact points (0 for a foot that grips);
 - vibration [m/s²]: RMS of the body accelerometers (mean removed) over the span;
@@ -147,9 +148,18 @@ def classify_spans(model, log: dict, spans) -> list[tuple[int, float]]:
     return out
 
 
-def observe(model, log: dict, closing) -> list[CellObs]:
-    """CellObs of the cells being closed (output of `update`)."""
+def observe(model, log: dict, closing, feet=None) -> list[CellObs]:
+    """CellObs of the cells being closed (output of `update`): labelled by the per-foot models
+    `feet` (`feet.FeetModel`) when given, else by the whole-body chain `model` over the cell's span
+    (None: unlabelled)."""
+    from iartec_jax.mission import feet as feet_mod
+
     mets = [cell_metrics(log, touches) for _, touches in closing]
-    labels = classify_spans(model, log, [(t0, t1) for _, t0, t1 in mets]) if model is not None else [(-1, 0.0)] * len(mets)
+    if feet is not None:
+        labels = feet_mod.classify_cells(feet, log, [touches for _, touches in closing])
+    elif model is not None:
+        labels = classify_spans(model, log, [(t0, t1) for _, t0, t1 in mets])
+    else:
+        labels = [(-1, 0.0)] * len(mets)
     return [CellObs(cell=key, t0=t0, t1=t1, n_contacts=len(touches), metrics=met, local_class=cls, local_confidence=conf)
             for (key, touches), (met, t0, t1), (cls, conf) in zip(closing, mets, labels)]

@@ -99,12 +99,14 @@ class RunTrace:
 
 
 @functools.lru_cache(maxsize=4)
-def _sim(rate: float):
+def loop_sim(rate: float) -> rollout.Sim:
+    """The loop's Sim at log rate `rate` [Hz] (one object per rate: its compiled walks are shared)."""
     return rollout.make_sim(rate=rate)
 
 
 @functools.lru_cache(maxsize=4)
-def _params(noise: float):
+def loop_params(noise: float) -> walk.Static:
+    """The loop's SimParams (default tripod, sensor-noise scale `noise`), wrapped for `walk.segment_fn`."""
     return walk.Static(rollout.sim_params("tripod", noise=noise))
 
 
@@ -197,8 +199,8 @@ def _look(trace: RunTrace, models, cfg, ground, pose, z, t, k, true_names, rng):
 def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, progress=None) -> list[RunTrace]:
     """Run one batch: run i walks missions[i] (worlds of one shape) with seed seeds[i]. Returns the traces."""
     R = len(missions)
-    sim = _sim(float(cfg.rate))
-    params = _params(float(cfg.noise))
+    sim = loop_sim(float(cfg.rate))
+    params = loop_params(float(cfg.noise))
     vis = list(models.visual.classes)
     gs = [m.grid for m in missions]
     if len({g.shape for g in gs}) != 1:
@@ -286,14 +288,15 @@ def _feel(tr: RunTrace, models, cfg, store, g, true_names, vis, final: bool) -> 
     closing = local.update(tr.tracker, g, lg, cfg.close_after, final=final)
     if not closing:
         return
-    obs = local.observe(models.proprio, lg, closing)
+    obs = local.observe(models.proprio, lg, closing, models.feet)
+    local_classes = models.feet.classes if models.feet is not None else models.proprio.classes
     cm = remote.map_classes(tr.remote, cfg.min_weight)
     cc = G.cell_centres(g)
     rows = []
     for o in obs:
         ix, iy = o.cell
         rc = vis[int(cm[iy, ix])] if tr.iartec and cm[iy, ix] >= 0 else None
-        lc = models.proprio.classes[o.local_class] if o.local_class >= 0 else None
+        lc = local_classes[o.local_class] if o.local_class >= 0 else None
         rows.append(dict(cell=o.cell, xy=cc[iy, ix], true_class=true_names[iy, ix], obs=o, local_class=lc,
                          remote_class=rc, remote_confidence=float(tr.remote.weight[iy, ix]) if rc else None))
         tr.cells.append(dict(cell=o.cell, t0=o.t0, t1=o.t1, metrics=o.metrics, local_class=lc, remote_class=rc,

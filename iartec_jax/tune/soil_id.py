@@ -246,8 +246,11 @@ def compiled(sim, n_steps: int):
     longer than all of identification's forward replays together."""
     r = functools.partial(_residuals, sim, n_steps)
     loss = jax.jit(lambda th, *a: jnp.mean(r(th, *a) ** 2))
-    jac = jax.jit(lambda th, *a: (r(th, *a), jax.jacfwd(lambda q: r(q, *a))(th)))
-    return loss, jac
+    def jac(th, *a):                    # residuals and Jacobian from one forward-mode pass (the primal rides along)
+        J, res = jax.jacfwd(lambda q: (lambda v: (v, v))(r(q, *a)), has_aux=True)(th)
+        return res, J
+
+    return loss, jax.jit(jac)
 
 
 @functools.lru_cache(maxsize=4)
