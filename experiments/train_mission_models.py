@@ -154,12 +154,29 @@ def train_proprio(out, walks_per_class, seconds, seed=0) -> dict:
     return dict(prov, feet_cv_window_accuracy=leg_acc)
 
 
+def _at_least(lo, kind):
+    """argparse type: a finite number of `kind` ≥ lo (checked before the output folder is made)."""
+    import argparse
+    import math
+
+    def conv(v):
+        try:
+            x = kind(v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {v!r}") from None
+        if not math.isfinite(x) or x < lo:
+            raise argparse.ArgumentTypeError(f"must be at least {lo:g}, got {v}")
+        return x
+
+    return conv
+
+
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
-    ap.add_argument("--walks-per-class", type=int, default=12)
-    ap.add_argument("--seconds", type=float, default=30.0, help="length of each practice walk [s]")
-    ap.add_argument("--views-per-photo", type=int, default=8)
+    ap.add_argument("--walks-per-class", type=_at_least(1, int), default=12)
+    ap.add_argument("--seconds", type=_at_least(2.0, float), default=30.0, help="length of each practice walk [s] (≥ 2)")
+    ap.add_argument("--views-per-photo", type=_at_least(1, int), default=8)
     ap.add_argument("--skip-visual", action="store_true")
     ap.add_argument("--skip-proprio", action="store_true")
     a, out = expargs.parse(ap, argv, str(ROOT / "iartec_jax" / "data" / "models"))
