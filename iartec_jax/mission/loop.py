@@ -10,8 +10,9 @@ Every `image_every` seconds of walking, for each run of a batch:
    changed) and the path from the robot's position (`plan.path.extract`);
 4. walking: the path follower drives the MJX robot on soil for the next period (`walk.segment_fn`,
    all runs of the batch in one vmapped call);
-5. local acquisition: cells the feet have left are closed, classified by the proprioceptive chain,
-   their metrics recorded (`local`), and associated with the remote class (`store`).
+5. local acquisition: cells the feet have left are closed, classified by what each foot felt there
+   (`feet`: one chain per leg; the whole-body chain where no per-foot models are given), their
+   metrics recorded (`local`), and associated with the remote class (`store`).
 The batch ends when every run is within `goal_tol` of its goal or after `max_time`.
 Units: m, s, rad.
 """
