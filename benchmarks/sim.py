@@ -1,5 +1,5 @@
 """Simulation benchmark: batched soil-coupled MJX walks (env-steps/s at batch 1, 64, 256, 1024,
-forward and with reverse-mode gradients) against (a) MuJoCo C `mj_step` in a Python loop with the
+forward and with reverse-mode gradients) against (a) MuJoCo C `mj_step1`/`mj_step2` in a Python loop with the
 same penalty-soil forces computed in numpy each step (what a user would write today; one process
 per core, all cores) and (b) `mujoco.rollout` of the same robot with MuJoCo's rigid contacts on a
 floor (an upper bound without soil), all on this machine in this run.
@@ -64,7 +64,7 @@ def peer_numpy_loop(n_steps: int, seed: int = 0) -> float:
     dt = m.opt.timestep
     t0 = time.perf_counter()
     for k in range(n_steps):
-        mujoco.mj_kinematics(m, d)              # the points where they are now, as the walker does
+        mujoco.mj_step1(m, d)                   # the points where they are now (the walker's split step)
         low = np.concatenate([d.xpos[feet], d.xpos[1] + corners @ d.xmat[1].reshape(3, 3).T]) - ez
         u = np.clip((low[:, :2] - org) / hc, 0, np.array(hh.shape[::-1]) - 1.001)
         i0 = u.astype(int)
@@ -88,7 +88,7 @@ def peer_numpy_loop(n_steps: int, seed: int = 0) -> float:
         d.xfrc_applied[feet] = crex.foot_wrench(F[:6], low[:6], d.xipos[feet])
         d.xfrc_applied[1] = crex.foot_wrench(F[6:], low[6:], d.xipos[1]).sum(0)
         d.ctrl[:] = ctrl[k]
-        mujoco.mj_step(m, d)
+        mujoco.mj_step2(m, d)
     return n_steps / (time.perf_counter() - t0)
 
 

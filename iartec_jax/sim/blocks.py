@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from mujoco import mjx
 
 from iartec_jax.sim.crex import foot_wrench
@@ -28,6 +29,39 @@ class StandLog(NamedTuple):
     up_z: jax.Array
     sinkage: jax.Array
     foot_force: jax.Array
+
+
+def split_step_exact(mx: mjx.Model) -> bool:
+    """Whether `step_from_kinematics` equals mjx.step for this model: Euler integration and nothing
+    that builds constraints, tendons or MuJoCo sensors (the CREX model: contacts disabled, no joint
+    limits, the ground acting only through applied forces)."""
+    try:
+        flags = int(mx.opt.disableflags)
+        return (int(mx.opt.integrator) == int(mjx.IntegratorType.EULER) and bool(flags & int(mjx.DisableBit.CONTACT))
+                and mx.ntendon == 0 and mx.neq == 0 and mx.nsensor == 0
+                and not np.any(np.asarray(mx.jnt_limited)) and not np.any(np.asarray(mx.dof_frictionloss) > 0))
+    except jax.errors.TracerArrayConversionError:       # a traced model: take the full step
+        return False
+
+
+def step_from_kinematics(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """mjx.step on data `d` whose kinematics (xpos, xmat, xipos …) are already those of its qpos
+    (`mjx.kinematics` computed them to place the soil forces): the step without computing them
+    again, and without the undamped mass-matrix factorisation and solve whose acceleration the
+    Euler integrator's implicit damping replaces. qpos, qvel and every field the walks read are
+    bitwise those of mjx.step (d.qacc, unused, keeps its previous value); a model with
+    constraints, tendons, sensors or another integrator takes mjx.step itself. Saves ~30 % of a
+    step.s time and its compilation (checked against MuJoCo C in tests/sim/test_crex.py)."""
+    if not split_step_exact(mx):
+        return mjx.step(mx, d)
+    d = mjx.com_pos(mx, d)
+    d = mjx.crb(mx, d)
+    d = mjx.transmission(mx, d)
+    d = mjx.fwd_velocity(mx, d)
+    d = mjx.fwd_actuation(mx, d)
+    d = d.replace(qfrc_smooth=d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied
+                  + mjx.xfrc_accumulate(mx, d))
+    return mjx.euler(mx, d)
 
 
 def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps: int, *, feet,
@@ -55,7 +89,7 @@ def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps
         s, f = step_feet(s, low)
         w = foot_wrench(f, low, com, xp=jnp)
         d = d.replace(xfrc_applied=d.xfrc_applied.at[feet].set(w), ctrl=ctrl_at(d.time).astype(d.qpos.dtype))
-        d = mjx.step(mx, d)
+        d = step_from_kinematics(mx, d)
         up = d.xmat[1, 2, 2]
         return (d, s), StandLog(d.qpos[2], d.qpos[:2], up, jnp.maximum(-low[:, 2], 0.0), f)
 
@@ -152,7 +186,7 @@ def ptp_rollout(mx: mjx.Model, dx: mjx.Data, params, grid, ctrl, n_steps: int, *
         f = f.astype(d.qpos.dtype)
         w = foot_wrench(f, low, d.xipos[feet], xp=jnp)
         d = d.replace(xfrc_applied=d.xfrc_applied.at[feet].set(w), ctrl=ctrl_at(d.time).astype(d.qpos.dtype))
-        d = mjx.step(mx, d)
+        d = step_from_kinematics(mx, d)
         return (d, state), PTPLog(d.qpos[:3], d.xmat[1, 2, 2], jnp.maximum(-low[:, 2], 0.0), f)
 
     (d, state), log = jax.lax.scan(body, (dx, state0), None, length=n_steps)

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from iartec_jax.sim.blocks import FeetOnBed, feet_on_bed, ptp_feet_step
+from iartec_jax.sim.blocks import FeetOnBed, feet_on_bed, ptp_feet_step, step_from_kinematics
 from iartec_jax.sim.crex import (JOINTS, LEG_NAMES, CrexGeometry, foot_body_ids, foot_wrench, load_model,
                                  stand_ctrl, stand_qpos)
 from iartec_jax.sim.gait import GaitParams, actuator_index, ctrl_vector, foot_targets, gait_params, leg_ik
@@ -260,15 +260,17 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         # (xpos, xmat) of the step's start, one step behind qpos; a soil force computed there lags
         # the motion by a step, and on stiff floors that lag made the feet chatter (tile: 6–20
         # touchdowns per foot per gait cycle, the sinkage jumping by up to 8 mm within one 2 ms
-        # step; now one touchdown per stance). Costs one kinematics pass (~19 % more forward time).
-        contact, xfrc, f, low, sink = foot_contact(mjx.kinematics(mx, d), contact)
+        # step; now one touchdown per stance). The step then goes on from these kinematics
+        # (blocks.step_from_kinematics) instead of computing them again.
+        d = mjx.kinematics(mx, d)
+        contact, xfrc, f, low, sink = foot_contact(d, contact)
         scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
         gp = params.gait if g is None else g
         t_gait = d.time if g is None else clk * gp.cycle
         target = leg_ik(foot_targets(gp, t_gait, c * scale, sim.geometry), sim.geometry)
         ctrl = ctrl_vector(target, sim.act_index).astype(dtype)
         d = d.replace(xfrc_applied=xfrc, ctrl=ctrl)
-        d = mjx.step(mx, d)
+        d = step_from_kinematics(mx, d)
         pw = jnp.abs(d.actuator_force[sim.idx["act"]] * d.qvel[sim.idx["jv"]])
         return (d, contact, e + jnp.sum(pw) * dt, clk + dt / gp.cycle), (f, low, sink)
 

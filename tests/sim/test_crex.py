@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from iartec_jax.sim import crex
+from iartec_jax.sim import blocks, crex
 
 
 @pytest.fixture(scope="module")
@@ -58,12 +58,24 @@ def test_mjx_matches_mujoco_c_with_applied_foot_forces(model, x64):
     d.xfrc_applied[:] = xfrc
     mx = mjx.put_model(model)
     dx = mjx.put_data(model, d)
-    step = jax.jit(mjx.step)
+    # the walks' step: kinematics first (the soil forces are placed there), the step from them
+    step = jax.jit(lambda m, d: blocks.step_from_kinematics(m, mjx.kinematics(m, d)))
     for _ in range(100):
         mujoco.mj_step(model, d)
         dx = step(mx, dx)
     assert np.max(np.abs(np.asarray(dx.qpos) - d.qpos)) <= 1e-5
     assert np.max(np.abs(np.asarray(dx.qvel) - d.qvel)) <= 1e-4
+
+
+def test_split_step_only_where_it_equals_mjx_step(model):
+    """The walks' split step is taken for the CREX model; a joint limit (a constraint), a tendon-free
+    model with contacts on, or the implicit integrator take mjx.step itself."""
+    assert blocks.split_step_exact(mjx.put_model(model))
+    base = crex.crex_mjcf()
+    for xml in (base.replace('type="hinge" axis="0 0 1"/>', 'type="hinge" axis="0 0 1" range="-0.1 0.1"/>', 1),
+                base.replace('ls_iterations="1"', 'ls_iterations="1" integrator="implicitfast"'),
+                base.replace('<flag contact="disable"/>', '')):
+        assert not blocks.split_step_exact(mjx.put_model(mujoco.MjModel.from_xml_string(xml)))
 
 
 def test_no_constraints(model):
