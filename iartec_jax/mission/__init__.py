@@ -4,7 +4,7 @@ analysis and the HTML report. Uses every other room; only `cli` and `tune` use i
 from iartec_jax.mission.analysis import alpha_beta_of, fraction_on, map_accuracy, path_length, route_of
 from iartec_jax.mission.feet import FeetModel, classify_cells
 from iartec_jax.mission.grid import GridError, NavGrid, cell_centres, cell_index, from_plan, nav_grid, to_plan, true_classes
-from iartec_jax.mission.local import CellObs, Tracker, cell_metrics, classify_spans
+from iartec_jax.mission.local import CellObs, Tracker, cell_metrics, class_share, classify_spans
 from iartec_jax.mission.loop import LoopConfig, MissionRunError, RunTrace, run_batch, summarize
 from iartec_jax.mission.metric import cell_lambda, embodied_costs, lambda_cost, learned_mtcn
 from iartec_jax.mission.models import Models, load_models

@@ -16,14 +16,13 @@ Units: s.
 """
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from iartec_jax.classify import chain, datasets, model as cmodel
-from iartec_jax.mission import practice
+from iartec_jax.mission import local, practice
 from iartec_jax.sim import sensors
 from iartec_jax.sim.crex import LEG_NAMES
 
@@ -44,7 +43,7 @@ def leg_spec(spec: dict, leg: str, window: float = WINDOW) -> dict:
     """A node-chain spec for one leg's classifier: `spec` restricted to the channels `<leg>_*`,
     HISTORY_CHANNELS excluded, windows of `window` [s] every quarter window (training windows at
     four phases of the gait cycle: the cells' windows are centred on stances, at any phase)."""
-    s = copy.deepcopy(practice.practice_spec(spec))
+    s = practice.practice_spec(spec)              # a copy
     s["nodes"]["ChannelNameSelector"]["include"] = [f"{leg}_*"]
     s["source"]["window"] = float(window)
     s["source"]["stride"] = float(window) / 4
@@ -142,7 +141,7 @@ def classify_cells(fm: FeetModel, log: dict, touch_lists) -> list[tuple[int, flo
             continue
         dec = np.asarray(chain.decision(m, data.F), np.float64)
         for row, g in enumerate(data.groups):
-            shares[items[int(g)][0]].append(_share(m, dec[row]))
+            shares[items[int(g)][0]].append(local.class_share(m, dec[row]))
     for i, sh in enumerate(shares):
         if sh:
             p = np.mean(sh, axis=0)
@@ -154,14 +153,3 @@ def classify_cells(fm: FeetModel, log: dict, touch_lists) -> list[tuple[int, flo
 def _length(m, rate: float) -> int:
     """Samples at `rate` [Hz] that hold one of the model's windows after resampling to its rate."""
     return int(np.ceil(m.spec["source"]["window"] * rate - 1e-9)) + 1
-
-
-def _share(m, d) -> np.ndarray:
-    """Class shares (M,) of one window's decision values: softmax (one-vs-rest) or the vote."""
-    n = len(m.classes)
-    if d.shape[0] == n:
-        e = np.exp(d - d.max())
-        return e / e.sum()
-    p = np.zeros(n)
-    p[int(chain.vote_decisions(m, d[None])[0])] = 1.0
-    return p

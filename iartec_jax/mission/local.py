@@ -138,14 +138,25 @@ def classify_spans(model, log: dict, spans) -> list[tuple[int, float]]:
         sel = data.groups == g
         if not sel.any():
             continue
-        d = dec[sel].mean(0, keepdims=True)
-        k = int(chain.vote_decisions(model, d)[0])
-        if d.shape[1] != len(model.classes):
-            out[i] = (k, 1.0)
-        else:
-            p = np.exp(d[0] - d[0].max())
-            out[i] = (k, float(p[k] / p.sum()))
+        p = class_share(model, dec[sel].mean(0))
+        k = int(np.argmax(p))
+        out[i] = (k, float(p[k]))
     return out
+
+
+def class_share(model, d) -> np.ndarray:
+    """Class shares (M,) of a proprioceptive chain's decision values d (D,) (one window's, or a
+    span's mean): the softmax of one-vs-rest decisions, or all on the class one-vs-one votes elect."""
+    from iartec_jax.classify import chain
+
+    d = np.asarray(d, np.float64)
+    n = len(model.classes)
+    if model.estimator.multi_class == "ovr" and d.shape[0] == n:     # the vote is the argmax
+        e = np.exp(d - d.max())
+        return e / e.sum()
+    p = np.zeros(n)
+    p[int(chain.vote_decisions(model, d[None])[0])] = 1.0
+    return p
 
 
 def observe(model, log: dict, closing, feet=None) -> list[CellObs]:

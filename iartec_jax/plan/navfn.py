@@ -177,30 +177,33 @@ def _box_solve2(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, factor
     return S2.solve2(T_init, J, fac, fixed, h, tol, max_rounds)
 
 
-@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near", "factored"))
-def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, orientations, near, factored):
+@functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near_size", "factored"))
+def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, near_at, h, tol, max_rounds, orientations, near_size, factored):
     """Sweeps in the box. Where characteristics run one way (the box on one side of the goal),
     only the sweeps pointing away from the goal are needed — except next to the change, which is
     reached from all sides, and where paths fan out of a cheapened region. So, in stages, each
     ended by a Jacobi check: (0) one pass of those one-way sweeps over the box, full rounds on the
     small box `near` around the change (its rim held: values there are upper bounds), the one-way
     pass again; (1) `_fan`; (2) full rounds over the whole box. goal_rc: the (single) goal's
-    fractional (row, col) relative to the box and s0 its cell's cost, for the factored scheme.
+    fractional (row, col) relative to the box and s0 its cell's cost, for the factored scheme;
+    near_at (2,) int32: the near box's first (row, col) in the box (traced: a change elsewhere
+    reuses the compilation), near_size its (rows, cols).
     Returns (T, rounds of sweeps over the box, the stage that converged)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
     fac = E.point_factor(J.shape, goal_rc, s0, h) if factored else E.plain_factor(J.shape)
     T, k1 = E.sweep_solve(T_init, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)[:2]
     stage = jnp.int32(2)
     if len(orientations) < 4:
-        a, b, c, d = near
-        sl = (slice(a, b), slice(c, d))
-        hold = jnp.zeros((b - a, d - c), bool).at[[0, -1], :].set(True).at[:, [0, -1]].set(True)
-        Tn = E.sweep_solve(T[sl], J[sl], E.Factor(*(x[sl] for x in fac)), fixed[sl] | hold, h, tol, max_rounds,
+        nh, nw = near_size
+        cut = lambda x: jax.lax.dynamic_slice(x, (near_at[0], near_at[1]), (nh, nw))    # noqa: E731
+        hold = jnp.zeros((nh, nw), bool).at[[0, -1], :].set(True).at[:, [0, -1]].set(True)
+        Tn = E.sweep_solve(cut(T), cut(J), E.Factor(*(cut(x) for x in fac)), cut(fixed) | hold, h, tol, max_rounds,
                            with_status=True)[0]
-        T = T.at[sl].set(Tn)
+        T = jax.lax.dynamic_update_slice(T, Tn, (near_at[0], near_at[1]))
         T, k3, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
         stage = jnp.where(ok, 0, 1)
-        T, ok = jax.lax.cond(ok, lambda T: (T, ok), lambda T: _fan(T, J, fac, fixed, h, tol, orientations, near), T)
+        T, ok = jax.lax.cond(ok, lambda T: (T, ok),
+                             lambda T: _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size), T)
         stage = jnp.where(ok, stage, 2)
         k1 = k1 + k3 + (stage > 0)
     else:
@@ -210,26 +213,28 @@ def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, orienta
     return T2, k1 + k2, stage
 
 
-def _fan(T, J, fac, fixed, h, tol, orientations, near):
+def _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size):
     """Characteristics fanning out of the changed region (a lowered cost draws paths through it and
     out in every direction): one sweep of each orientation the one-way pass lacks, on the part of
-    the box beyond `near` in that orientation's direction (plus one held cell upstream), then the
-    one-way pass again for the cells where the two families meet. Returns (T, whether a Jacobi
-    check then passes)."""
+    the box beyond the near box in that orientation's direction (plus one held cell upstream: the
+    cells outside that part are held, and only the held ones border it, so the sweep there is the
+    sweep of that part alone), then the one-way pass again for the cells where the two families
+    meet. Returns (T, whether a Jacobi check then passes)."""
     H, W = T.shape
-    a, b, c, d = near
+    a, c = near_at[0], near_at[1]
+    b, d = a + near_size[0], c + near_size[1]
+    rows = jnp.arange(H)[:, None]
+    cols = jnp.arange(W)[None, :]
     for o in E.ORIENTATIONS:
         if o in orientations:
             continue
-        r0, r1 = (max(a - 1, 0), H) if not o[0] else (0, min(b + 1, H))
-        c0, c1 = (max(c - 1, 0), W) if not o[1] else (0, min(d + 1, W))
-        hold = jnp.zeros((r1 - r0, c1 - c0), bool)
-        hold = hold.at[0].set(r0 > 0 and not o[0]).at[-1].set(r1 < H and o[0])
-        hold = hold.at[:, 0].set(hold[:, 0] | (c0 > 0 and not o[1])).at[:, -1].set(hold[:, -1] | (c1 < W and o[1]))
-        sl = (slice(r0, r1), slice(c0, c1))
-        sub = E.Factor(*(x[sl] for x in fac))
-        Ts = E.sweep_round(T[sl], E.prepare(J[sl], sub, fixed[sl] | hold, (o,)), h, E.Scheme(), (o,))
-        T = T.at[sl].set(Ts)
+        r0, r1 = (jnp.maximum(a - 1, 0), H) if not o[0] else (0, jnp.minimum(b + 1, H))
+        c0, c1 = (jnp.maximum(c - 1, 0), W) if not o[1] else (0, jnp.minimum(d + 1, W))
+        inside = (rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1)
+        held = ~inside
+        held |= inside & (((rows == r0) & (r0 > 0) & (not o[0])) | ((rows == r1 - 1) & (r1 < H) & o[0]))
+        held |= inside & (((cols == c0) & (c0 > 0) & (not o[1])) | ((cols == c1 - 1) & (c1 < W) & o[1]))
+        T = E.sweep_round(T, E.prepare(J, fac, fixed | held, (o,)), h, E.Scheme(), (o,))
     T, _, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
     return T, ok
 
@@ -314,8 +319,9 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
             T_sub, k = _box_solve2(*args, factored)
             stage = 2
         else:
-            T_sub, k, stage = _box_solve(*args, _orientations((r0, r1, c0, c1), goals, h),
-                                         _near(rr, cc, (r0, r1, c0, c1), margin), factored)
+            a, b, c, d = _near(rr, cc, (r0, r1, c0, c1), margin)
+            T_sub, k, stage = _box_solve(*args[:6], jnp.array([a, c], jnp.int32), *args[6:],
+                                         _orientations((r0, r1, c0, c1), goals, h), (b - a, d - c), factored)
         T_sub = np.asarray(T_sub)
         rounds += int(k)
         stages.append(int(stage))

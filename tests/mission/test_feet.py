@@ -125,3 +125,16 @@ def test_model_folder_round_trip_and_errors(fm, tmp_path):
         (tmp_path / "g" / f"rf{ext}").write_bytes((tmp_path / "g" / f"lf{ext}").read_bytes())
     with pytest.raises(cmodel.ModelError, match="rf.json.*not the rf leg"):
         feet.load(tmp_path / "g")
+
+
+def test_class_share_is_the_softmax_or_the_vote():
+    from types import SimpleNamespace
+
+    from iartec_jax.mission import local
+
+    ovr = SimpleNamespace(classes=["a", "b", "c"], estimator=SimpleNamespace(multi_class="ovr"))
+    d = np.array([0.2, 1.5, -1.0])
+    np.testing.assert_allclose(local.class_share(ovr, d), np.exp(d) / np.exp(d).sum(), rtol=1e-12)
+    ovo = SimpleNamespace(classes=["a", "b", "c"], estimator=SimpleNamespace(multi_class="ovo"))
+    # pairs (a, b), (a, c), (b, c): b beats a, c beats a, b beats c → b
+    np.testing.assert_array_equal(local.class_share(ovo, np.array([-1.0, -1.0, 0.5])), [0, 1, 0])
