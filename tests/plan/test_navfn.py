@@ -295,3 +295,24 @@ def test_shear_layout_against_loops(H, W, seed):
         for j in range(W):
             refb[i + j, i] = M[i, j]
     assert np.array_equal(Sb, refb)
+
+
+def test_replan_elsewhere_in_a_box_of_the_same_shape_reuses_the_compilation():
+    """The near box's offset is traced: the same change moved to where the box has the same shape
+    runs the compiled solve again (and still equals a full solve)."""
+    n = 128
+    J = np.random.default_rng(3).uniform(1.0, 2.0, (n, n)).astype(np.float32)
+    goal = (8.0, 8.0)
+    T = navfn.navigation(J, goal, 1.0, factored=False)
+    sizes, shapes = [], []
+    for r, c in [(75, 77), (81, 73), (78, 84)]:
+        J2 = J.copy()
+        J2[r:r + 4, c:c + 4] = 3.0
+        rep, info = navfn.replan(T, J, J2, goal, 1.0, factored=False)
+        sizes.append(navfn._box_solve._cache_size())
+        r0, r1, c0, c1 = info["box"]
+        shapes.append((r1 - r0, c1 - c0))
+        np.testing.assert_allclose(np.asarray(rep), np.asarray(navfn.navigation(J2, goal, 1.0, factored=False)),
+                                   rtol=1e-5, atol=1e-5)
+    assert len(set(shapes)) == 1, shapes                   # boxes of one shape
+    assert sizes[2] == sizes[0], sizes                     # no compilation after the first
