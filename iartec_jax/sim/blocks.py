@@ -38,6 +38,7 @@ def split_step_exact(mx: mjx.Model) -> bool:
     try:
         flags = int(mx.opt.disableflags)
         return (int(mx.opt.integrator) == int(mjx.IntegratorType.EULER) and bool(flags & int(mjx.DisableBit.CONTACT))
+                and not flags & int(mjx.DisableBit.EULERDAMP)          # euler then solves for qacc itself
                 and mx.ntendon == 0 and mx.neq == 0 and mx.nsensor == 0
                 and not np.any(np.asarray(mx.jnt_limited)) and not np.any(np.asarray(mx.dof_frictionloss) > 0))
     except jax.errors.TracerArrayConversionError:       # a traced model: take the full step
@@ -49,9 +50,10 @@ def step_from_kinematics(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     (`mjx.kinematics` computed them to place the soil forces): the step without computing them
     again, and without the undamped mass-matrix factorisation and solve whose acceleration the
     Euler integrator's implicit damping replaces. qpos, qvel and every field the walks read are
-    bitwise those of mjx.step (d.qacc, unused, keeps its previous value); a model with
-    constraints, tendons, sensors or another integrator takes mjx.step itself. Saves ~30 % of a
-    step.s time and its compilation (checked against MuJoCo C in tests/sim/test_crex.py)."""
+    bitwise those of mjx.step (d.qacc and the camera frames, unused by the walks, keep their
+    previous values); a model with constraints, tendons, sensors, another integrator or Euler
+    without implicit damping takes mjx.step itself. Saves ~30 % of a step's time and of its
+    compilation (checked against MuJoCo C in tests/sim/test_crex.py)."""
     if not split_step_exact(mx):
         return mjx.step(mx, d)
     d = mjx.com_pos(mx, d)

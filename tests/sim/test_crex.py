@@ -68,13 +68,14 @@ def test_mjx_matches_mujoco_c_with_applied_foot_forces(model, x64):
 
 
 def test_split_step_only_where_it_equals_mjx_step(model):
-    """The walks' split step is taken for the CREX model; a joint limit (a constraint), a tendon-free
-    model with contacts on, or the implicit integrator take mjx.step itself."""
+    """The walks' split step is taken for the CREX model; a joint limit (a constraint), the implicit
+    integrator, contacts on, or Euler without implicit damping take mjx.step itself."""
     assert blocks.split_step_exact(mjx.put_model(model))
     base = crex.crex_mjcf()
     for xml in (base.replace('type="hinge" axis="0 0 1"/>', 'type="hinge" axis="0 0 1" range="-0.1 0.1"/>', 1),
                 base.replace('ls_iterations="1"', 'ls_iterations="1" integrator="implicitfast"'),
-                base.replace('<flag contact="disable"/>', '')):
+                base.replace('<flag contact="disable"/>', ''),
+                base.replace('<flag contact="disable"/>', '<flag contact="disable" eulerdamp="disable"/>')):
         assert not blocks.split_step_exact(mjx.put_model(mujoco.MjModel.from_xml_string(xml)))
 
 
