@@ -165,11 +165,7 @@ def _segments(walk: PracticeWalk, cls, min_samples: int, tag: str) -> list[datas
 def leg_runs(walks, foot: int, min_seconds: float) -> list[datasets.Run]:
     """Labelled runs for one leg's classifier: the stretches of each walk in which foot `foot`
     (index in `sim.crex.LEG_NAMES`) stays on one class, at least min_seconds [s] long."""
-    out = []
-    for w in walks:
-        rate = 1.0 / float(np.median(np.diff(w.t)))
-        out += _segments(w, w.foot_class[:, foot], int(np.ceil(min_seconds * rate)) + 1, f"foot{foot}")
-    return out
+    return [r for w in walks for r in _segments(w, w.foot_class[:, foot], _min_samples(w, min_seconds), f"foot{foot}")]
 
 
 def body_runs(walks, min_seconds: float) -> list[datasets.Run]:
@@ -177,11 +173,16 @@ def body_runs(walks, min_seconds: float) -> list[datasets.Run]:
     class, at least min_seconds [s] long."""
     out = []
     for w in walks:
-        rate = 1.0 / float(np.median(np.diff(w.t)))
         fc = w.foot_class
         same = np.where(np.all(fc == fc[:, :1], axis=1), fc[:, 0], -1)
-        out += _segments(w, same, int(np.ceil(min_seconds * rate)) + 1, "body")
+        out += _segments(w, same, _min_samples(w, min_seconds), "body")
     return out
+
+
+def _min_samples(walk: PracticeWalk, seconds: float) -> int:
+    """Samples of a stretch `seconds` [s] long at the walk's log rate."""
+    rate = 1.0 / float(np.median(np.diff(walk.t)))
+    return int(np.ceil(seconds * rate)) + 1
 
 
 def walk_folds(runs, n_folds: int = 5, seed: int = 0):
