@@ -2,9 +2,10 @@
 
 - linear: `LinearSVM` (dual FISTA, one-vs-rest) vs `LinearSVC(loss="hinge")` (liblinear) on
   10,000 × 500 features, 5 classes (synthetic, seeded);
-- kernel: `KernelSVM` (RBF, one-vs-one) vs `SVC` (libsvm) on 3,200 × 200, 5 classes;
+- kernel: `KernelSVM` (RBF, one-vs-one, working-set solver) vs `SVC` (libsvm) on 3,200 × 200, 5 classes;
 - optionally (`--data DIR`) both on the node-chain features of a real dataset folder (e.g.
-  ../shared/data/borealtc), one run-grouped train/test split.
+  ../shared/data/borealtc), one run-grouped train/test split (`kernel_time_ratio_vs_libsvm_real`,
+  `linear_time_ratio_vs_liblinear_real` in `--json`).
 
 Times are train + predict, wall clock, after one warm-up fit of ours (compilation is reported
 separately); ratios are ours / sklearn (< 1: ours faster). Accuracy gaps are ours − sklearn on the
@@ -102,6 +103,9 @@ def main(argv=None):
                    linear_accuracy_gap=out["linear"]["gap"], kernel_accuracy_gap=out["kernel"]["gap"],
                    **{k: v for k, v in out.items() if k not in ("linear", "kernel")},
                    linear=out["linear"], kernel=out["kernel"])
+    if a.data:
+        summary["kernel_time_ratio_vs_libsvm_real"] = out["data_kernel"]["ratio"]
+        summary["linear_time_ratio_vs_liblinear_real"] = out["data_linear"]["ratio"]
     if a.json:
         print(json.dumps(summary, separators=(",", ":")))
     return summary

@@ -9,11 +9,16 @@ machines by `vmap` or by matrix products:
 - `coordinate_descent`: exact one-variable updates in a random order per epoch (liblinear's dual
   method); few epochs, but each update is sequential.
 - `projected_gradient`: accelerated projected gradient (FISTA) with adaptive restart; every
-  iteration is one product with Q for all machines at once (BLAS-friendly), so it is the fast
-  choice for kernel matrices.
+  iteration is one product with Q for all machines at once (BLAS-friendly).
+- `working_set`: greedy coordinate descent with second-order working-set selection (libsvm's
+  WSS 2 in its one-variable form, which is exact here because there is no equality constraint):
+  the gradient G = Qα − 1 is kept for all samples, and each step updates the one variable whose
+  exact clipped Newton step lowers the objective most. One row of Q per step, no sweeps over
+  samples that are already optimal: the fast choice for kernel machines, whose optimum is
+  reached in a few steps per support vector.
 
-Coordinate descent stops when the largest violation of the optimality conditions (projected
-gradient) is below `tol`; projected gradient when the relative duality gap is below `tol`; both
+Coordinate descent and the working-set method stop when the largest violation of the optimality conditions (projected
+gradient) is below `tol`; projected gradient when the relative duality gap is below `tol`; all
 after their iteration budget at the latest. They return the iterate and that measure.
 """
 from __future__ import annotations
@@ -138,3 +143,35 @@ def projected_gradient(matvec, C, n_iter: int, tol: float, check_every: int = 10
     a, Qa, *_ = jax.lax.while_loop(cond, body, init)         # n_iter rounded up to check_every
     return a, duality_gap(a, Qa, C)
 
+
+
+def working_set(row, diag, C, n_iter: int, tol: float, check_every: int = 32):
+    """One machine by greedy coordinate descent with second-order working-set selection.
+
+    row(i) = Q[i] (n,), one row of the (symmetric) Q; diag (n,) = Q_ii; C (n,) bounds (0 masks a
+    sample). At each step every variable's exact one-variable step δ_i = clip(α_i − G_i/Q_ii, 0,
+    C_i) − α_i and its decrease of the objective −(G_i δ_i + ½ Q_ii δ_i²) are computed from the
+    kept gradient G = Qα − 1; the variable of largest decrease is updated and G += δ_i Q[i].
+    Stops when the largest violation of the optimality conditions (projected gradient) is below
+    tol (checked every `check_every` steps) or after n_iter steps. Returns (α (n,), violation,
+    steps taken)."""
+    d = jnp.maximum(diag, 1e-12)
+
+    def step(_, c):
+        a, G = c
+        delta = jnp.clip(a - G / d, 0.0, C) - a
+        i = jnp.argmax(-(G * delta + 0.5 * d * delta * delta))
+        return a.at[i].add(delta[i]), G + delta[i] * row(i)
+
+    def violation(a, G):
+        pg = jnp.where(a <= 0, jnp.minimum(G, 0.0), jnp.where(a >= C, jnp.maximum(G, 0.0), G))
+        return jnp.max(jnp.abs(jnp.where(C > 0, pg, 0.0)))
+
+    def body(c):
+        a, G, _, it = c
+        a, G = jax.lax.fori_loop(0, check_every, step, (a, G))
+        return a, G, violation(a, G), it + check_every
+
+    init = (jnp.zeros_like(C), -jnp.ones_like(C), jnp.asarray(jnp.inf, C.dtype), 0)
+    a, _, viol, it = jax.lax.while_loop(lambda c: (c[3] < n_iter) & (c[2] > tol), body, init)
+    return a, viol, it

@@ -3,13 +3,15 @@
 Primal: min_w ½‖w‖² + C Σ max(0, 1 − y_i f(x_i)), f(x) = w·φ(x) + b. Solved in the dual,
 0 ≤ α_i ≤ C: linear machines by default by accelerated projected gradient (FISTA on the box,
 solver "pg"), or by coordinate descent with a random order per epoch (solver "cd", the method of
-liblinear); kernel machines by default by the same coordinate-descent update on the kernel matrix.
+liblinear); kernel machines by default by greedy coordinate descent with second-order working-set
+selection on the kernel matrix (solver "wss", libsvm's selection rule; "cd" and "pg" there too).
 The bias is an extra constant input feature (regularised with w, as liblinear does), or a constant
 added to the kernel.
 
 Multi-class: one-vs-rest (a binary machine per class, argmax of the decision values) or one-vs-one
-(a machine per class pair, majority vote, ties broken by the summed decision values). All machines
-of a problem are solved at once with `vmap`. Pure functions on pytrees (`fit_linear`,
+(a machine per class pair, majority vote, ties broken by the summed decision values). Linear
+machines of a problem are solved at once with `vmap`, kernel machines in turn (`lax.map`), each
+on its own samples. Pure functions on pytrees (`fit_linear`,
 `fit_kernel`, `decision_*`), jit-able, decision functions differentiable with respect to the
 inputs; `LinearSVM` and `KernelSVM` wrap them as scikit-learn estimators (Pipeline, GridSearchCV).
 """
@@ -135,18 +137,34 @@ def kernel_matrix(A, B, kernel: str = "rbf", gamma=1.0, degree: int = 3, coef0=0
                                              "bias_k", "solver", "n_active"))
 def fit_kernel(X, y, n_classes: int, C=1.0, *, kernel: str = "rbf", gamma=1.0, degree: int = 3, coef0=0.0,
                multi_class: str = "ovo", class_weight=None, n_epochs: int = 200, tol: float = 1e-3,
-               seed: int = 0, bias_k: float = 1.0, solver: str = "cd", sample_weight=None,
+               seed: int = 0, bias_k: float = 1.0, solver: str = "wss", sample_weight=None,
                n_active: int | None = None) -> KernelModel:
     """Kernel L1-SVMs on the kernel matrix K + bias_k (the bias through the constant).
 
-    solver: "cd" (coordinate descent, n_epochs epochs; n_active, static, bounds the samples one
-    machine sees, e.g. the largest class pair of one-vs-one) or "pg" (accelerated projected
-    gradient, all machines in one product with K per iteration, 50·n_epochs iterations at most)."""
+    solver: "wss" (greedy coordinate descent with second-order working-set selection, machines in
+    turn, each on its own samples only; n_epochs·n_active steps at most), "cd" (coordinate descent
+    in a random order, n_epochs epochs) — for both n_active (static, ≥ the count of samples one
+    machine sees, e.g. the largest class pair of one-vs-one) bounds the work per machine — or "pg"
+    (accelerated projected gradient, all machines in one product with K per iteration,
+    50·n_epochs iterations at most)."""
     X = jnp.asarray(X, jnp.float32)
     y = jnp.asarray(y, jnp.int32)
     K = kernel_matrix(X, X, kernel, gamma, degree, coef0) + bias_k
     Y, Cs, keys = _machines(y, n_classes, C, multi_class, class_weight, seed, sample_weight)
-    if solver == "pg":
+    if solver == "wss":
+        na = Y.shape[1] if n_active is None else min(int(n_active), Y.shape[1])
+        idx = jnp.argsort(Cs <= 0, axis=1, stable=True)[:, :na]          # each machine's samples first
+        Yc, Cc = jnp.take_along_axis(Y, idx, 1), jnp.take_along_axis(Cs, idx, 1)
+        dK = jnp.diag(K)
+
+        def one(t):
+            ii, yy, Ci = t
+            row = lambda i: yy[i] * yy * jnp.take(K[ii[i]], ii)            # noqa: E731  Q's row i
+            alpha, _, _ = dual.working_set(row, jnp.take(dK, ii), Ci, n_epochs * na, tol)
+            return alpha * yy
+
+        coef = jnp.zeros_like(Cs).at[jnp.arange(Cs.shape[0])[:, None], idx].set(jax.lax.map(one, (idx, Yc, Cc)))
+    elif solver == "pg":
         A, _ = dual.projected_gradient(lambda A: Y * ((Y * A) @ K), Cs, 50 * n_epochs, tol)
         coef = A * Y
     elif solver == "cd":
@@ -162,7 +180,7 @@ def fit_kernel(X, y, n_classes: int, C=1.0, *, kernel: str = "rbf", gamma=1.0, d
 
         coef = jax.lax.map(lambda a: one(*a), (Y, Cs, keys))     # machines in turn: skipped updates stay skipped
     else:
-        raise ValueError(f"solver must be 'cd' or 'pg', got {solver!r}")
+        raise ValueError(f"solver must be 'wss', 'cd' or 'pg', got {solver!r}")
     return KernelModel(X=X, coef=coef, b=bias_k * coef.sum(1), gamma=jnp.asarray(gamma, jnp.float32),
                        coef0=jnp.asarray(coef0, jnp.float32), degree=degree, kernel=kernel, bias_k=bias_k)
 
@@ -269,7 +287,7 @@ class KernelSVM(_Base):
     """Kernel L1 soft-margin SVM (rbf, poly, sigmoid, linear; Table 5.1), fitted in JAX."""
 
     def __init__(self, C=1.0, kernel="rbf", gamma="scale", degree=3, coef0=0.0, multi_class="ovo",
-                 class_weight=None, max_epochs=200, tol=1e-3, random_state=0, solver="cd"):
+                 class_weight=None, max_epochs=200, tol=1e-3, random_state=0, solver="wss"):
         self.C, self.kernel, self.gamma, self.degree, self.coef0 = C, kernel, gamma, degree, coef0
         self.multi_class, self.class_weight = multi_class, class_weight
         self.max_epochs, self.tol, self.random_state, self.solver = max_epochs, tol, random_state, solver

@@ -1,4 +1,5 @@
-"""The SVM dual solvers against each other and against scipy's bounded quadratic programme:
+"""The SVM dual solvers (coordinate descent, projected gradient, working set) against each other and
+against scipy's bounded quadratic programme:
 same optimum, non-negative duality gap, shrinking and pair-only visits leave the solution unchanged,
 a sample of weight 0 is the same as no sample."""
 import jax.numpy as jnp
@@ -41,8 +42,11 @@ def test_solvers_reach_scipys_optimum(problem):
                                      __import__("jax").random.PRNGKey(0))
     pg, gap = dual.projected_gradient(lambda A: A @ jnp.asarray(Q, jnp.float32), jnp.asarray(C[None], jnp.float32),
                                       50000, 1e-6)
+    Qj = jnp.asarray(Q, jnp.float32)
+    ws, viol, steps = dual.working_set(lambda i: Qj[i], jnp.diag(Qj), jnp.asarray(C, jnp.float32), 100000, 1e-5)
+    assert float(viol) <= 1e-5 and int(steps) < 100000
     f_ref = dual_objective(ref, Q)
-    for a in (np.asarray(cd_), np.asarray(pg)[0]):
+    for a in (np.asarray(cd_), np.asarray(pg)[0], np.asarray(ws)):
         assert a.min() >= 0 and a.max() <= 2.0 + 1e-6
         assert dual_objective(a, Q) == pytest.approx(f_ref, rel=1e-4, abs=1e-4)
     assert 0 <= float(gap[0]) <= 1e-5
@@ -79,3 +83,24 @@ def test_one_vs_one_pair_visits_match_full_visits(problem):
     m2 = svm.fit_kernel(X3, y3, 3, 1.0, gamma=0.2, tol=1e-5, n_epochs=2000, n_active=80)
     np.testing.assert_allclose(np.asarray(svm.decision_kernel(m1, X3)), np.asarray(svm.decision_kernel(m2, X3)),
                                atol=2e-2)
+
+
+def test_working_set_masks_samples_and_kernel_solvers_agree(problem):
+    """A sample with C = 0 stays at 0 and leaves the others' optimum as without it; the working-set,
+    coordinate-descent and projected-gradient kernel fits give the same decision values."""
+    X, y, K, yy = problem
+    Q = yy[:, None] * K * yy[None, :]
+    C = np.full(len(y), 1.0)
+    C[:20] = 0.0
+    Qj = jnp.asarray(Q, jnp.float32)
+    a, _, _ = dual.working_set(lambda i: Qj[i], jnp.diag(Qj), jnp.asarray(C, jnp.float32), 100000, 1e-6)
+    a = np.asarray(a)
+    assert np.all(a[:20] == 0)
+    ref = reference(Q[20:, 20:], C[20:])
+    assert dual_objective(a[20:], Q[20:, 20:]) == pytest.approx(dual_objective(ref, Q[20:, 20:]), rel=1e-4, abs=1e-4)
+    y3 = (np.arange(len(y)) % 3)
+    X3 = X + y3[:, None].astype(np.float32)
+    dec = [np.asarray(svm.decision_kernel(svm.fit_kernel(X3, y3, 3, 1.0, gamma=0.2, tol=1e-5, n_epochs=2000, solver=s),
+                                          X3)) for s in ("wss", "cd", "pg")]
+    np.testing.assert_allclose(dec[0], dec[1], atol=2e-2)
+    np.testing.assert_allclose(dec[0], dec[2], atol=2e-2)
