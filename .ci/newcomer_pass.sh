@@ -40,6 +40,7 @@ check - -- iartec sim walk --terrain sand --seconds 1 --out folder_out
 check run.csv -- iartec sim walk --terrain sand --gaits nosuch.json --seconds 1 --out run.csv
 check walks -- iartec sim batch --n 0 --terrains tile --seconds 1 --out walks
 check walks -- iartec sim batch --n 2 --terrains tile,lava --seconds 1 --out walks
+check walks -- iartec sim batch --n 2 --terrains tile --seconds 1 --out walks --processes 2 --process-id 5 --coordinator localhost:4711
 check soil.json -- iartec tune soil bad.csv --out soil.json
 check soil.json -- iartec tune soil nosuch.csv --out soil.json
 check mtcn.json -- iartec tune lambda --out mtcn.json --train 0

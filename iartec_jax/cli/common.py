@@ -33,6 +33,27 @@ def check_output_folders(**flags) -> None:
             raise CLIError(f"--{flag.replace('_', '-')} {path}: is a file (it names a folder)")
 
 
+def add_cluster_args(p) -> None:
+    """--coordinator / --processes / --process-id: run one command over several processes
+    (`iartec_jax.cluster`; the environment variables JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES,
+    JAX_PROCESS_ID when the flags are left out)."""
+    g = p.add_argument_group("several processes (jax.distributed; start the same command once per process)")
+    g.add_argument("--coordinator", metavar="HOST:PORT", help="process 0's host and a free port, the same for all")
+    g.add_argument("--processes", type=int, metavar="N", help="number of processes (default 1)")
+    g.add_argument("--process-id", type=int, metavar="I", help="this process's id, 0 … N−1 (process 0 writes)")
+
+
+def join_cluster(args):
+    """Join the processes of args' --coordinator/--processes/--process-id (a Cluster; one process
+    alone when none are given). Call before any JAX computation."""
+    from iartec_jax import cluster
+
+    try:
+        return cluster.join(args.coordinator, args.processes, args.process_id)
+    except cluster.ClusterError as e:
+        raise CLIError(str(e)) from None
+
+
 def plural(n: int, word: str, many: str | None = None) -> str:
     """'1 group', '3 groups' (or `many` for an irregular plural)."""
     return f"{n} {word if n == 1 else (many or word + 's')}"

@@ -5,7 +5,8 @@ import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, check_outputs, plural
+from iartec_jax.cli.common import (CLIError, Progress, add_cluster_args, check_output_folders, check_outputs, join_cluster,
+                                   plural)
 
 
 def add_parser(sub) -> None:
@@ -46,6 +47,7 @@ def add_parser(sub) -> None:
     b.add_argument("--contact", choices=("penalty", "ptp"), default="penalty", help="foot–soil model (default penalty)")
     b.add_argument("--out", required=True, help="output folder (a classifier dataset: one sub-folder per terrain)")
     b.add_argument("--json", action="store_true")
+    add_cluster_args(b)
     b.set_defaults(func=cmd_batch)
 
     t = s.add_parser("terrains", help="list the built-in terrains")
@@ -121,6 +123,8 @@ def cmd_walk(args) -> dict:
 
 
 def cmd_batch(args) -> dict:
+    node = join_cluster(args)                  # before any JAX computation (the sim modules make arrays)
+    import jax
     import numpy as np
 
     from iartec_jax.sim import runs, world
@@ -130,6 +134,7 @@ def cmd_batch(args) -> dict:
         raise CLIError(f"--n must be at least 1, got {args.n}")
     if args.chunk < 1:
         raise CLIError(f"--chunk must be at least 1, got {args.chunk}")
+    check_output_folders(out=args.out)
     terrains = [t.strip() for t in args.terrains.split(",") if t.strip()]
     gaits = [g.strip() for g in args.gaits.split(",") if g.strip()]
     for g in gaits:
@@ -143,20 +148,25 @@ def cmd_batch(args) -> dict:
         raise CLIError(str(e)) from None
     _rate(args.rate)
     sim = runs.batch_sim(args.rate, args.contact, plan, args.seconds)
-    prog = Progress("walks", len(plan))
-    prog.update(0, "(compiling)")
+    prog = Progress("walks", len(plan)) if node.writer else None
+    if prog:
+        prog.update(0, "(compiling)" if node.processes == 1 else f"(compiling; {node.processes} processes)")
     t0 = time.perf_counter()
     rows = runs.run_batch(sim, plan, args.seconds, args.out, chunk=args.chunk, noise=args.noise,
-                          progress=lambda i: prog.update(i, f"{time.perf_counter() - t0:.0f} s"))
-    prog.close()
+                          progress=prog and (lambda i: prog.update(i, f"{time.perf_counter() - t0:.0f} s")))
+    if prog:
+        prog.close()
     wall = time.perf_counter() - t0
     per = {t: float(np.mean([r["speed_m_s"] for r in rows if r["terrain"] == t])) for t in terrains}
     sink = {t: float(np.mean([r["mean_sinkage_m"] for r in rows if r["terrain"] == t])) for t in terrains}
     for t in terrains:
         print(f"{t}: mean speed {per[t]:.3f} m/s, mean sinkage {sink[t] * 1e3:.1f} mm")
-    print(f"{plural(len(rows), 'walk')} → {args.out}/<terrain>/walk_NNNN.csv, index {args.out}/index.csv ({wall:.1f} s)")
+    where = "" if node.processes == 1 else f" (process {node.process_id} of {node.processes}; process 0 wrote them)"
+    print(f"{plural(len(rows), 'walk')} → {args.out}/<terrain>/walk_NNNN.csv, index {args.out}/index.csv ({wall:.1f} s)"
+          + where)
     return dict(n_walks=len(rows), out=str(args.out), index=str(Path(args.out) / "index.csv"), wall_s=wall,
-                speed_m_s=per, mean_sinkage_m=sink)
+                speed_m_s=per, mean_sinkage_m=sink, processes=node.processes, process_id=node.process_id,
+                devices=len(jax.devices()))
 
 
 def cmd_terrains(args) -> dict:

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from iartec_jax import cluster
 from iartec_jax.sim.blocks import FeetOnBed, feet_on_bed, ptp_feet_step, step_from_kinematics
 from iartec_jax.sim.crex import (JOINTS, LEG_NAMES, CrexGeometry, foot_body_ids, foot_wrench, load_model,
                                  stand_ctrl, stand_qpos)
@@ -170,7 +171,9 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
                hips=jnp.asarray([model.body(f"{leg}_coxa").id for leg in LEG_NAMES]),
                leg_mass=jnp.asarray([model.body_subtreemass[model.body(f"{leg}_coxa").id] for leg in LEG_NAMES],
                                     jnp.float32))
-    return Sim(model=model, mx=mjx.put_model(model), dx0=mjx.put_data(model, d), feet=tuple(foot_body_ids(model)),
+    dev = jax.local_devices()[0]               # this process's (mjx's default, jax.devices()[0], may be another's)
+    return Sim(model=model, mx=mjx.put_model(model, device=dev), dx0=mjx.put_data(model, d, device=dev),
+               feet=tuple(foot_body_ids(model)),
                idx=idx, act_index=actuator_index(model), substeps=int(round(sub)), radius=geometry.foot_radius,
                ramp_time=ramp_time, geometry=geometry, mass=float(model.body_subtreemass[1]), contact=contact,
                ptp_grid=ptp_grid if contact == "ptp" else None, ptp_levels=ptp_levels, ptp_smooth=ptp_smooth)
@@ -352,8 +355,10 @@ def rollout_batch(sim: Sim, params, worlds, commands, keys, n_steps: int, starts
 
     Every argument carries a leading batch axis B (use `stack` to build one from lists); B is padded
     to a multiple of the device count and the padding dropped from the result. The same call runs on
-    one CPU, many accelerators, or several hosts' devices (a 1-D `batch` mesh, jax.sharding).
-    Returns (SimState, WalkLog) with leading axis B.
+    one CPU, many accelerators, or the devices of several processes joined by `cluster.join`
+    (a 1-D `batch` mesh, jax.sharding; every process makes the same call with the same arguments).
+    Returns (SimState, WalkLog) with leading axis B; when the devices span several processes,
+    every process gets the whole batch, as numpy (`cluster.gather`).
     """
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -373,6 +378,8 @@ def rollout_batch(sim: Sim, params, worlds, commands, keys, n_steps: int, starts
         sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
         args = jax.device_put(args, sharding)
     out = batched_rollout(sim, n_steps)(*args)
+    if any(d.process_index != jax.process_index() for d in devices):
+        out = cluster.gather(out)
     return jax.tree_util.tree_map(lambda v: v[:B], out) if pad else out
 
 

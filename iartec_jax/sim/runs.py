@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax import cluster
 from iartec_jax.io import atomic_write_text
 from iartec_jax.sim import rollout, sensors, world
 
@@ -159,10 +160,12 @@ INDEX_FIELDS = ("file", "terrain", "gait", "v_x", "v_y", "omega", "seed", "dista
 
 def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 16, noise: float = 1.0,
               progress=None) -> list[dict]:
-    """Run the walks of `plan` in vmapped chunks (sharded over the devices) and write
-    out_dir/<terrain>/walk_NNNN.csv (a classifier dataset folder) and out_dir/index.csv.
-    Returns the index rows."""
+    """Run the walks of `plan` in vmapped chunks (sharded over the devices, those of every process
+    of a run joined by `cluster.join` included) and write out_dir/<terrain>/walk_NNNN.csv (a
+    classifier dataset folder) and out_dir/index.csv; of several processes only process 0 writes.
+    Returns the index rows (on every process)."""
     out = Path(out_dir)
+    writer = cluster.current().writer
     n_steps = n_steps_for(sim, seconds)
     cells = _batch_cells(plan, seconds)
     names = tuple(sorted({p["terrain"] for p in plan}))
@@ -180,12 +183,14 @@ def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 1
             lg = jax.tree_util.tree_map(np.asarray, lg)
             i = lo + j
             rel = f"{p['terrain']}/walk_{i:04d}.csv"
-            (out / p["terrain"]).mkdir(parents=True, exist_ok=True)
-            idx = names.index(p["terrain"])
-            lay = world.layout(names, np.full((cells, cells), idx), 0.5, (-cells * 0.25, -cells * 0.25), seed=p["seed"])
-            meta = walk_meta(sim, rollout.sim_params(p["gait"], noise=noise), p["gait"], p["command"], p["seed"],
-                             n_steps, lay)
-            write_walk(out / rel, WalkResult(p["terrain"], p["command"], p["gait"], p["seed"], m, lg, names, meta))
+            if writer:
+                (out / p["terrain"]).mkdir(parents=True, exist_ok=True)
+                idx = names.index(p["terrain"])
+                lay = world.layout(names, np.full((cells, cells), idx), 0.5, (-cells * 0.25, -cells * 0.25),
+                                   seed=p["seed"])
+                meta = walk_meta(sim, rollout.sim_params(p["gait"], noise=noise), p["gait"], p["command"], p["seed"],
+                                 n_steps, lay)
+                write_walk(out / rel, WalkResult(p["terrain"], p["command"], p["gait"], p["seed"], m, lg, names, meta))
             rows.append(dict(file=rel, terrain=p["terrain"], gait=p["gait"], v_x=p["command"][0], v_y=p["command"][1],
                              omega=p["command"][2], seed=p["seed"], **m))
         if progress:
@@ -195,7 +200,8 @@ def run_batch(sim: rollout.Sim, plan, seconds: float, out_dir, *, chunk: int = 1
     w.writeheader()
     for r in rows:
         w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    atomic_write_text(out / "index.csv", buf.getvalue())
+    if writer:
+        atomic_write_text(out / "index.csv", buf.getvalue())
     return rows
 
 
