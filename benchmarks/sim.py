@@ -4,7 +4,10 @@ same penalty-soil forces computed in numpy each step (what a user would write to
 per core, all cores) and (b) `mujoco.rollout` of the same robot with MuJoCo's rigid contacts on a
 floor (an upper bound without soil), all on this machine in this run.
 
-Ours also computes the 215 sensor channels at 100 Hz; the peers do not.
+Ours also computes the 215 sensor channels at 100 Hz; the peers do not. Also: the memory per
+environment of batched PTP walks (`sim batch --contact ptp`: 10 s walks, a world of 6 m × 6 m)
+with the PTP bed covering the world and with the moving bed, from XLA's memory analysis of the
+compiled batched walk (arguments + outputs + temporaries, divided by the batch).
 Usage: python benchmarks/sim.py [--json] [--quick]
 """
 from __future__ import annotations
@@ -21,7 +24,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from iartec_jax.sim import crex, gait, rollout, world
+from iartec_jax.sim import crex, gait, rollout, runs, world
 
 TERRAIN = "grass"
 
@@ -153,6 +156,22 @@ def ours(sim, batch: int, n_steps: int, grad: bool = False):
     return batch * n_steps / per, first - per
 
 
+def ptp_bytes_per_env(bed: str, batch: int, seconds: float = 10.0) -> float:
+    """Bytes per environment of the compiled batched PTP walk of `sim batch` on `bed`."""
+    plan = runs.batch_plan(batch, ["sand", "tile"], 0)
+    sim = runs.batch_sim(100.0, "ptp", plan, seconds, bed)
+    cells = runs._batch_cells(plan, seconds)
+    ws = rollout.stack([runs.square_world(["sand", "tile"], i % 2, cells)[0] for i in range(batch)])
+    params = rollout.stack([rollout.sim_params()] * batch)
+    cmds = jnp.asarray([p["command"] for p in plan], jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    starts = jnp.zeros((batch, 3), jnp.float32)
+    n_steps = runs.n_steps_for(sim, seconds)
+    ma = rollout.batched_rollout(sim, n_steps).lower(params, ws, cmds, keys, starts).compile().memory_analysis()
+    total = ma.argument_size_in_bytes + ma.output_size_in_bytes + ma.temp_size_in_bytes - ma.alias_size_in_bytes
+    return total / batch
+
+
 def _peer_worker(args):
     return peer_numpy_loop(*args)
 
@@ -194,10 +213,16 @@ def main():
           f"(pool wall {wall:.1f} s)")
     peer_b = peer_rollout_rigid(64 if not a.quick else 8, n_steps, cores)
     print(f"peer (b) mujoco.rollout, rigid contact, {cores} threads: {peer_b:10,.0f} env-steps/s")
+    mb = 4 if a.quick else 16
+    ptp_mem = {bed: ptp_bytes_per_env(bed, mb) for bed in runs.BEDS}
+    print(f"batched PTP walks (10 s, 6 m x 6 m world, batch {mb}): {ptp_mem['world'] / 2**20:.1f} MiB per environment "
+          f"with the world bed, {ptp_mem['moving'] / 2**20:.1f} MiB with the moving bed "
+          f"(1024 walks: {1024 * ptp_mem['world'] / 2**30:.1f} vs {1024 * ptp_mem['moving'] / 2**30:.1f} GiB)")
     best_b = max(fwd, key=fwd.get)
     r = dict(best_env_steps_per_s=fwd[best_b], best_batch=best_b, speedup_vs_c_numpy=fwd[best_b] / peer_a,
              ratio_vs_rollout_rigid=fwd[best_b] / peer_b, grad_env_steps_per_s=gsps, grad_batch=gb, compile_s=compile_s,
-             grad_compile_s=gc, forward_env_steps_per_s={str(k): v for k, v in fwd.items()},
+             grad_compile_s=gc, grad_over_forward=gsps / fwd[gb], ptp_batch_bytes_per_env=ptp_mem["moving"],
+             ptp_batch_bytes_per_env_world_bed=ptp_mem["world"], forward_env_steps_per_s={str(k): v for k, v in fwd.items()},
              c_numpy_steps_per_s_one_core=one, c_numpy_steps_per_s_all_cores=peer_a, rollout_rigid_env_steps_per_s=peer_b,
              **info)
     print(f"best: {r['best_env_steps_per_s']:,.0f} env-steps/s at batch {best_b} = {r['speedup_vs_c_numpy']:.2f}x peer (a) "

@@ -30,6 +30,8 @@ def add_parser(sub) -> None:
     w.add_argument("--seed", type=int, default=0, help="seed of sensor noise and roughness")
     w.add_argument("--contact", choices=("penalty", "ptp"), default="penalty",
                    help="foot–soil model: Bekker penalty per foot (default) or the shared PTP particle bed")
+    w.add_argument("--bed", choices=("world", "moving"), default="world",
+                   help="PTP bed: covering the whole world (default) or a 2 m × 2 m one that follows the feet")
     w.add_argument("--out", required=True, help="output CSV log")
     w.add_argument("--plot", metavar="PNG", help="trajectory / body height / sinkage figure")
     w.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
@@ -45,6 +47,9 @@ def add_parser(sub) -> None:
     b.add_argument("--chunk", type=int, default=16, help="walks per vmapped call (default 16)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--contact", choices=("penalty", "ptp"), default="penalty", help="foot–soil model (default penalty)")
+    b.add_argument("--bed", choices=("world", "moving"), default="moving",
+                   help="PTP bed: a 2 m × 2 m one that follows the feet (default; memory independent of the world) "
+                        "or one covering the whole world")
     b.add_argument("--out", required=True, help="output folder (a classifier dataset: one sub-folder per terrain)")
     b.add_argument("--json", action="store_true")
     add_cluster_args(b)
@@ -108,7 +113,8 @@ def cmd_walk(args) -> dict:
     t0 = time.perf_counter()
     res = runs.walk(args.rate, args.terrain, args.seconds, gait=gait, gait_fields=fields,
                     command=(args.speed, args.lateral, args.turn),
-                    seed=args.seed, noise=args.noise, world_file=args.world, contact=args.contact, soil=args.soil)
+                    seed=args.seed, noise=args.noise, world_file=args.world, contact=args.contact, soil=args.soil,
+                    bed=args.bed)
     wall = time.perf_counter() - t0
     runs.write_walk(out, res)
     if args.plot:
@@ -147,7 +153,7 @@ def cmd_batch(args) -> dict:
     except world.WorldError as e:
         raise CLIError(str(e)) from None
     _rate(args.rate)
-    sim = runs.batch_sim(args.rate, args.contact, plan, args.seconds)
+    sim = runs.batch_sim(args.rate, args.contact, plan, args.seconds, args.bed)
     prog = Progress("walks", len(plan)) if node.writer else None
     if prog:
         prog.update(0, "(compiling)" if node.processes == 1 else f"(compiling; {node.processes} processes)")

@@ -111,11 +111,13 @@ class PTPLog(NamedTuple):
 
 class Bed(NamedTuple):
     """The particle bed the feet share (the soil part of soil.ptp.PTPState): N particles per cell
-    (nx, ny, nz), zb_prev (nx, ny) [m], zs plastic surface height (nx, ny) [m]."""
+    (nx, ny, nz), zb_prev (nx, ny) [m], zs plastic surface height (nx, ny) [m]; tag (nx, ny, 2) the
+    world column each cell column holds, on a moving bed (ptp.moving_grid), else None."""
 
     N: jax.Array
     zb_prev: jax.Array
     zs: jax.Array
+    tag: jax.Array | None = None
 
 
 class Feet(NamedTuple):
@@ -141,7 +143,7 @@ def feet_on_bed(grid, low, dtype=jnp.float32) -> FeetOnBed:
 
     st = ptp.init_state(grid, dtype=dtype)
     n = low.shape[0]
-    return FeetOnBed(Bed(st.N, st.zb_prev, st.zs), Feet(jnp.asarray(low, dtype), jnp.zeros(n, dtype),
+    return FeetOnBed(Bed(st.N, st.zb_prev, st.zs, st.tag), Feet(jnp.asarray(low, dtype), jnp.zeros(n, dtype),
                                                         jnp.zeros((n, 2), dtype), jnp.zeros(n, dtype)))
 
 
@@ -156,9 +158,10 @@ def ptp_feet_step(params, state: FeetOnBed, low, yaw, dt, *, grid, shape, smooth
     for i in range(low.shape[0]):
         prm = params if cls is None else jax.tree_util.tree_map(lambda v: v[cls[i]], params)
         fs = jax.tree_util.tree_map(lambda v: v[i], state.feet)
-        st = ptp.PTPState(N=bed.N, zb_prev=bed.zb_prev, zs=bed.zs, pos=fs.pos, yaw=fs.yaw, slip=fs.slip, twist=fs.twist)
+        st = ptp.PTPState(N=bed.N, zb_prev=bed.zb_prev, zs=bed.zs, pos=fs.pos, yaw=fs.yaw, slip=fs.slip, twist=fs.twist,
+                          tag=bed.tag)
         st, out = ptp.ptp_step(prm, st, low[i], yaw[i], dt, grid=grid, shape=shape, smooth=smooth)
-        bed = Bed(st.N, st.zb_prev, st.zs)
+        bed = Bed(st.N, st.zb_prev, st.zs, st.tag)
         new_feet.append(Feet(st.pos, st.yaw, st.slip, st.twist))
         forces.append(out.force)
     feet = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *new_feet)

@@ -74,14 +74,27 @@ def square_world(terrains, index: int, cells: int, seed: int = 0):
                             origin=(-cells * 0.25, -cells * 0.25), seed=seed)
 
 
-def sim_for(rate: float, contact: str, w: world.World | None = None) -> rollout.Sim:
-    """The Sim of a run: penalty contact, or a PTP bed (1 cm cells, 12 cm deep) covering world `w`."""
+#: side [m] of the moving PTP bed: the CREX feet spread ≤ 1.3 m (diagonal, turning), plus a foot's window
+MOVING_BED_M = 2.0
+BEDS = ("world", "moving")
+
+
+def sim_for(rate: float, contact: str, w: world.World | None = None, bed: str = "world") -> rollout.Sim:
+    """The Sim of a run: penalty contact, or a PTP bed of 1 cm cells, 12 cm deep: covering world `w`
+    (bed "world": every footprint kept, memory ∝ the world's area) or a moving bed of
+    MOVING_BED_M × MOVING_BED_M that follows the feet (bed "moving", ptp.moving_grid: footprints
+    kept within that distance, memory independent of the world)."""
     if contact == "penalty":
         return rollout.make_sim(rate=rate)
     from iartec_jax.soil import ptp
 
-    H, W = w.classes.shape
+    if bed not in BEDS:
+        raise ValueError(f"bed must be one of {', '.join(BEDS)}, got {bed!r}")
     ox, oy = (float(v) for v in w.origin)
+    if bed == "moving":                        # on the world bed's lattice: the same walks while nothing wraps
+        return rollout.make_sim(rate=rate, contact=contact,
+                                ptp_grid=ptp.moving_grid(MOVING_BED_M, MOVING_BED_M, 0.12, 0.01, origin_xy=(ox, oy)))
+    H, W = w.classes.shape
     c = float(w.cell)
     return rollout.make_sim(rate=rate, contact=contact,
                             ptp_grid=ptp.make_grid((ox, ox + W * c), (oy, oy + H * c), 0.12, 0.01))
@@ -95,21 +108,22 @@ def walk_meta(sim: rollout.Sim, params: rollout.SimParams, gait: str, command, s
               lay: dict, start=(0.0, 0.0, 0.0)) -> dict:
     """What a walk was run with, JSON-ready: enough to replay it (its world without the soils)."""
     g = {k: np.asarray(v).tolist() for k, v in params.gait.items()}
-    return dict(rate=sim.rate, contact=sim.contact, ramp_time=sim.ramp_time, gait=gait, gait_params=g,
+    bed = {} if sim.contact != "ptp" else dict(bed="moving" if sim.ptp_grid.wrap else "world")
+    return dict(rate=sim.rate, contact=sim.contact, **bed, ramp_time=sim.ramp_time, gait=gait, gait_params=g,
                 noise=float(params.noise), command=[float(c) for c in command], start=[float(v) for v in start],
                 seed=int(seed), n_steps=int(n_steps), world=lay)
 
 
 def walk(rate: float, terrain: str | None, seconds: float, *, gait: str = "tripod", command=(0.1, 0.0, 0.0),
          seed: int = 0, noise: float = 1.0, world_file=None, contact: str = "penalty", soil=None,
-         gait_fields: dict | None = None) -> WalkResult:
-    """One walk (jitted) logged at `rate` [Hz] with `contact` "penalty" or "ptp"; `soil` replaces the
-    terrain's soil; `gait_fields` (cycle, lift, body_height, duty …) override the gait's defaults;
-    returns a WalkResult (log as numpy, settings in `meta`)."""
+         gait_fields: dict | None = None, bed: str = "world") -> WalkResult:
+    """One walk (jitted) logged at `rate` [Hz] with `contact` "penalty" or "ptp" (on a PTP `bed`,
+    see `sim_for`); `soil` replaces the terrain's soil; `gait_fields` (cycle, lift, body_height,
+    duty …) override the gait's defaults; returns a WalkResult (log as numpy, settings in `meta`)."""
     lay, entries, start = world_layout(terrain, seconds, float(np.hypot(command[0], command[1])), world_file, seed, soil)
     w, names = world.make_world(entries, np.asarray(lay["map"]), lay["cell"], lay["origin"],
                                 height_cell=lay["height_cell"], seed=lay["seed"], where=str(world_file or "terrain"))
-    sim = sim_for(rate, contact, w)
+    sim = sim_for(rate, contact, w, bed)
     n_steps = n_steps_for(sim, seconds)
     params = rollout.sim_params(gait, noise=noise, **(gait_fields or {}))
     run = jax.jit(lambda p, w, c, k, s: rollout.rollout(sim, p, w, c, k, n_steps, s))
@@ -121,11 +135,12 @@ def walk(rate: float, terrain: str | None, seconds: float, *, gait: str = "tripo
     return WalkResult(label, tuple(float(c) for c in command), gait, seed, m, log, names, meta)
 
 
-def batch_sim(rate: float, contact: str, plan, seconds: float) -> rollout.Sim:
-    """The Sim shared by the walks of a batch (its PTP bed covers the batch's world square)."""
+def batch_sim(rate: float, contact: str, plan, seconds: float, bed: str = "moving") -> rollout.Sim:
+    """The Sim shared by the walks of a batch: its PTP bed a moving one (default) or one covering
+    the batch's world square (bed "world"), see `sim_for`."""
     if contact == "penalty":
         return rollout.make_sim(rate=rate)
-    return sim_for(rate, contact, square_world(["tile"], 0, _batch_cells(plan, seconds))[0])
+    return sim_for(rate, contact, square_world(["tile"], 0, _batch_cells(plan, seconds))[0], bed)
 
 
 def _batch_cells(plan, seconds):

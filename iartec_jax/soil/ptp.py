@@ -37,16 +37,20 @@ from iartec_jax.soil.objects import Shape, footprint
 
 
 NO_FOOT = 1e3  # underside height [m] recorded for columns the foot does not cover
+UNUSED = -(2**30)  # the world column recorded for cells of a moving bed that no foot has reached
 
 
 class Grid(NamedTuple):
     """Static soil-bed geometry: min-corner `origin` (x, y, z) [m], cell size `h` (hx, hy, hz) [m],
-    `shape` (nx, ny, nz) cells, `n_above` layers above the surface z = 0."""
+    `shape` (nx, ny, nz) cells, `n_above` layers above the surface z = 0. With `wrap` the bed is a
+    moving one (`moving_grid`): its nx × ny columns tile the whole plane periodically, column
+    (i, j) holding the world column (I, J) ≡ (i, j) mod (nx, ny) that last used it."""
 
     origin: tuple
     h: tuple
     shape: tuple
     n_above: int
+    wrap: bool = False
 
 
 def make_grid(x_range, y_range, depth, h, n_above=1) -> Grid:
@@ -57,6 +61,19 @@ def make_grid(x_range, y_range, depth, h, n_above=1) -> Grid:
     n_below = max(1, int(math.ceil(depth / hz)))
     nz = n_below + n_above
     return Grid((float(x_range[0]), float(y_range[0]), -n_below * hz), (hx, hy, hz), (nx, ny, nz), n_above)
+
+
+def moving_grid(size_x: float, size_y: float, depth: float, h, n_above: int = 1, origin_xy=(0.0, 0.0)) -> Grid:
+    """A moving bed of size_x × size_y [m] that goes wherever the feet go, at any distance from the
+    origin: the plane's columns map onto its cells periodically, and a column is fresh soil when a
+    foot first reaches it, or reaches it again after the bed's cell was taken by a column one
+    period away (the deformation is kept while the robot stays within one period of it). Memory
+    is that of the bed, whatever the world's size. Every foot window must fit inside it and the
+    feet's spread must stay below size − window (the robot's deformations then never meet one
+    period apart). `origin_xy` [m] places the cell lattice (that of a world bed with the same
+    origin, so that the two beds give the same walks while nothing is one period away)."""
+    x0, y0 = (float(v) for v in origin_xy)
+    return make_grid((x0, x0 + size_x), (y0, y0 + size_y), depth, h, n_above)._replace(wrap=True)
 
 
 @chex.dataclass(frozen=True)
@@ -83,7 +100,8 @@ class PTPState:
     per column at the last step (nx, ny) [m] (NO_FOOT where it did not cover the column; it defines
     the previous occupancy); zs: plastic surface height per column (nx, ny) [m] (the deepest the foot's
     underside has been there, 0 if untouched); pos: foot lowest point (3,) [m]; yaw [rad]; slip:
-    translation slip in contact (2,) [m]; twist: rotation slip in contact [rad]."""
+    translation slip in contact (2,) [m]; twist: rotation slip in contact [rad]; tag (moving beds
+    only, (nx, ny, 2) int32): the world column (I, J) each cell column holds."""
 
     N: chex.Array
     zb_prev: chex.Array
@@ -92,6 +110,7 @@ class PTPState:
     yaw: chex.Array
     slip: chex.Array
     twist: chex.Array
+    tag: chex.Array | None = None
 
 
 class StepOut(NamedTuple):
@@ -110,9 +129,16 @@ def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32) ->
     below = nz - grid.n_above
     col = jnp.concatenate([jnp.ones(below), jnp.zeros(grid.n_above)])
     N = jnp.broadcast_to(col, (nx, ny, nz)).astype(dtype)
+    tag = jnp.full((nx, ny, 2), UNUSED, jnp.int32) if grid.wrap else None
     return PTPState(N=N, zb_prev=jnp.full((nx, ny), NO_FOOT, dtype), zs=jnp.zeros((nx, ny), dtype),
                     pos=jnp.asarray(pos0, dtype), yaw=jnp.asarray(yaw0, dtype), slip=jnp.zeros(2, dtype),
-                    twist=jnp.asarray(0.0, dtype))
+                    twist=jnp.asarray(0.0, dtype), tag=tag)
+
+
+def fresh_column(grid: Grid, dtype=jnp.float32):
+    """The particle counts (nz,) of an undisturbed column: one per cell below the surface."""
+    below = grid.shape[2] - grid.n_above
+    return jnp.concatenate([jnp.ones(below, dtype), jnp.zeros(grid.n_above, dtype)])
 
 
 def table_lookup(table, N, nonneg: bool = True):
@@ -281,11 +307,25 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     dyaw = yaw - state.yaw
 
     # window start (cells), centred on the new foot position
-    ix0 = jnp.clip(jnp.floor((pos[0] - grid.origin[0]) / hx).astype(jnp.int32) - wx // 2, 0, nx - wx)
-    iy0 = jnp.clip(jnp.floor((pos[1] - grid.origin[1]) / hy).astype(jnp.int32) - wy // 2, 0, ny - wy)
-    N = jax.lax.dynamic_slice(state.N, (ix0, iy0, zero), (wx, wy, nz))
-    zb_prev = jax.lax.dynamic_slice(state.zb_prev, (ix0, iy0), (wx, wy))
-    zs = jax.lax.dynamic_slice(state.zs, (ix0, iy0), (wx, wy))
+    ix0 = jnp.floor((pos[0] - grid.origin[0]) / hx).astype(jnp.int32) - wx // 2
+    iy0 = jnp.floor((pos[1] - grid.origin[1]) / hy).astype(jnp.int32) - wy // 2
+    if grid.wrap:
+        # a moving bed: the window's world columns at their periodic cells; a cell that holds
+        # another world column (or none yet) is fresh soil for this one
+        if wx == nx or wy == ny:
+            raise ValueError(f"moving bed of {nx} × {ny} cells: the foot window ({wx} × {wy}) must be smaller")
+        Iw, Jw = ix0 + jnp.arange(wx), iy0 + jnp.arange(wy)
+        at = (jnp.remainder(Iw, nx)[:, None], jnp.remainder(Jw, ny)[None, :])
+        held = state.tag[at]
+        fresh = (held[..., 0] != Iw[:, None]) | (held[..., 1] != Jw[None, :])
+        N = jnp.where(fresh[..., None], fresh_column(grid, dtype), state.N[at])
+        zb_prev = jnp.where(fresh, NO_FOOT, state.zb_prev[at]).astype(dtype)
+        zs = jnp.where(fresh, 0.0, state.zs[at]).astype(dtype)
+    else:
+        ix0, iy0 = jnp.clip(ix0, 0, nx - wx), jnp.clip(iy0, 0, ny - wy)
+        N = jax.lax.dynamic_slice(state.N, (ix0, iy0, zero), (wx, wy, nz))
+        zb_prev = jax.lax.dynamic_slice(state.zb_prev, (ix0, iy0), (wx, wy))
+        zs = jax.lax.dynamic_slice(state.zs, (ix0, iy0), (wx, wy))
 
     cx = grid.origin[0] + (ix0 + jnp.arange(wx) + 0.5) * hx
     cy = grid.origin[1] + (iy0 + jnp.arange(wy) + 0.5) * hy
@@ -325,10 +365,17 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     out = StepOut(force=jnp.stack([fx, fy, fz]), torque=tq, contact_area=A_xy * jnp.sum(col.chi),
                   sinkage=jnp.maximum(-pos[2], 0.0))
 
-    new = PTPState(N=jax.lax.dynamic_update_slice(state.N, col.N, (ix0, iy0, zero)),
-                   zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, jnp.where(col.cov > 0, zb, NO_FOOT), (ix0, iy0)),
-                   zs=jax.lax.dynamic_update_slice(state.zs, col.zs, (ix0, iy0)),
-                   pos=pos, yaw=yaw, slip=slip, twist=twist)
+    zb_new = jnp.where(col.cov > 0, zb, NO_FOOT)
+    if grid.wrap:
+        tag = jnp.stack(jnp.broadcast_arrays(Iw[:, None], Jw[None, :]), -1)
+        new = PTPState(N=state.N.at[at].set(col.N), zb_prev=state.zb_prev.at[at].set(zb_new),
+                       zs=state.zs.at[at].set(col.zs), pos=pos, yaw=yaw, slip=slip, twist=twist,
+                       tag=state.tag.at[at].set(tag))
+    else:
+        new = PTPState(N=jax.lax.dynamic_update_slice(state.N, col.N, (ix0, iy0, zero)),
+                       zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, zb_new, (ix0, iy0)),
+                       zs=jax.lax.dynamic_update_slice(state.zs, col.zs, (ix0, iy0)),
+                       pos=pos, yaw=yaw, slip=slip, twist=twist, tag=state.tag)
     return new, out
 
 

@@ -210,3 +210,48 @@ def test_batch_of_feet_is_one_vmapped_call():
     assert float(forces[-1, 10, 2]) > float(forces[0, 10, 2])  # deeper foot, more support
     single = ptp.simulate(params, ptp.init_state(GRID, trajs[3, 0, :3]), trajs[3], 0.01, grid=GRID, shape=SHAPE)[1].force
     np.testing.assert_allclose(np.asarray(forces[3]), np.asarray(single), rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_moving_bed_equals_a_world_bed_while_nothing_is_one_period_away(smooth):
+    """A 0.6 m drag with a cycling depth over a moving bed of 0.15 m (the foot's window is 8 cells)
+    gives the forces of a bed covering the whole drag, on the same cell lattice: the bed's memory is
+    that of 0.15 m, not of the drag; and the moving bed's state holds the last period of the rut."""
+    T = 600
+    t = np.arange(T) * 0.002
+    traj = np.stack([0.5 * t, 0.01 * np.sin(3 * t), -0.012 + 0.008 * np.sin(2 * np.pi * t), 0.2 * t], -1)
+    traj = traj.astype(np.float32)
+    params = params_for()
+    world = ptp.make_grid((-0.06, 0.66), (-0.06, 0.06), 0.04, H)
+    moving = ptp.moving_grid(0.15, 0.15, 0.04, H, origin_xy=world.origin[:2])
+    assert ptp.window_size(moving, SHAPE)[0] < moving.shape[0]
+    run = lambda g: ptp.simulate(params, ptp.init_state(g, traj[0, :3]), traj, 0.002, grid=g,  # noqa: E731
+                                 shape=SHAPE, smooth=smooth)
+    (sw, ow), (sm, om) = run(world), run(moving)
+    np.testing.assert_allclose(np.asarray(om.force), np.asarray(ow.force), rtol=1e-5, atol=1e-5)
+    assert sm.N.size * 3 < sw.N.size
+    # each cell holds a world column congruent to it (the last one a foot window reached there),
+    # with the world bed's soil of that column
+    tag = np.asarray(sm.tag)
+    used = tag[..., 0] != ptp.UNUSED
+    assert used.sum() > 100
+    i, j = np.nonzero(used)
+    I, J = tag[used, 0], tag[used, 1]
+    assert np.all(I % moving.shape[0] == i) and np.all(J % moving.shape[1] == j) and I.max() > 2 * moving.shape[0]
+    np.testing.assert_allclose(np.asarray(sm.N)[used], np.asarray(sw.N)[I, J], atol=1e-6)
+
+
+def test_moving_bed_gives_fresh_soil_one_period_away():
+    """A foot pressed in, lifted, moved by exactly one period and pressed in again meets the cells
+    of its first print, and finds fresh soil there: the same force as the first time."""
+    period = 0.12
+    moving = ptp.moving_grid(period, period, 0.04, H)
+    down = np.linspace(0.004, -0.02, 12)
+    press = lambda x: np.stack([np.full(12, x), np.full(12, 0.06), down, np.zeros(12)], 1)  # noqa: E731
+    lift = lambda x: np.stack([np.full(6, x), np.full(6, 0.06), np.linspace(-0.02, 0.01, 6), np.zeros(6)], 1)  # noqa: E731
+    hop = np.stack([np.linspace(0.06, 0.06 + period, 200), np.full(200, 0.06), np.full(200, 0.01), np.zeros(200)], 1)
+    traj = np.concatenate([press(0.06), lift(0.06), hop, press(0.06 + period)]).astype(np.float32)
+    _, out = ptp.simulate(params_for(), ptp.init_state(moving, traj[0, :3]), traj, 0.002, grid=moving, shape=SHAPE)
+    f = np.asarray(out.force[:, 2])
+    np.testing.assert_allclose(f[-12:], f[:12], rtol=1e-5, atol=1e-6)
+    assert f[:12].max() > 1.0
