@@ -8,10 +8,12 @@ HOST:PORT --processes N --process-id I`, or through the environment variables
 `JAX_COORDINATOR_ADDRESS`, `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID` (the flags win). On CPUs the
 processes exchange results with Gloo collectives (jaxlib's own). `join` must run before the
 process does any JAX computation. Only process 0 writes files (`Cluster.writer`); every process
-gets the whole batch's results (`gather`).
+gets the whole batch's results (`gather`). Work that is not one sharded program (cross-validation
+folds) is dealt out by `mine` and its results exchanged with `gather_rows` / `gather_json`.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 from dataclasses import dataclass
@@ -111,3 +113,29 @@ def gather(tree):
 def current() -> Cluster:
     """This process's place in the run it has joined (one process if none)."""
     return Cluster(jax.process_index(), jax.process_count())
+
+
+def mine(n: int, node: Cluster | None = None) -> list[int]:
+    """The items 0 … n−1 this process takes: those ≡ its id modulo the process count."""
+    node = current() if node is None else node
+    return [k for k in range(n) if k % node.processes == node.process_id]
+
+
+def gather_rows(x) -> np.ndarray:
+    """Every process's array x (the same shape and dtype on each), stacked: (processes, …) numpy."""
+    x = np.asarray(x)
+    if jax.process_count() == 1:
+        return x[None]
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(x, tiled=False))
+
+
+def gather_json(obj) -> list:
+    """Every process's JSON-able value (numpy scalars become numbers), in process order."""
+    if jax.process_count() == 1:
+        return [obj]
+    raw = np.frombuffer(json.dumps(obj, default=lambda o: o.item() if hasattr(o, "item") else str(o)).encode(), np.uint8)
+    size = int(gather_rows(np.asarray([raw.size], np.int64)).max())
+    rows = gather_rows(np.pad(raw, (0, size - raw.size)))
+    return [json.loads(bytes(r).rstrip(b"\0").decode()) for r in rows]

@@ -1,6 +1,7 @@
-"""Scale-out with jax.distributed: the launch settings are checked before any work, and `iartec sim
+"""Scale-out with jax.distributed: the launch settings are checked before any work; `iartec sim
 batch` over two local processes (two CPU devices each, Gloo collectives) writes what one process
-with one device writes: the same walks, index and logs, written once by process 0."""
+with one device writes: the same walks, index and logs, written once by process 0; `iartec
+classify proprio cv` over two processes (the folds dealt out) gives one process's metrics."""
 import csv
 import json
 import os
@@ -98,3 +99,37 @@ def test_sim_batch_over_two_processes_equals_one_process(tmp_path, capsys):
         # float32 rounding differs between the sharded and the one-device programs; stiff tile
         # contact amplifies it in the forces: channel by channel to 1 % or one noise sigma
         assert (np.abs(cb - ca) / (sensors.SIGMAS + 0.01 * np.abs(ca))).max() < 1.0, r["file"]
+
+
+def _launch(argv, n, port, root, env):
+    return [subprocess.Popen([sys.executable, "-m", "iartec_jax.cli.main", *argv, "--coordinator", f"127.0.0.1:{port}",
+                              "--processes", str(n), "--process-id", str(i)],
+                             env=env, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for i in range(n)]
+
+
+def test_cv_folds_over_two_processes_equal_one_process(tmp_path, capsys):
+    from tests.classify.helpers import write_dataset
+
+    data = write_dataset(tmp_path / "data", n_runs=3, seconds=6.0, extra_columns=True)
+    spec = tmp_path / "chain.yaml"
+    spec.write_text("source: {window: 1.0, stride: 0.5}\nnode_chain:\n  - NaN2Number: {}\n"
+                    "  - ChannelNameSelector: {include: ['*'], exclude: [noise]}\n"
+                    "  - Decimation: {target_rate: 50}\n  - Statistical_Features: {order: 3, bands: 4}\n"
+                    "  - GaussianFeatureNormalization: {}\n  - SVM: {C: [0.1, 1.0]}\n"
+                    "  - DecisionSmoothing: {windows: 3}\n  - PerformanceSink: {}\n")
+    argv = ["classify", "proprio", "cv", str(data), "--spec", str(spec), "--json"]
+    root = Path(__file__).resolve().parents[1]
+    procs = _launch([*argv, "--out", str(tmp_path / "two")], 2, _free_port(), root, dict(os.environ, JAX_PLATFORMS="cpu"))
+    assert main([*argv, "--out", str(tmp_path / "one")]) == 0
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_, se) in zip(procs, outs):
+        assert p.returncode == 0, se[-3000:]
+    lines = [json.loads(so.strip().splitlines()[-1]) for so, _ in outs]
+    one = json.loads((tmp_path / "one" / "metrics.json").read_text())
+    two = json.loads((tmp_path / "two" / "metrics.json").read_text())
+    for k in ("accuracy", "window_accuracy", "confusion", "fold_accuracy", "params", "n_windows"):
+        assert two[k] == one[k], k
+        assert lines[1][k] == lines[0][k] if k in lines[0] else True
+    assert [s["process_id"] for s in lines] == [0, 1] and len(one["fold_accuracy"]) >= 2
+    assert sorted(p.name for p in (tmp_path / "two").iterdir()) == ["confusion.png", "metrics.json"]

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax import cluster
 from iartec_jax.batching import in_chunks
 from iartec_jax.classify import datasets, features, nodes, svm, validate
 
@@ -250,7 +251,9 @@ def vote_decisions(model: Model, d) -> np.ndarray:
 def cross_validate(spec, data: Data, progress=None, folds=None) -> dict:
     """Outer run-grouped CV (CrossValidationSplitter): per fold a grid search on the training runs,
     a fit, and predictions for the test runs. Returns the PerformanceSink metrics of the pooled
-    test predictions, per-fold accuracies, chosen parameters, train and predict times [s].
+    test predictions, per-fold accuracies, chosen parameters, train and predict times [s] (summed
+    over processes). In a run of several processes (`cluster.join`) each takes every P-th fold and
+    all get the whole result.
     `folds` [(train, test) window indices] replaces the run-grouped folds (classify.protocol)."""
     cv = spec["nodes"]["CrossValidationSplitter"]
     if folds is None:
@@ -259,8 +262,10 @@ def cross_validate(spec, data: Data, progress=None, folds=None) -> dict:
         raise datasets.DatasetError("cross-validation needs at least 2 runs (of each class)")
     pred = np.full(len(data.y), -1)
     raw = pred.copy()
-    fold_acc, chosen, t_train, t_pred = [], [], 0.0, 0.0
-    for k, (tr, te) in enumerate(folds):
+    fold_acc, chosen, t_train, t_pred = [None] * len(folds), [None] * len(folds), 0.0, 0.0
+    mine = cluster.mine(len(folds))               # all folds, or this process's share of them
+    for i, k in enumerate(mine):
+        tr, te = folds[k]
         t0 = time.perf_counter()
         m = fit(spec, data, tr)
         t1 = time.perf_counter()
@@ -270,10 +275,16 @@ def cross_validate(spec, data: Data, progress=None, folds=None) -> dict:
                                             spec["nodes"]["DecisionSmoothing"]["windows"]))
         t_pred += time.perf_counter() - t1
         t_train += t1 - t0
-        fold_acc.append(float(np.mean(pred[te] == data.y[te])))
-        chosen.append(m.params)
+        fold_acc[k] = float(np.mean(pred[te] == data.y[te]))
+        chosen[k] = m.params
         if progress:
-            progress(k + 1, len(folds))
+            progress(i + 1, len(mine))
+    if len(mine) < len(folds):                    # several processes: every one gets every fold's result
+        pred, raw = (cluster.gather_rows(v).max(0) for v in (pred, raw))     # test sets are disjoint; −1 elsewhere
+        shares = cluster.gather_json(dict(acc=fold_acc, params=chosen, train=t_train, pred=t_pred))
+        fold_acc = [next(s["acc"][k] for s in shares if s["acc"][k] is not None) for k in range(len(folds))]
+        chosen = [next(s["params"][k] for s in shares if s["params"][k] is not None) for k in range(len(folds))]
+        t_train, t_pred = sum(s["train"] for s in shares), sum(s["pred"] for s in shares)
     out = validate.metrics(data.y, pred, len(data.classes), data.classes)
     out["window_accuracy"] = float(np.mean(raw == data.y))
     out.update(fold_accuracy=fold_acc, params=chosen, train_time_s=t_train, predict_time_s=t_pred,

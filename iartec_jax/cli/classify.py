@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, check_output_folders, plural
+from iartec_jax.cli.common import CLIError, Progress, add_cluster_args, check_output_folders, join_cluster, plural
 
 
 def add_parser(sub) -> None:
@@ -28,6 +28,7 @@ def add_parser(sub) -> None:
                     help="runs (default): whole runs per fold, the honest test of new places; borealtc: the "
                          "publication's pooled 5 s partitions, StratifiedKFold(5, shuffle, seed 21), for its table")
     cv.add_argument("--out", default="iartec-proprio-cv", help="folder for metrics.json and confusion.png")
+    add_cluster_args(cv)
     cv.set_defaults(func=cmd_cv)
 
     tr = c.add_parser("train", help="train on all runs (grid search inside) → MODEL.npz + MODEL.json")
@@ -90,6 +91,7 @@ def _summary(m, extra=None) -> dict:
 
 
 def cmd_cv(args) -> dict:
+    node = join_cluster(args)                  # before any JAX computation
     from iartec_jax.classify import protocol, report
     from iartec_jax.io import atomic_write_json
 
@@ -98,7 +100,9 @@ def cmd_cv(args) -> dict:
     data = _load(args.data, spec)
     if len(data.classes) < 2:
         raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
-    prog = Progress("folds", spec["nodes"]["CrossValidationSplitter"]["splits"])
+    n_folds = spec["nodes"]["CrossValidationSplitter"]["splits"]
+    prog = Progress("folds" if node.processes == 1 else f"folds of process {node.process_id}",
+                    -(-n_folds // node.processes))
     try:
         m = protocol.cross_validate(spec, data, args.protocol, progress=lambda i, n: prog.update(i))
     except ValueError as e:
@@ -107,18 +111,20 @@ def cmd_cv(args) -> dict:
         prog.close()
     out = Path(args.out)
     m.pop("prediction")
-    atomic_write_json(out / "metrics.json", m)
     what = "run-grouped CV" if args.protocol == "runs" else "BorealTC protocol (pooled 5 s partitions)"
-    report.confusion_png(out / "confusion.png", m["confusion"], m["classes"],
-                         f"{Path(args.data).name}: {what}, accuracy {100 * m['accuracy']:.1f} %")
+    if node.writer:
+        atomic_write_json(out / "metrics.json", m)
+        report.confusion_png(out / "confusion.png", m["confusion"], m["classes"],
+                             f"{Path(args.data).name}: {what}, accuracy {100 * m['accuracy']:.1f} %")
     print(report.summary_text(m))
     if args.protocol == "borealtc":
         print(f"{what}: {plural(m['n_partitions'], 'partition')}; partitions of one run lie on both sides of a "
               "split, so this rewards recognising runs already seen (the run-grouped default does not)")
     print(f"chosen parameters per fold: {m['params']}")
-    print(f"→ {out}/metrics.json, {out}/confusion.png")
+    print(f"→ {out}/metrics.json, {out}/confusion.png" + ("" if node.writer else " (process 0 wrote them)"))
     return _summary(m, dict(protocol=args.protocol, fold_accuracy=m["fold_accuracy"], train_time_s=m["train_time_s"],
-                            predict_time_s=m["predict_time_s"], out=str(out)))
+                            predict_time_s=m["predict_time_s"], out=str(out), processes=node.processes,
+                            process_id=node.process_id))
 
 
 def cmd_train(args) -> dict:
