@@ -6,7 +6,7 @@ unit square, in this run, with exact answers: (a) a point source in uniform cost
 all cells (max in the table too); the empirical order is the log–log slope of the mean error over
 n. The acceptance keys (time_ratio_vs_skfmm: the mean over (a) and (b) per size,
 error_ratio_vs_skfmm, …) are for order 1; time_ratio_linear is (c)'s; `order2` holds the same for
-order 2.
+order 2 (`order2_time_ratio_vs_skfmm` repeats its time ratio per size at the top level).
 Replanning: a 10 × 10-cell cost change (raise ×5, new obstacle, lowering ×0.5) beside the goal's
 quadrant (`replan_ratio`: their mean), `navfn.replan` from the previous solution against a full
 solve of the changed map; then the same changes at random places (`replan_random`: median, p90,
@@ -178,7 +178,7 @@ def main(argv=None):
                order2=dict(time_ratio_vs_skfmm=res[2]["time"], time_ratio_linear=res[2]["time_linear"],
                            error_ratio_vs_skfmm=res[2]["err"],
                            max_error_ratio_vs_skfmm=res[2]["maxr"], empirical_order=orders[2], mean_error=res[2]["errs"]),
-               **info)
+               order2_time_ratio_vs_skfmm=res[2]["time"], **info)
     if a.json:
         print(json.dumps(out, separators=(",", ":")))
     return out

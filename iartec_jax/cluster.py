@@ -122,13 +122,15 @@ def mine(n: int, node: Cluster | None = None) -> list[int]:
 
 
 def gather_rows(x) -> np.ndarray:
-    """Every process's array x (the same shape and dtype on each), stacked: (processes, …) numpy."""
-    x = np.asarray(x)
+    """Every process's array x (the same shape and dtype on each), stacked: (processes, …) numpy,
+    bit for bit (sent as bytes, so float64 and int64 stay so without JAX's 64-bit mode)."""
+    x = np.ascontiguousarray(x)
     if jax.process_count() == 1:
         return x[None]
     from jax.experimental import multihost_utils
 
-    return np.asarray(multihost_utils.process_allgather(x, tiled=False))
+    raw = np.asarray(multihost_utils.process_allgather(x.reshape(-1).view(np.uint8), tiled=False))
+    return np.ascontiguousarray(raw).view(x.dtype).reshape((raw.shape[0],) + x.shape)
 
 
 def gather_json(obj) -> list:

@@ -65,9 +65,11 @@ def x64():
 
 #: the longest files (measured with --durations), longest first: scheduling only
 LONGEST_FIRST = ("tune/test_mission_cost.py", "tune/test_soil_id.py", "plan/test_navfn.py", "mission/test_loop.py",
-                 "plan/test_second_order.py", "cli/test_sim_cli.py", "test_cluster.py", "sim/test_walk.py",
+                 "plan/test_second_order.py", "cli/test_sim_cli.py", "sim/test_walk.py",
                  "sim/test_ptp_world.py", "soil/test_ptp.py", "sim/test_random_walks.py", "sim/test_ptp_rollout.py",
-                 "tune/test_lambda_gait.py", "cli/test_visual_cli.py")
+                 "tune/test_lambda_gait.py", "cli/test_visual_cli.py",
+                 # after test_sim_cli.py: its one-process reference walks are that file's, compiled by then
+                 "test_cluster.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -133,3 +133,37 @@ def test_cv_folds_over_two_processes_equal_one_process(tmp_path, capsys):
         assert lines[1][k] == lines[0][k] if k in lines[0] else True
     assert [s["process_id"] for s in lines] == [0, 1] and len(one["fold_accuracy"]) >= 2
     assert sorted(p.name for p in (tmp_path / "two").iterdir()) == ["confusion.png", "metrics.json"]
+
+
+SEARCH = r"""
+import json, sys
+import numpy as np
+from iartec_jax import cluster
+node = cluster.join(sys.argv[1], 2, int(sys.argv[2])) if len(sys.argv) > 1 else cluster.Cluster()
+from iartec_jax.tune import search
+calls = []
+def f(x):
+    calls.append(1)
+    return float(np.sum((x - np.array([0.3, -0.2, 0.5])) ** 2) + 0.1 * np.sin(7 * x[0]))
+cm = search.cma_es(f, np.zeros(3), 0.5, 60, lo=-1.0, hi=1.0, seed=3)
+rs = search.random_search(f, -np.ones(3), np.ones(3), 40, seed=3)
+print(json.dumps(dict(cm=[cm.cost, list(cm.x), cm.history], rs=[rs.cost, list(rs.x), rs.history], calls=len(calls))))
+"""
+
+
+def test_searches_over_two_processes_follow_one_process():
+    """CMA-ES and random search with their points dealt over 2 processes: every process gets every
+    cost, so both follow the one-process search exactly, each evaluating about half the points."""
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    run = lambda *a: subprocess.Popen([sys.executable, "-c", SEARCH, *a], env=env, cwd=root,  # noqa: E731
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = _free_port()
+    procs = [run(f"127.0.0.1:{port}", str(i)) for i in (0, 1)] + [run()]
+    outs = [p.communicate(timeout=300) for p in procs]
+    for p, (_, se) in zip(procs, outs):
+        assert p.returncode == 0, se[-3000:]
+    two0, two1, one = (json.loads(so.strip().splitlines()[-1]) for so, _ in outs)
+    assert two0["cm"] == one["cm"] and two1["cm"] == one["cm"]
+    assert two0["rs"] == one["rs"] and two1["rs"] == one["rs"]
+    assert two0["calls"] + two1["calls"] == one["calls"] and min(two0["calls"], two1["calls"]) >= 0.4 * one["calls"]

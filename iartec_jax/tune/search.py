@@ -1,12 +1,34 @@
 """Gradient-free baselines, run on the same objective as the gradient method, counting rollouts the
 same way: CMA-ES (the `cma` package, Hansen's reference implementation) and random search. Each
-returns the history [(rollouts so far, best cost so far)] and the best point.
+returns the history [(rollouts so far, best cost so far)] and the best point. In a run of several
+processes (`iartec_jax.cluster.join`) each generation's points are dealt out over the processes
+(point k to process k mod N) and every process gets every cost, so all follow the same search.
 """
 from __future__ import annotations
 
 from typing import NamedTuple
 
 import numpy as np
+
+from iartec_jax import cluster
+
+
+def evaluate(f, X, batch=None) -> list[float]:
+    """Costs of the points X (n, d): batch(X) in one call, or f(x) per point — this process's share
+    of them when several processes run the search (the others' costs gathered). Non-finite costs
+    become 1e30."""
+    X = np.asarray(X)
+    node = cluster.current()
+    if node.processes == 1:
+        fs = list(batch(X)) if batch is not None else [f(x) for x in X]
+    else:
+        mine = cluster.mine(len(X), node)
+        part = np.asarray(batch(X[mine]) if batch is not None else [f(X[k]) for k in mine], np.float64)
+        own = np.full(len(X), np.nan)
+        own[mine] = part
+        rows = cluster.gather_rows(own)                       # (processes, n): each point's cost in one row
+        fs = list(np.max(np.where(np.isnan(rows), -np.inf, rows), 0))
+    return [float(v) if np.isfinite(v) else 1e30 for v in fs]
 
 
 class SearchResult(NamedTuple):
@@ -31,8 +53,7 @@ def cma_es(f, x0, sigma0: float, budget: int, rollouts_per_eval: int = 1, lo=Non
     while not es.stop() and used + rollouts_per_eval <= budget:
         X = es.ask()
         X = X[: max(1, (budget - used) // rollouts_per_eval)]
-        fs = list(batch(np.asarray(X))) if batch is not None else [f(x) for x in X]
-        fs = [float(v) if np.isfinite(v) else 1e30 for v in fs]
+        fs = evaluate(f, X, batch)
         for x, v in zip(X, fs):
             used += rollouts_per_eval
             if v < best[0]:
@@ -53,10 +74,9 @@ def random_search(f, lo, hi, budget: int, rollouts_per_eval: int = 1, seed: int 
     while used + rollouts_per_eval <= budget:
         n = min(chunk, (budget - used) // rollouts_per_eval)
         X = rng.uniform(lo, hi, (n, len(lo)))
-        fs = list(batch(X)) if batch is not None else [f(x) for x in X]
+        fs = evaluate(f, X, batch)
         for x, v in zip(X, fs):
             used += rollouts_per_eval
-            v = float(v) if np.isfinite(v) else 1e30
             if v < best[0]:
                 best = (v, x)
             hist.append((used, best[0]))
