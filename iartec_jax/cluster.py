@@ -141,3 +141,14 @@ def gather_json(obj) -> list:
     size = int(gather_rows(np.asarray([raw.size], np.int64)).max())
     rows = gather_rows(np.pad(raw, (0, size - raw.size)))
     return [json.loads(bytes(r).rstrip(b"\0").decode()) for r in rows]
+
+
+def check_same(settings_: dict, what: str = "settings") -> None:
+    """Raise ClusterError on every process unless all processes were given the same `settings_`
+    (a JSON-able dict: the command's arguments), naming the first that differs."""
+    rows = gather_json(settings_)
+    for i, r in enumerate(rows):
+        if r != rows[0]:
+            k = next(k for k in sorted(set(r) | set(rows[0])) if r.get(k) != rows[0].get(k))
+            raise ClusterError(f"process {i} was started with other {what} than process 0: "
+                               f"{k} = {r.get(k)!r} there, {rows[0].get(k)!r} on process 0")

@@ -167,3 +167,21 @@ def test_searches_over_two_processes_follow_one_process():
     assert two0["cm"] == one["cm"] and two1["cm"] == one["cm"]
     assert two0["rs"] == one["rs"] and two1["rs"] == one["rs"]
     assert two0["calls"] + two1["calls"] == one["calls"] and min(two0["calls"], two1["calls"]) >= 0.4 * one["calls"]
+
+
+def test_processes_started_with_other_arguments_stop_with_a_clear_error(tmp_path):
+    """Two processes of one run given different --n: both exit 2 naming the argument, nothing written."""
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "ds"
+    port = _free_port()
+    procs = [subprocess.Popen([sys.executable, "-m", "iartec_jax.cli.main", "sim", "batch", "--n", n, "--terrains", "tile",
+                               "--seconds", "0.4", "--out", str(out), "--coordinator", f"127.0.0.1:{port}",
+                               "--processes", "2", "--process-id", str(i)],
+                              env=dict(os.environ, JAX_PLATFORMS="cpu"), cwd=root, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for i, n in ((0, "4"), (1, "3"))]
+    for p in procs:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 2, err[-2000:]
+        last = [ln for ln in err.strip().splitlines() if ln.strip()][-1]
+        assert last == "iartec: error: process 1 was started with other arguments than process 0: --n = 3 there, 4 on process 0"
+    assert not out.exists()

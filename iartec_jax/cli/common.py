@@ -46,10 +46,21 @@ def add_cluster_args(p) -> None:
 def join_cluster(args):
     """Join the processes of args' --coordinator/--processes/--process-id (a Cluster; one process
     alone when none are given). Call before any JAX computation."""
+    import sys
+
     from iartec_jax import cluster
 
     try:
-        return cluster.join(args.coordinator, args.processes, args.process_id)
+        coord, n, pid = cluster.settings(args.coordinator, args.processes, args.process_id)
+        if n == 1:
+            return cluster.Cluster()
+        print(f"process {pid} of {n}: joining at {coord} (waiting up to 300 s for the others)…", file=sys.stderr)
+        node = cluster.join(coord, n, pid)
+        same = {k: v for k, v in vars(args).items() if k not in ("coordinator", "processes", "process_id", "func")}
+        cluster.check_same({"--" + k.replace("_", "-") if k not in ("cmd",) and not k.endswith("_cmd") else k:
+                            v if isinstance(v, (int, float, str, bool, type(None))) else str(v) for k, v in same.items()},
+                           "arguments")
+        return node
     except cluster.ClusterError as e:
         raise CLIError(str(e)) from None
 
