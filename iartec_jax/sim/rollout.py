@@ -143,8 +143,9 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
     contact: "penalty" (the spherical-foot Bekker model per foot, soil.penalty) or "ptp" (the six
     feet on one shared PTP particle bed, soil.ptp: deformation persists, footprints stay);
     ptp_grid: the bed's ptp.Grid (static; default 1 cm cells over x ∈ [−1, 3] m, y ∈ [−1, 1] m,
-    8 cm deep), which must cover the walk; ptp_levels: λ(N) table length; ptp_smooth: the smooth
-    (differentiable) PTP form instead of the discrete one.
+    8 cm deep), which must cover the walk, or a moving bed (ptp.moving_grid, at least the feet's
+    spread plus a foot window on a side) that goes wherever the walk goes; ptp_levels: λ(N) table
+    length; ptp_smooth: the smooth (differentiable) PTP form instead of the discrete one.
     """
     import mujoco
 
