@@ -71,10 +71,7 @@ def test_sim_batch_over_two_processes_equals_one_process(tmp_path, capsys):
     # two CPU devices per process: the chunk of 2 is padded to the 4 devices and the padding dropped
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=2")
     two = tmp_path / "two"
-    procs = [subprocess.Popen([sys.executable, "-m", "iartec_jax.cli.main", *args, "--out", str(two),
-                               "--coordinator", f"127.0.0.1:{port}", "--processes", "2", "--process-id", str(i)],
-                              env=env, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for i in (0, 1)]
+    procs = _launch([*args, "--out", str(two)], 2, port, root, env)
     one = tmp_path / "one"
     assert main([*args, "--out", str(one)]) == 0
     ref = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -109,15 +106,9 @@ def _launch(argv, n, port, root, env):
 
 
 def test_cv_folds_over_two_processes_equal_one_process(tmp_path, capsys):
-    from tests.classify.helpers import write_dataset
+    from tests.classify.helpers import small_chain_dataset
 
-    data = write_dataset(tmp_path / "data", n_runs=3, seconds=6.0, extra_columns=True)
-    spec = tmp_path / "chain.yaml"
-    spec.write_text("source: {window: 1.0, stride: 0.5}\nnode_chain:\n  - NaN2Number: {}\n"
-                    "  - ChannelNameSelector: {include: ['*'], exclude: [noise]}\n"
-                    "  - Decimation: {target_rate: 50}\n  - Statistical_Features: {order: 3, bands: 4}\n"
-                    "  - GaussianFeatureNormalization: {}\n  - SVM: {C: [0.1, 1.0]}\n"
-                    "  - DecisionSmoothing: {windows: 3}\n  - PerformanceSink: {}\n")
+    data, spec = small_chain_dataset(tmp_path)
     argv = ["classify", "proprio", "cv", str(data), "--spec", str(spec), "--json"]
     root = Path(__file__).resolve().parents[1]
     procs = _launch([*argv, "--out", str(tmp_path / "two")], 2, _free_port(), root, dict(os.environ, JAX_PLATFORMS="cpu"))

@@ -27,3 +27,19 @@ def write_dataset(root, n_runs: int = 4, seconds: float = 8.0, rate: float = 100
                 lines.append(",".join(f"{v:.6g}" for v in row) + (f",{c}" if extra_columns else ""))
             (d / f"run_{r:02d}.csv").write_text("\n".join(lines) + "\n")
     return root
+
+
+SMALL_CHAIN = ("source: {window: 1.0, stride: 0.5}\nnode_chain:\n  - NaN2Number: {}\n"
+               "  - ChannelNameSelector: {include: ['*'], exclude: [noise]}\n"
+               "  - Decimation: {target_rate: 50}\n  - Statistical_Features: {order: 3, bands: 4}\n"
+               "  - GaussianFeatureNormalization: {}\n  - SVM: {C: [0.1, 1.0]}\n"
+               "  - DecisionSmoothing: {windows: 3}\n  - PerformanceSink: {}\n")
+
+
+def small_chain_dataset(root):
+    """(data folder, spec path): write_dataset's 3 runs × 6 s with metadata columns under root/data
+    and a small node chain (1 s windows, two C values) in root/chain.yaml."""
+    data = write_dataset(root / "data", n_runs=3, seconds=6.0, extra_columns=True)
+    spec = root / "chain.yaml"
+    spec.write_text(SMALL_CHAIN)
+    return data, spec

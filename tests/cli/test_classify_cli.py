@@ -5,7 +5,7 @@ import json
 import pytest
 
 from iartec_jax.cli.main import main
-from tests.classify.helpers import write_dataset
+from tests.classify.helpers import small_chain_dataset, write_dataset
 
 KEYS = {"accuracy", "balanced_accuracy", "recall", "n_windows", "n_runs"}
 
@@ -17,13 +17,7 @@ def last_json(capsys):
 @pytest.fixture(scope="module")
 def ds(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli")
-    data = write_dataset(root / "data", n_runs=3, seconds=6.0, extra_columns=True)
-    spec = root / "chain.yaml"
-    spec.write_text("source: {window: 1.0, stride: 0.5}\nnode_chain:\n  - NaN2Number: {}\n"
-                    "  - ChannelNameSelector: {include: ['*'], exclude: [noise]}\n"
-                    "  - Decimation: {target_rate: 50}\n  - Statistical_Features: {order: 3, bands: 4}\n"
-                    "  - GaussianFeatureNormalization: {}\n  - SVM: {C: [0.1, 1.0]}\n"
-                    "  - DecisionSmoothing: {windows: 3}\n  - PerformanceSink: {}\n")
+    data, spec = small_chain_dataset(root)
     return root, data, spec
 
 
