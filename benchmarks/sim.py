@@ -141,7 +141,7 @@ def ours(sim, batch: int, n_steps: int, grad: bool = False):
             ws = worlds.replace(soil=worlds.soil.replace(k_phi=worlds.soil.k_phi * th[0]))
             log = jax.vmap(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps)[1])(p, ws, cmds, keys)
             return jnp.mean(log.body_pos[:, -1, 0])
-        vg = jax.jit(jax.value_and_grad(objective))
+        vg = rollout.jit_walk(jax.value_and_grad(objective))
 
         def run():
             return vg(jnp.ones(2))

@@ -73,15 +73,16 @@ def main(argv=None):
         return jnp.sum(d.qpos ** 2)
 
     q0 = jnp.array([0.1])
-    add(f"bare mjx.step scan, reverse ({n_steps} steps)", _time(jax.jit(bare), q0), _time(jax.jit(jax.grad(bare)), q0))
-    fwd = _time(jax.jit(cot), th)
-    add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jax.jit(jax.grad(cot)), th))
-    add("walk CoT, forward mode 1 tangent", fwd, _time(jax.jit(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
-    add("walk CoT, forward mode 4 tangents (jacfwd)", fwd, _time(jax.jit(jax.jacfwd(cot)), th))
+    jw = rollout.jit_walk
+    add(f"bare mjx.step scan, reverse ({n_steps} steps)", _time(jw(bare), q0), _time(jw(jax.grad(bare)), q0))
+    fwd = _time(jw(cot), th)
+    add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jw(jax.grad(cot)), th))
+    add("walk CoT, forward mode 1 tangent", fwd, _time(jw(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
+    add("walk CoT, forward mode 4 tangents (jacfwd)", fwd, _time(jw(jax.jacfwd(cot)), th))
     B = a.batch
     thb = jnp.stack([th * (1 + 0.01 * i) for i in range(B)])
-    add("walk CoT, reverse, vmapped", _time(jax.jit(jax.vmap(cot)), thb),
-        _time(jax.jit(jax.vmap(jax.grad(cot))), thb), batch=B)
+    add("walk CoT, reverse, vmapped", _time(jw(jax.vmap(cot)), thb),
+        _time(jw(jax.vmap(jax.grad(cot))), thb), batch=B)
 
     m = tune.tune_world(0)
     pb = dataclasses.replace(tune.problem_of(m, sim), n_samples=int(round(a.seconds * sim.rate)))

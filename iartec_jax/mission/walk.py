@@ -79,8 +79,8 @@ def segment_fn(sim: rollout.Sim, params, n_samples: int, gains: follow.Gains, co
         return state, z0, rows, cmds
 
     if gait_arg:
-        return jax.jit(jax.vmap(run))
-    return jax.jit(jax.vmap(lambda w, s, z, p, g, k: run(w, s, z, p, g, k)))
+        return rollout.jit_walk(jax.vmap(run))
+    return rollout.jit_walk(jax.vmap(lambda w, s, z, p, g, k: run(w, s, z, p, g, k)))
 
 
 class Static:
@@ -99,4 +99,4 @@ class Static:
 @functools.lru_cache(maxsize=8)
 def init_fn(sim: rollout.Sim, params: Static):
     """Jitted, vmapped standing start: (world, start (x, y, yaw)) → SimState."""
-    return jax.jit(jax.vmap(lambda w, s: rollout.walker(sim, params.value, w)[0](s)))
+    return rollout.jit_walk(jax.vmap(lambda w, s: rollout.walker(sim, params.value, w)[0](s)))

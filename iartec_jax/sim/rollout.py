@@ -180,8 +180,45 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
                ptp_grid=ptp_grid if contact == "ptp" else None, ptp_levels=ptp_levels, ptp_smooth=ptp_smooth)
 
 
+#: XLA options of every program that walks the robot. On a CPU the classic fusion emitters compile
+#: an MJX walk in about half the time of the MLIR ones (XLA's default) and run it 10–40 % faster
+#: (measured on a 2-core x86_64: first call of a 64-walk batch 42–51 s vs 58 s, 14.7–16.1k vs
+#: 13.2k env-steps/s; batch of 1 7.2k vs 5.2k). The planner's sweeps run faster with the default,
+#: so this is set per program (`jit_walk`), not for the process. Other backends ignore it.
+WALK_XLA_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+def jit_walk(fn, **kw):
+    """jax.jit for a program that walks the robot (compiled with WALK_XLA_OPTIONS)."""
+    return jax.jit(fn, compiler_options=WALK_XLA_OPTIONS, **kw)
+
+
+class MjxBlocks(NamedTuple):
+    """The MJX calls of a walk, each a jitted function of mjx.Data with the Sim's model closed over:
+    kinematics (mjx.kinematics), pose (kinematics and com_pos: what a resting start needs) and
+    step (blocks.step_from_kinematics). A walk program holds them as nested computations, so JAX
+    traces MJX's Python once per Sim, dtype and batch layout and reuses the trace in every later
+    program (other lengths, batches, contact models, gradients: ~20 s of tracing per program on a
+    2-core CPU otherwise). The compiled program and its results are those of the plain calls."""
+
+    kinematics: object
+    pose: object
+    step: object
+
+
+@functools.lru_cache(maxsize=8)
+def mjx_blocks(sim: Sim) -> MjxBlocks:
+    """The Sim's MjxBlocks (cached per Sim, like batched_rollout)."""
+    mx = sim.mx
+    kinematics = jax.jit(lambda d: mjx.kinematics(mx, d))
+    return MjxBlocks(kinematics=kinematics, pose=jax.jit(lambda d: mjx.com_pos(mx, kinematics(d))),
+                     step=jax.jit(lambda d: step_from_kinematics(mx, d)))
+
+
 def _start(sim: Sim, world: World, start, dtype):
-    """Standing data at start (x, y, yaw), lifted so no foot starts below the local ground."""
+    """Standing data at start (x, y, yaw), lifted so no foot starts below the local ground: the
+    standing pose's data (at rest: zero velocities) moved there, its kinematics and centres of mass
+    computed again (every other field is recomputed by the first physics step)."""
     x, y, yaw = start[0], start[1], start[2]
     d = sim.dx0
     c, s = jnp.cos(yaw), jnp.sin(yaw)
@@ -192,7 +229,7 @@ def _start(sim: Sim, world: World, start, dtype):
         jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)]))
     d = jax.tree_util.tree_map(lambda v: v.astype(dtype) if jnp.issubdtype(v.dtype, jnp.floating) else v,
                                d.replace(qpos=qpos))
-    return mjx.forward(sim.mx, d)
+    return mjx_blocks(sim).pose(d)
 
 
 def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_edges: float = 0.0):
@@ -208,7 +245,8 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
     differentiable in where it crosses them; feet then take the soil where they stand, without the
     hold to lift-off); 0 = the exact class lookup."""
     K = sim.substeps
-    mx, feet, R, dt = sim.mx, jnp.asarray(sim.feet), sim.radius, sim.dt
+    mb = mjx_blocks(sim)
+    feet, R, dt = jnp.asarray(sim.feet), sim.radius, sim.dt
     # contact points: the six feet, and four belly spheres under the body box's corners (the body
     # rests on its belly where the feet sink deep, as in snow, instead of passing through the ground)
     bx, by, bz = (v / 2 for v in sim.geometry.body_size)
@@ -266,7 +304,7 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         # touchdowns per foot per gait cycle, the sinkage jumping by up to 8 mm within one 2 ms
         # step; now one touchdown per stance). The step then goes on from these kinematics
         # (blocks.step_from_kinematics) instead of computing them again.
-        d = mjx.kinematics(mx, d)
+        d = mb.kinematics(d)
         contact, xfrc, f, low, sink = foot_contact(d, contact)
         scale = jnp.clip(d.time / sim.ramp_time, 0.0, 1.0) if sim.ramp_time > 0 else 1.0
         gp = params.gait if g is None else g
@@ -274,7 +312,7 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         target = leg_ik(foot_targets(gp, t_gait, c * scale, sim.geometry), sim.geometry)
         ctrl = ctrl_vector(target, sim.act_index).astype(dtype)
         d = d.replace(xfrc_applied=xfrc, ctrl=ctrl)
-        d = step_from_kinematics(mx, d)
+        d = mb.step(d)
         pw = jnp.abs(d.actuator_force[sim.idx["act"]] * d.qvel[sim.idx["jv"]])
         return (d, contact, e + jnp.sum(pw) * dt, clk + dt / gp.cycle), (f, low, sink)
 
@@ -348,7 +386,7 @@ def batched_rollout(sim: Sim, n_steps: int):
     """jit(vmap(rollout)) over a leading batch axis of params, world, command, key and start;
     cached per (Sim, n_steps) (Sims hash by identity; the 8 most recent are kept, and with them
     their compilations) so repeated calls share one compilation."""
-    return jax.jit(jax.vmap(lambda p, w, c, key, s: rollout(sim, p, w, c, key, n_steps, s)))
+    return jit_walk(jax.vmap(lambda p, w, c, key, s: rollout(sim, p, w, c, key, n_steps, s)))
 
 
 def rollout_batch(sim: Sim, params, worlds, commands, keys, n_steps: int, starts=None, devices=None):

@@ -133,7 +133,7 @@ def tune_gaits(sim: rollout.Sim, names, task: GaitTask = GaitTask(), base: G.Gai
     best_c, best_x, hist, done, start_c = np.full(C, np.inf), np.asarray(x), [], 0, None
     if screen > 1:
         X = jnp.asarray(screen_points(screen), jnp.float32)
-        fwd = jax.jit(jax.vmap(jax.vmap(jax.vmap(lambda x, w: f(x, w)[0], in_axes=(0, None)), in_axes=(None, 0)),
+        fwd = rollout.jit_walk(jax.vmap(jax.vmap(jax.vmap(lambda x, w: f(x, w)[0], in_axes=(0, None)), in_axes=(None, 0)),
                                in_axes=(None, 0)))
         c = np.nanmean(np.asarray(fwd(X, worlds), np.float64), 0)          # (C, M)
         c = np.where(np.isfinite(c), c, np.inf)
@@ -151,7 +151,7 @@ def tune_gaits(sim: rollout.Sim, names, task: GaitTask = GaitTask(), base: G.Gai
 
     value_and_grad = jax.jacfwd(twice, has_aux=True)
     per = jax.vmap(jax.vmap(lambda x, w: value_and_grad(x, w)[::-1]), in_axes=(None, 0))
-    vg = jax.jit(lambda x, w: jax.tree_util.tree_map(lambda v: jnp.mean(v, 0), per(x, w)))
+    vg = rollout.jit_walk(lambda x, w: jax.tree_util.tree_map(lambda v: jnp.mean(v, 0), per(x, w)))
     opt = optax.adam(lr)
     st = opt.init(x)
     bad = np.zeros(C, int)
@@ -176,13 +176,13 @@ def batch_cost(sim: rollout.Sim, task: GaitTask, base: G.GaitParams | None = Non
     """jit of (X (n, 4), world) → costs (n,): candidates of one class (for the gradient-free search)."""
     base = start_gait() if base is None else base
     f = cost_fn(sim, task, base)
-    return jax.jit(jax.vmap(lambda x, w: f(x, w)[0], in_axes=(0, None)))
+    return rollout.jit_walk(jax.vmap(lambda x, w: f(x, w)[0], in_axes=(0, None)))
 
 
 def evaluate(sim: rollout.Sim, names, gaits: dict, task: GaitTask, seeds=(11, 12, 13), base=None) -> np.ndarray:
     """Mean cost (C,) of the gaits {class: fields} over worlds of roughness `seeds` (held out)."""
     base = start_gait() if base is None else base
-    f = jax.jit(jax.vmap(lambda x, w: cost_fn(sim, task, base)(x, w)[0]))
+    f = rollout.jit_walk(jax.vmap(lambda x, w: cost_fn(sim, task, base)(x, w)[0]))
     x = jnp.asarray(np.stack([x_of(base.replace(**{k: jnp.float32(v) for k, v in gaits[n].items()})) for n in names]))
     return np.mean([np.asarray(f(x, class_worlds(names, s))) for s in seeds], 0)
 

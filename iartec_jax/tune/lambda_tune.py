@@ -59,7 +59,7 @@ def class_rates(sim: rollout.Sim, world, gaits=None, speed: float = 0.15, second
         m = rollout.metrics(sim, log, start)
         return jnp.sum(log.energy) / m["distance_m"], m["speed_m_s"]
 
-    e, v = jax.jit(jax.vmap(one))(jnp.arange(C))
+    e, v = rollout.jit_walk(jax.vmap(one))(jnp.arange(C))
     e, v = np.asarray(e, np.float64), np.asarray(v, np.float64)
     return Rates(e, v, energy * e / (sim.mass * 9.81) + time / np.maximum(v, 1e-3))
 

@@ -185,7 +185,7 @@ def _jitted(problem: MissionProblem, positive: tuple, plan: float, grad: bool):
     def f(p, tv):
         t = Temps(*[tv[i] if on else 0.0 for i, on in enumerate(positive)])
         return mission_cost(p, problem, t._replace(plan=plan))[0]
-    return jax.jit(jax.value_and_grad(f) if grad else f)
+    return rollout.jit_walk(jax.value_and_grad(f) if grad else f)
 
 
 def cost_fn(problem: MissionProblem, temps: Temps = Temps(), grad: bool = False):

@@ -245,19 +245,19 @@ def compiled(sim, n_steps: int):
     `loss`: on a CPU a vmapped batch runs ~3× faster per point but costs its own compilation,
     longer than all of identification's forward replays together."""
     r = functools.partial(_residuals, sim, n_steps)
-    loss = jax.jit(lambda th, *a: jnp.mean(r(th, *a) ** 2))
+    loss = rollout.jit_walk(lambda th, *a: jnp.mean(r(th, *a) ** 2))
     def jac(th, *a):                    # residuals and Jacobian from one forward-mode pass (the primal rides along)
         J, res = jax.jacfwd(lambda q: (lambda v: (v, v))(r(q, *a)), has_aux=True)(th)
         return res, J
 
-    return loss, jax.jit(jac)
+    return loss, rollout.jit_walk(jac)
 
 
 @functools.lru_cache(maxsize=4)
 def compiled_batch(sim, n_steps: int):
     """The loss vmapped over a batch of θ (B, 6) for population searches (CMA-ES, random search)."""
     r = functools.partial(_residuals, sim, n_steps)
-    return jax.jit(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 7))
+    return rollout.jit_walk(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 7))
 
 
 @functools.lru_cache(maxsize=4)
