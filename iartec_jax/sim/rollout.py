@@ -181,10 +181,10 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
 
 
 #: XLA options of every program that walks the robot. On a CPU the classic fusion emitters compile
-#: an MJX walk in about half the time of the MLIR ones (XLA's default) and run it 10–40 % faster
-#: (measured on a 2-core x86_64: first call of a 64-walk batch 42–51 s vs 58 s, 14.7–16.1k vs
-#: 13.2k env-steps/s; batch of 1 7.2k vs 5.2k). The planner's sweeps run faster with the default,
-#: so this is set per program (`jit_walk`), not for the process. Other backends ignore it.
+#: an MJX walk faster than the MLIR ones (XLA's default): 21.7 s vs 27.8 s for a 4-walk batch on a
+#: 2-core x86_64; batches run faster (256 walks: 23.1k vs 21.0k env-steps/s), a single walk
+#: slower (7.1k vs 8.9k). The planner's sweeps run faster with the default, so this is set per
+#: program (`jit_walk`), not for the process. Other backends ignore it.
 WALK_XLA_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
