@@ -88,8 +88,9 @@ def _phi(T, J, fixed, dist, goal: Goal, st: Statics):
     return jnp.where(fixed, _init(J, fixed, dist, st), new)
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6))
-def _solve(J, fixed, dist, goal: Goal, st: Statics, tol, max_rounds):
+@functools.partial(jax.jit, static_argnums=(4, 5, 6))
+def _primal(J, fixed, dist, goal: Goal, st: Statics, tol, max_rounds):
+    """The solve, one compilation per grid shape and options."""
     T0 = _init(J, fixed, dist, st)
     fac = _factor(J, goal, st)
     if st.order == 2:
@@ -97,12 +98,30 @@ def _solve(J, fixed, dist, goal: Goal, st: Statics, tol, max_rounds):
     return E.sweep_solve(T0, J, fac, fixed, st.h, tol, max_rounds, st.scheme)[0]
 
 
+# The derivative rule wraps the two compiled programs (not the other way round): `jax.grad` outside
+# a jit then runs the forward solve's own compilation and one compiled adjoint, instead of compiling
+# the solve again as a linearised program and its transpose (3 compilations per shape → 2). Inside
+# a jit, both are inlined into the caller's program as before.
+@functools.partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6))
+def _solve(J, fixed, dist, goal: Goal, st: Statics, tol, max_rounds):
+    return _primal(J, fixed, dist, goal, st, tol, max_rounds)
+
+
 def _solve_fwd(J, fixed, dist, goal, st, tol, max_rounds):
-    T = _solve(J, fixed, dist, goal, st, tol, max_rounds)
+    T = _primal(J, fixed, dist, goal, st, tol, max_rounds)
     return T, (T, J, fixed, dist, goal)
 
 
 def _solve_bwd(st, tol, max_rounds, res, v):
+    goal = res[-1]
+    zero_goal = jax.tree_util.tree_map(lambda g: np.zeros(g.shape, jax.dtypes.float0) if g.dtype == jnp.int32
+                                       else jnp.zeros_like(g), goal)
+    return _adjoint(st, res, v), None, None, zero_goal
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _adjoint(st, res, v):
+    """∂/∂J of ⟨v, T⟩: the adjoint series of the implicit-function gradient (module docstring)."""
     T, J, fixed, dist, goal = res
     _, vjp = jax.vjp(lambda T_, J_: _phi(T_, J_, fixed, dist, goal, st), T, J)
     v = jnp.where(jnp.isfinite(T), v, 0.0)
@@ -119,13 +138,10 @@ def _solve_bwd(st, tol, max_rounds, res, v):
 
     _, lam, _ = jax.lax.while_loop(cond, body, (v, v, jnp.int32(0)))
     gJ = vjp(lam)[1]
-    zero_goal = jax.tree_util.tree_map(lambda g: np.zeros(g.shape, jax.dtypes.float0) if g.dtype == jnp.int32
-                                       else jnp.zeros_like(g), goal)
-    return jnp.where(jnp.isfinite(J), gJ, 0.0), None, None, zero_goal
+    return jnp.where(jnp.isfinite(J), gJ, 0.0)
 
 
 _solve.defvjp(_solve_fwd, _solve_bwd)
-_solve_jit = jax.jit(_solve, static_argnums=(4, 5, 6))      # one compile per grid shape and options
 
 
 def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1e-6, max_rounds: int = 256,
@@ -157,7 +173,7 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     (x, y) = goals[0]
     g = Goal(rc=jnp.asarray([y / h, x / h], jnp.float32), cell=jnp.asarray(E.cell_of((x, y), J.shape, h, "goal"), jnp.int32))
     st = Statics(len(goals), float(h), bool(factored), tuple(J.shape), E.Scheme(float(softness)), int(order))
-    return _solve_jit(J, jnp.asarray(fixed), jnp.asarray(dist, J.dtype), g, st, float(tol), int(max_rounds))
+    return _solve(J, jnp.asarray(fixed), jnp.asarray(dist, J.dtype), g, st, float(tol), int(max_rounds))
 
 
 def check_goal(cost, goal, h: float):

@@ -16,7 +16,8 @@ with _contextlib.redirect_stdout(_sys.stderr):
 from iartec_jax.sim import blocks, crex, gait, rollout, runs, sensors, world  # noqa: E402
 from iartec_jax.sim.gait import GaitParams, gait_params  # noqa: E402
 from iartec_jax.sim.rollout import (WALK_XLA_OPTIONS, MjxBlocks, Sim, SimParams, SimState, WalkLog,  # noqa: E402
-                                    jit_walk, make_sim, metrics, mjx_blocks, rollout_batch, sim_params, walker)
+                                    jit_walk, make_sim, metrics, mjx_blocks, rollout_batch, sim_params, walk_program,
+                                    walker)
 from iartec_jax.sim.sensors import channel_names  # noqa: E402
 from iartec_jax.sim.world import TERRAINS, World, WorldError, load_world, make_world, uniform_world  # noqa: E402
 

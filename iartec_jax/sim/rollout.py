@@ -140,6 +140,10 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
              ptp_smooth: bool = False) -> Sim:
     """A Sim of the CREX-like hexapod logging at `rate` [Hz] (a divisor of the 500 Hz physics rate).
 
+    The same arguments (on the same device) give the same Sim object: a Sim is immutable, and the
+    programs compiled for it (rollouts, walk programs, MJX traces; all cached per Sim) then serve
+    every later caller in the process instead of being traced and compiled again.
+
     contact: "penalty" (the spherical-foot Bekker model per foot, soil.penalty) or "ptp" (the six
     feet on one shared PTP particle bed, soil.ptp: deformation persists, footprints stay);
     ptp_grid: the bed's ptp.Grid (static; default 1 cm cells over x ∈ [−1, 3] m, y ∈ [−1, 1] m,
@@ -147,6 +151,12 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
     spread plus a foot window on a side) that goes wherever the walk goes; ptp_levels: λ(N) table
     length; ptp_smooth: the smooth (differentiable) PTP form instead of the discrete one.
     """
+    return _make_sim(float(rate), geometry, float(ramp_time), float(clearance), contact, ptp_grid, int(ptp_levels),
+                     bool(ptp_smooth), jax.local_devices()[0])
+
+
+@functools.lru_cache(maxsize=16)
+def _make_sim(rate, geometry, ramp_time, clearance, contact, ptp_grid, ptp_levels, ptp_smooth, dev) -> Sim:
     import mujoco
 
     from iartec_jax.soil import ptp
@@ -172,7 +182,7 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
                hips=jnp.asarray([model.body(f"{leg}_coxa").id for leg in LEG_NAMES]),
                leg_mass=jnp.asarray([model.body_subtreemass[model.body(f"{leg}_coxa").id] for leg in LEG_NAMES],
                                     jnp.float32))
-    dev = jax.local_devices()[0]               # this process's (mjx's default, jax.devices()[0], may be another's)
+    # dev: this process's first device (mjx's default, jax.devices()[0], may be another process's)
     return Sim(model=model, mx=mjx.put_model(model, device=dev), dx0=mjx.put_data(model, d, device=dev),
                feet=tuple(foot_body_ids(model)),
                idx=idx, act_index=actuator_index(model), substeps=int(round(sub)), radius=geometry.foot_radius,
@@ -379,6 +389,14 @@ def metrics(sim: Sim, log: WalkLog, start=None) -> dict:
     return dict(distance_m=dist, speed_m_s=dist / duration,
                 forward_m=disp[0] * jnp.cos(yaw0) + disp[1] * jnp.sin(yaw0), mean_sinkage_m=sink,
                 cost_of_transport=jnp.sum(log.energy) / (sim.mass * 9.81 * jnp.maximum(dist, 1e-3)))
+
+
+@functools.lru_cache(maxsize=8)
+def walk_program(sim: Sim, n_steps: int):
+    """jit(rollout) of one walk, (params, world, command, key, start) → (SimState, WalkLog); cached
+    per (Sim, n_steps) like `batched_rollout`, so walks of the same Sim and length (other soils,
+    worlds of the same shape, gaits, commands) share one compilation."""
+    return jit_walk(lambda p, w, c, key, s: rollout(sim, p, w, c, key, n_steps, s))
 
 
 @functools.lru_cache(maxsize=8)

@@ -126,7 +126,7 @@ def walk(rate: float, terrain: str | None, seconds: float, *, gait: str = "tripo
     sim = sim_for(rate, contact, w, bed)
     n_steps = n_steps_for(sim, seconds)
     params = rollout.sim_params(gait, noise=noise, **(gait_fields or {}))
-    run = rollout.jit_walk(lambda p, w, c, k, s: rollout.rollout(sim, p, w, c, k, n_steps, s))
+    run = rollout.walk_program(sim, n_steps)
     _, log = run(params, w, jnp.asarray(command, jnp.float32), jax.random.PRNGKey(seed), jnp.asarray(start, jnp.float32))
     m = metrics_of(sim, log, start)
     log = jax.tree_util.tree_map(np.asarray, log)
