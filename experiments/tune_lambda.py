@@ -6,7 +6,7 @@ with the thesis's user-given Λ, the association rule's Λ (best class's cost / 
 loop's learning rule applied to energy per metre) and uniform Λ — by route cost and by full
 closed-loop MJX missions (planner → path → controller → walk). CMA-ES and random search on the same
 objective with the same rollout budget. Writes lambda.json and lambda.png (cost vs rollouts).
-Usage: python experiments/tune_lambda.py [--train 8] [--eval 8] [--walks 6] [--iters 30] [--out DIR] [--json]
+Usage: python experiments/tune_lambda.py [--train 8] [--eval 8] [--walks 16] [--iters 30] [--out DIR] [--json]
 """
 from __future__ import annotations
 
@@ -24,11 +24,18 @@ from iartec_jax.tune import search
 import expargs
 
 
+def _paired(a, b) -> dict:
+    """Paired difference a − b over the same worlds: mean, standard error, count of worlds with a < b."""
+    d = np.asarray(a) - np.asarray(b)
+    se = float(np.std(d, ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
+    return dict(mean=float(np.mean(d)), stderr=se, lower=int(np.sum(d < 0)))
+
+
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--train", type=int, default=8)
     ap.add_argument("--eval", type=int, default=8)
-    ap.add_argument("--walks", type=int, default=6, help="held-out worlds judged by full MJX missions")
+    ap.add_argument("--walks", type=int, default=16, help="held-out worlds judged by full MJX missions")
     ap.add_argument("--iters", type=int, default=30)
     a, out = expargs.parse(ap, argv, "tune_lambda_out")
     t0 = time.perf_counter()
@@ -37,14 +44,17 @@ def main(argv=None):
     held = [tune.problem_of(tune.tune_world(1000 + s), sim) for s in range(a.eval)]
     names = tune.tune_world(0).names
     rates = LT.class_rates(sim, train[0].world)
-    print("embodied cost per class (MJX walks, 6 s at 0.15 m/s):")
-    for n, e, v, c in zip(names, rates.energy_per_m, rates.speed, rates.cost_per_m):
-        print(f"  {n:6s} {e:7.0f} J/m  {v:.3f} m/s  cost {c:.3f} per m")
+    print("embodied cost per class (MJX walks, 6 s at 0.15 m/s; turning: an arc at 0.3 rad/s):")
+    for n, e, v, c, er, tr, cr in zip(names, rates.energy_per_m, rates.speed, rates.cost_per_m, rates.energy_per_rad,
+                                      rates.time_per_rad, rates.cost_per_rad):
+        print(f"  {n:6s} {e:7.0f} J/m  {v:.3f} m/s  cost {c:.3f} per m;  turning {er:6.0f} J/rad  {tr:.2f} s/rad  "
+              f"cost {cr:.3f} per rad")
+    cpr = rates.cost_per_rad
     t1 = time.perf_counter()
-    res = LT.tune_lambda(train, rates.cost_per_m, np.ones(len(names)), iters=a.iters)
+    res = LT.tune_lambda(train, rates.cost_per_m, np.ones(len(names)), iters=a.iters, cost_per_rad=cpr)
     t_grad = time.perf_counter() - t1
-    f_train, _ = LT.mean_route_cost_fn(train, rates.cost_per_m)
-    f_held, _ = LT.mean_route_cost_fn(held, rates.cost_per_m)
+    f_train, _ = LT.mean_route_cost_fn(train, rates.cost_per_m, cost_per_rad=cpr)
+    f_held, _ = LT.mean_route_cost_fn(held, rates.cost_per_m, cost_per_rad=cpr)
     budget = res.history[-1][0]
     per = len(train)
     fx = lambda th: float(f_train(jnp.asarray(th, jnp.float32)))                   # noqa: E731
@@ -71,11 +81,17 @@ def main(argv=None):
           f"(reaches it after {reach['random']})")
     walks = [tune.problem_of(tune.tune_world(1000 + s), sim) for s in range(a.walks)]
     t2 = time.perf_counter()
-    judged = LT.walk_check({k: cands[k] for k in ("uniform", "thesis", "association", "tuned")}, walks)
+    per_world = LT.mission_costs({k: cands[k] for k in ("uniform", "thesis", "association", "tuned")}, walks)
+    judged = {k: float(np.mean(v)) for k, v in per_world.items()}
+    paired = {k: _paired(v, per_world["uniform"]) for k, v in per_world.items() if k != "uniform"}
     print(f"full closed-loop MJX missions on {len(walks)} held-out worlds (mean energy/(m g) + 5 × distance left; "
-          f"{time.perf_counter() - t2:.0f} s):")
+          f"{time.perf_counter() - t2:.0f} s); paired difference to uniform Λ, mean ± standard error, and the "
+          "worlds where it is lower:")
     for k, v in judged.items():
-        print(f"  {k:12s} {v:.3f}")
+        pr = paired.get(k)
+        extra = "" if pr is None else (f"   {pr['mean']:+.3f} ± {pr['stderr']:.3f}, lower on {pr['lower']} of "
+                                       f"{len(walks)}")
+        print(f"  {k:12s} {v:.3f}{extra}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -91,7 +107,10 @@ def main(argv=None):
     fig.tight_layout()
     atomic_savefig(fig, out / "lambda.png")
     summary = dict(classes=list(names), energy_per_m=rates.energy_per_m.tolist(), speed=rates.speed.tolist(),
+                   energy_per_rad=rates.energy_per_rad.tolist(), time_per_rad=rates.time_per_rad.tolist(),
+                   cost_per_rad=rates.cost_per_rad.tolist(),
                    lam={k: v.tolist() for k, v in cands.items()}, route_cost=route, walk_check=judged,
+                   walk_check_per_world={k: v.tolist() for k, v in per_world.items()}, walk_check_vs_uniform=paired,
                    gradient=dict(final=grad_final, rollouts=budget, wall_s=t_grad,
                                  reaches_cma=reach["gradient_to_cma"]),
                    cma_es=dict(final=cm.cost, rollouts=cm.history[-1][0], reaches_gradient=reach["cma_es"]),

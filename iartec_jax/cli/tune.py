@@ -107,14 +107,14 @@ def cmd_lambda(args) -> dict:
     names = tune.tune_world(0).names
     print("embodied cost per class: MJX walks on each class (compiling)…", file=sys.stderr)
     rates = LT.class_rates(sim, train[0].world, time=args.time_weight)
-    for n, e, v in zip(names, rates.energy_per_m, rates.speed):
-        print(f"  {n}: {e:.0f} J/m at {v:.3f} m/s")
+    for n, e, v, er in zip(names, rates.energy_per_m, rates.speed, rates.energy_per_rad):
+        print(f"  {n}: {e:.0f} J/m at {v:.3f} m/s; turning {er:.0f} J/rad")
     prog = Progress("Adam on log Λ", args.iters)
     res = LT.tune_lambda(train, rates.cost_per_m, np.ones(len(names)), iters=args.iters,
-                         progress=lambda i, c: prog.update(i, f"route cost {c:.3f}"))
+                         progress=lambda i, c: prog.update(i, f"route cost {c:.3f}"), cost_per_rad=rates.cost_per_rad)
     prog.close()
-    f_held, _ = LT.mean_route_cost_fn(held, rates.cost_per_m)
-    f_train, _ = LT.mean_route_cost_fn(train, rates.cost_per_m)
+    f_held, _ = LT.mean_route_cost_fn(held, rates.cost_per_m, cost_per_rad=rates.cost_per_rad)
+    f_train, _ = LT.mean_route_cost_fn(train, rates.cost_per_m, cost_per_rad=rates.cost_per_rad)
     cands = dict(uniform=np.ones(len(names)), thesis=np.array([DEFAULT_MTCN[n] for n in names]),
                  association=rates.energy_per_m.min() / rates.energy_per_m, tuned=res.lam)
     ev = {k: float(f_held(np.log(np.asarray(v, np.float32)))) for k, v in cands.items()}

@@ -13,6 +13,7 @@ from iartec_jax.tune import lambda_tune as LT
 from iartec_jax.tune import search
 
 RATES = np.array([6.3, 4.4, 7.5])               # cost per metre of tile, grass, sand (order of TUNE_TERRAINS)
+TURNS = np.array([0.2, 0.15, 3.0])              # cost per radian of turning, same order
 
 
 @pytest.fixture(scope="module")
@@ -23,15 +24,16 @@ def problems():
 
 @pytest.mark.slow
 def test_route_cost_gradient_matches_finite_differences(problems):
-    """float64, planner converged to 1e-12: AD (navfn adjoint + relaxed path) = central differences.
-    (At steps of 1e-2 in log Λ the route cost is not smooth: upwind choices of the planner switch.)"""
+    """float64, planner converged to 1e-12: AD (navfn adjoint + relaxed path, with the turning
+    term) = central differences. (At steps of 1e-2 in log Λ the route cost is not smooth: upwind
+    choices of the planner switch.)"""
     import dataclasses
 
     from tests.conftest import enable_x64
 
     with enable_x64():
         pbs = [dataclasses.replace(pb, plan_tol=1e-12) for pb in problems]
-        f, vg = LT.mean_route_cost_fn(pbs, RATES)
+        f, vg = LT.mean_route_cost_fn(pbs, RATES, cost_per_rad=TURNS)
         th = jnp.log(jnp.array([0.8, 1.0, 0.6], jnp.float64))
         _, g = vg(th)
         for i in range(3):
@@ -42,6 +44,26 @@ def test_route_cost_gradient_matches_finite_differences(problems):
             assert abs(fd[1e-4] - fd[1e-5]) <= 1e-4 * abs(fd[1e-5]) + 1e-8, (i, fd)
             assert abs(float(g[i]) - fd[1e-5]) <= 1e-3 * abs(fd[1e-5]) + 1e-8, (i, g, fd)
         assert float(jnp.max(jnp.abs(g))) > 0.05
+
+
+def test_turning_cost_of_known_paths():
+    """The turning term against geometry: a straight path along the start heading turns by ~0; a
+    quarter circle (radius 0.6 m) by π/2; a path leaving at 90° to the start heading adds π/2 at
+    the start; each radian weighted by its class's cost."""
+    import types
+
+    look = lambda x: jnp.tile(jnp.array([[0.0, 1.0, 0.0]]), (x.shape[0], 1))     # noqa: E731  (all grass)
+    u = jnp.asarray(TURNS)
+    pb = types.SimpleNamespace(path_points=128, start=(0.0, 0.0, 0.0))
+    straight = jnp.stack([jnp.linspace(0.0, 2.0, 81), jnp.zeros(81)], 1)
+    assert float(LT.turning_cost(straight, pb, u, look)) < 0.01 * TURNS[1]
+    a = jnp.linspace(0.0, np.pi / 2, 161)
+    arc = jnp.stack([0.6 * jnp.sin(a), 0.6 * (1 - jnp.cos(a))], 1)           # leaves along +x, ends heading +y
+    np.testing.assert_allclose(float(LT.turning_cost(arc, pb, u, look)), np.pi / 2 * TURNS[1], rtol=0.03)
+    up = types.SimpleNamespace(path_points=128, start=(0.0, 0.0, -np.pi / 2))   # facing −y, the path goes +x
+    np.testing.assert_allclose(float(LT.turning_cost(straight, up, u, look)), np.pi / 2 * TURNS[1], rtol=0.02)
+    sand = lambda x: jnp.tile(jnp.array([[0.0, 0.0, 1.0]]), (x.shape[0], 1))     # noqa: E731
+    np.testing.assert_allclose(float(LT.turning_cost(arc, pb, u, sand)), np.pi / 2 * TURNS[2], rtol=0.03)
 
 
 @pytest.mark.slow
