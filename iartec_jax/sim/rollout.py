@@ -99,7 +99,7 @@ def ptp_class_params(soil: BekkerSoil, hz: float, n_levels: int):
 
     def one(s):
         p = dict(soilfit.law_of_bekker(s.k_c, s.k_phi, s.n)._asdict(), c=s.c, tan_phi=jnp.tan(s.phi), K=s.K,
-                 B=soilfit.rankine_B(s.gamma, s.phi), k_e=s.k_e)
+                 B=soilfit.rankine_B(s.gamma, s.phi), B_c=soilfit.rankine_Bc(s.c, jnp.tan(s.phi)), k_e=s.k_e)
         return fit.ptp_params(p, hz, n_levels)
 
     return jax.vmap(one)(soil)

@@ -10,8 +10,9 @@ residuals are the force errors of each fitted axis divided by the log's range on
 
 Soil parameters (SI): the normalised Bekker law p = (k_c'/b + k_phi') (z / Z_REF)^n with
 k_c' = k_c Z_REF^n [Pa·m], k_phi' = k_phi Z_REF^n [Pa]; cohesion c [Pa]; tan φ; Janosi K [m];
-bulldozing B [N/m^3]. With logs of one object only k_c'/b + k_phi' is identifiable; the split is
-kept near its start by the damping.
+bulldozing B [N/m^3] (frictional; the cohesive part B_c = 2c√K_p follows from c and φ, see
+soil.soilfit). With logs of one object only k_c'/b + k_phi' is identifiable; the split is kept
+near its start by the damping.
 """
 from __future__ import annotations
 
@@ -249,7 +250,8 @@ def _table_loss(q, theta, cases_data, statics):
     total = 0.0
     preds = []
     for (traj, dt, target, weight), (shape, grid) in zip(cases_data, statics):
-        params = ptp.PTPParams(table=table, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"])
+        params = ptp.PTPParams(table=table, c=p["c"], tan_phi=p["tan_phi"], K=p["K"], B=p["B"], k_e=p["k_e"],
+                               B_c=soilfit.rankine_Bc(p["c"], p["tan_phi"]))
         st = ptp.init_state(grid, pos0=traj[0, :3], yaw0=traj[0, 3])
         _, out = ptp.simulate(params, st, traj, dt, grid=grid, shape=shape, smooth=True)
         total = total + jnp.sum(((out.force - target) * weight) ** 2)

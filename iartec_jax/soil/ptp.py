@@ -10,8 +10,9 @@ Forces on the foot (Eq 4.23): every free cell directly beneath the foot (the "co
 returns A_c·λ(N) upward, where N is its particle count and λ the lookup table (Eq 4.28); the
 contact cells shear with Janosi–Hanamoto, τ = (c + λ tanφ)(1 − e^{−|j|/K}) against the slip j
 accumulated in contact (Eq 4.24), slip of translation and of twist; the free cells in front of a
-horizontally moving foot resist with a bulldozing pressure B·depth per unit face area
-(Eq 4.25–4.26, a passive-earth-pressure form).
+horizontally moving foot resist with a bulldozing pressure B_c + B·depth per unit face area
+(Eq 4.25–4.26 in the passive-earth-pressure form: a cohesive part B_c = 2c√K_p and a frictional
+part B = γK_p, see soil.soilfit), so the resistance per unit width is B_c·d + ½B·d² at depth d.
 
 Two forms share one code path:
 * discrete (``smooth=False``): occupancy is 1 where a cell centre lies inside the foot, particles
@@ -80,10 +81,11 @@ def moving_grid(size_x: float, size_y: float, depth: float, h, n_above: int = 1,
 class PTPParams:
     """PTP parameters. table: λ(N) [Pa] at N = 0, 1, …, L−1 (linear between, extrapolated past
     the end); c: cohesion [Pa]; tan_phi: tangent of the friction angle; K: shear modulus [m];
-    B: bulldozing coefficient [N/m^3] (pressure per metre of depth); k_e: elastic unloading
-    stiffness of the smooth form [Pa/m]; table_c (optional): the cohesive part of λ [Pa·m] — with
-    it, λ(N) = table(N) + table_c(N)/b, b the equivalent diameter of the current contact patch
-    (Bekker's k_c/b term; b between two cells and the object's width)."""
+    B: frictional bulldozing coefficient [N/m^3] (pressure per metre of depth); k_e: elastic
+    unloading stiffness of the smooth form [Pa/m]; table_c (optional): the cohesive part of λ
+    [Pa·m] — with it, λ(N) = table(N) + table_c(N)/b, b the equivalent diameter of the current
+    contact patch (Bekker's k_c/b term; b between two cells and the object's width); B_c
+    (optional): cohesive bulldozing pressure [Pa] on the submerged front face (None: 0)."""
 
     table: chex.Array
     c: chex.Array
@@ -92,6 +94,7 @@ class PTPParams:
     B: chex.Array
     k_e: chex.Array
     table_c: chex.Array | None = None
+    B_c: chex.Array | None = None
 
 
 @chex.dataclass(frozen=True)
@@ -335,7 +338,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     dxw, dyw = (cx - pos[0])[:, None], (cy - pos[1])[None, :]
     d_xy, u = footprint(shape, c * dxw + s_ * dyw, -s_ * dxw + c * dyw)
     zb = pos[2] + u                                        # (wx, wy) underside height [m]
-    press_z = params.B * jnp.maximum(-cz, 0.0)            # bulldozing pressure B·depth (nz,) [Pa]
+    # bulldozing pressure B_c + B·depth of the layers below the surface (nz,) [Pa]
+    press_z = params.B * jnp.maximum(-cz, 0.0) + (0.0 if params.B_c is None else jnp.where(cz < 0, params.B_c, 0.0))
     vel = delta / jnp.maximum(dt, 1e-9)
     columns = _smooth_columns if smooth else _discrete_columns
     col = columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel[:2], v0, grid, shape)

@@ -6,9 +6,16 @@ the Bekker soil of the simulation and to the PTP parameters of any cell height.
 
 The law is the normalised Bekker law at Z_REF = 0.02 m (kphi_ref and kc_ref are pressures there,
 far less correlated with n than k_phi and k_c); c [Pa], tan φ, Janosi K [m], bulldozing B [Pa/m]
-and unloading stiffness k_e [Pa/m] complete the PTP model. A fit by `table` has tables and no law.
+(frictional) and B_c [Pa] (cohesive) and unloading stiffness k_e [Pa/m] complete the PTP model. A
+fit by `table` has tables and no law.
 
-File (JSON, format iartec-ptp-fit/1): object, density (cell sizes [m]), form, table_pa (λ_φ(N)
+Bulldozing is passive earth pressure on the submerged front of a dragged foot (Rankine; Wong,
+*Theory of Ground Vehicles*, ch. 2): p(u) = B_c + B·u at depth u, so the resistance per unit
+width is B_c·d + ½·B·d² at depth d. For a published soil B = γ K_p (`rankine_B`) and
+B_c = 2 c √K_p (`rankine_Bc`), K_p = tan²(45° + φ/2); a fit fits B and takes B_c from its fitted
+c and φ (so one drag depth fixes both the linear and the quadratic part).
+
+File (JSON, format iartec-ptp-fit/2): object, density (cell sizes [m]), form, table_pa (λ_φ(N)
 [Pa]), table_c_pa_m (λ_c(N) [Pa·m] or null), params, law (or null), soil (the Bekker fields, or
 null), provenance (logs with sha256, fit errors, method, code version, time). `read_fit` is its one
 reader, `write_fit` its one writer. Units: SI.
@@ -28,9 +35,12 @@ from iartec_jax.io import atomic_write_json, read_json
 from iartec_jax.soil.lookup import Z_REF, code_version
 from iartec_jax.soil.objects import Shape, shape_from_dict
 
-FORMAT = "iartec-ptp-fit/1"
+FORMAT = "iartec-ptp-fit/2"
+#: formats read_fit accepts: version 1 (before the cohesive bulldozing term) reads with B_c = 0, the
+#: model it was fitted with
+FORMATS = ("iartec-ptp-fit/1", FORMAT)
 TABLE_MARGIN = 6          # λ levels kept beyond the deepest sinkage of the fitted logs
-PARAMS = ("c", "tan_phi", "K", "B", "k_e")
+PARAMS = ("c", "tan_phi", "K", "B", "B_c", "k_e")
 
 
 class FitFileError(ValueError):
@@ -63,6 +73,17 @@ def rankine_B(gamma, phi):
     return gamma * jnp.tan(jnp.pi / 4 + phi / 2) ** 2
 
 
+def rankine_Bc(c, tan_phi):
+    """Cohesive bulldozing pressure B_c = 2 c √K_p = 2 c tan(45° + φ/2) [Pa] (Rankine passive
+    pressure) of cohesion c [Pa] and tan φ; tan(45° + φ/2) = tan φ + sec φ."""
+    return 2.0 * c * (tan_phi + jnp.sqrt(1.0 + tan_phi * tan_phi))
+
+
+def with_bulldozing(p: dict) -> dict:
+    """p with B_c: its own, else `rankine_Bc` of its c and tan_phi (fits fit B, not B_c)."""
+    return p if "B_c" in p else {**p, "B_c": rankine_Bc(p["c"], p["tan_phi"])}
+
+
 def n_levels_for(depth: float, h: float) -> int:
     """Table length for sinkages down to `depth` [m] at cell height h [m] (+ TABLE_MARGIN levels)."""
     return int(math.ceil(max(0.0, float(depth)) / h)) + TABLE_MARGIN
@@ -78,10 +99,12 @@ def quantise_law(law, hz, n_levels: int):
 
 
 def ptp_params_of(p: dict, hz, n_levels: int):
-    """PTPParams of law-and-params values p (kphi_ref, kc_ref, n, c, tan_phi, K, B, k_e; jnp or
-    float: differentiable), the law quantised to cell height hz [m] (Eq 4.27)."""
+    """PTPParams of law-and-params values p (kphi_ref, kc_ref, n, c, tan_phi, K, B, k_e, and B_c,
+    default `rankine_Bc`; jnp or float: differentiable), the law quantised to cell height hz [m]
+    (Eq 4.27)."""
     from iartec_jax.soil.ptp import PTPParams
 
+    p = with_bulldozing(p)
     tab, tab_c = quantise_law(Law(p["kphi_ref"], p["kc_ref"], p["n"]), hz, n_levels)
     return PTPParams(table=tab, table_c=tab_c, **{k: p[k] for k in PARAMS})
 
@@ -121,7 +144,7 @@ class SoilFit:
 
         h0 = float(self.h[2])
         hz = h0 if hz is None else float(hz)
-        p = {k: jnp.asarray(self.params[k], jnp.float32) for k in PARAMS}
+        p = {k: jnp.asarray(v, jnp.float32) for k, v in with_bulldozing(self.params).items() if k in PARAMS}
         if self.law is None:
             if abs(hz - h0) > 1e-12:
                 raise ValueError(f"a table fit holds λ at its own cell height {h0:g} m only (asked for {hz:g} m)")
@@ -137,7 +160,7 @@ def from_result(res, shape: Shape, h, logs, *, table=None, table_c=None) -> Soil
     """The SoilFit of a fit result (soil.fit.FitResult: params with kphi_ref, kc_ref, n unless
     `table` is given) on `logs` (read_log dicts with path, sha256) at cell sizes h (3,) [m]; the
     tables reach TABLE_MARGIN levels below the logs' deepest sinkage."""
-    p = res.params
+    p = with_bulldozing(res.params)
     h = tuple(float(v) for v in h)
     law = None if table is not None else Law(float(p["kphi_ref"]), float(p["kc_ref"]), float(p["n"]))
     if law is not None:
@@ -167,7 +190,7 @@ def write_fit(path, sf: SoilFit) -> dict:
         "form": sf.form,
         "table_pa": [float(v) for v in np.asarray(sf.table)],
         "table_c_pa_m": None if sf.table_c is None else [float(v) for v in np.asarray(sf.table_c)],
-        "params": {k: float(sf.params[k]) for k in PARAMS},
+        "params": {k: float(with_bulldozing(sf.params)[k]) for k in PARAMS},
         "law": None if sf.law is None else {**sf.law._asdict(), "z_ref_m": Z_REF},
         "soil": soil,
         "provenance": sf.provenance,
@@ -218,8 +241,8 @@ def read_fit(path) -> SoilFit:
     name the file and field."""
     path = fit_path(path)
     doc = read_json(path, FitFileError, "fit file")
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise FitFileError(f"{path}: field 'format' must be '{FORMAT}'")
+    if not isinstance(doc, dict) or doc.get("format") not in FORMATS:
+        raise FitFileError(f"{path}: field 'format' must be one of {', '.join(repr(f) for f in FORMATS)}")
     for key in ("object", "density", "table_pa", "params"):
         if key not in doc:
             raise FitFileError(f"{path}: missing field '{key}'")
@@ -237,6 +260,12 @@ def read_fit(path) -> SoilFit:
     for k in ("c", "tan_phi", "K", "B"):
         if not _finite(params.get(k)) or params[k] < 0:
             raise FitFileError(f"{path}: field 'params.{k}' must be a finite number ≥ 0")
+    if doc["format"] == FORMAT:
+        if not _finite(params.get("B_c")) or params["B_c"] < 0:
+            raise FitFileError(f"{path}: field 'params.B_c' must be a finite number ≥ 0")
+        B_c = float(params["B_c"])
+    else:
+        B_c = 0.0                  # version 1: fitted without the cohesive bulldozing term
     k_e = params.get("k_e", 1e8)
     if not _finite(k_e) or k_e <= 0:
         raise FitFileError(f"{path}: field 'params.k_e' must be a finite number > 0")
@@ -252,6 +281,6 @@ def read_fit(path) -> SoilFit:
     if form not in ("smooth", "discrete"):
         raise FitFileError(f"{path}: field 'form' must be 'smooth' or 'discrete'")
     return SoilFit(shape=shape, h=tuple(float(v) for v in h), params={**{k: float(params[k]) for k in PARAMS[:4]},
-                                                                        "k_e": float(k_e)},
+                                                                        "B_c": B_c, "k_e": float(k_e)},
                    law=law, table=np.asarray(table, float), table_c=None if tc is None else np.asarray(tc, float),
                    form=form, provenance=doc.get("provenance") or {})

@@ -22,10 +22,13 @@ def test_fit_recovers_known_parameters_from_noise_free_ptp_logs():
     true = dict(kphi_ref=2.0e4, kc_ref=0.0, n=1.05, c=1.2e3, tan_phi=0.55, K=0.008, B=3e5, k_e=1.5e8)
     pen = np.stack([np.zeros(160), np.zeros(160),
                     np.concatenate([np.linspace(0.004, -0.025, 80), np.linspace(-0.025, 0.004, 80)]), np.zeros(160)], 1)
-    drag = np.stack([np.concatenate([np.zeros(60), np.linspace(0, 0.06, 140)]), np.zeros(200),
-                     np.concatenate([np.linspace(0.004, -0.018, 60), np.full(140, -0.018)]), np.zeros(200)], 1)
+    # drags at two depths: bulldozing is B_c·d + ½B·d² per unit width (B_c = 2c√K_p), and one depth
+    # cannot split the linear part from the quadratic one (a fit on one drag trades c for B)
+    drag = [np.stack([np.concatenate([np.zeros(60), np.linspace(0, 0.06, 140)]), np.zeros(200),
+                      np.concatenate([np.linspace(0.004, -d, 60), np.full(140, -d)]), np.zeros(200)], 1)
+            for d in (0.018, 0.008)]
     logs = []
-    for tr in (pen, drag):
+    for tr in (pen, *drag):
         case = fit.prepare(_log_from(tr, np.zeros((len(tr), 3))), shape, h, stride=1)
         f = np.asarray(fit.forces(fit.model_params({k: jnp.asarray(v) for k, v in true.items()}, case), case))
         logs.append(_log_from(tr, f))
@@ -34,7 +37,7 @@ def test_fit_recovers_known_parameters_from_noise_free_ptp_logs():
     p = res.params
     assert p["n"] == pytest.approx(true["n"], rel=0.02)
     assert p["kphi_ref"] + p["kc_ref"] / shape.width == pytest.approx(true["kphi_ref"], rel=0.02)
-    assert p["tan_phi"] == pytest.approx(true["tan_phi"], rel=0.1)
+    assert p["tan_phi"] == pytest.approx(true["tan_phi"], rel=0.1) and p["c"] == pytest.approx(true["c"], rel=0.1)
     assert p["K"] == pytest.approx(true["K"], rel=0.1)
     assert p["B"] == pytest.approx(true["B"], rel=0.15)
     for errs in res.errors.values():

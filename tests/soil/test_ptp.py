@@ -17,11 +17,12 @@ H = 0.006
 GRID = ptp.make_grid((-0.06, 0.06), (-0.05, 0.05), 0.04, H)
 
 
-def params_for(name="dry_sand", shape=SHAPE, hz=H, L=16, B=2e5, k_e=1e8):
+def params_for(name="dry_sand", shape=SHAPE, hz=H, L=16, B=2e5, k_e=1e8, B_c=None):
     s = soils.get_soil(name)
     N = jnp.arange(L, dtype=jnp.float32)
     table = bekker.bekker_pressure(jnp.maximum(N - 1, 0) * hz, shape.width, s.k_c, s.k_phi, s.n)
-    return ptp.PTPParams(table=table, c=s.c, tan_phi=jnp.tan(s.phi), K=s.K, B=jnp.asarray(B), k_e=jnp.asarray(k_e))
+    return ptp.PTPParams(table=table, c=s.c, tan_phi=jnp.tan(s.phi), K=s.K, B=jnp.asarray(B), k_e=jnp.asarray(k_e),
+                         B_c=None if B_c is None else jnp.asarray(B_c))
 
 
 def np_reference(params, grid, shape, traj, dt):
@@ -32,6 +33,7 @@ def np_reference(params, grid, shape, traj, dt):
     lam = lambda n: max(np.interp(n, np.arange(len(table)), table) if n <= len(table) - 1 else  # noqa: E731
                         table[-1] + (n - len(table) + 1) * (table[-1] - table[-2]), 0.0)
     c, tphi, K, B = (float(v) for v in (params.c, params.tan_phi, params.K, params.B))
+    B_c = 0.0 if params.B_c is None else float(params.B_c)
     N = np.zeros((nx, ny, nz))
     N[:, :, : nz - grid.n_above] = 1.0
     occ = np.zeros_like(N, dtype=bool)
@@ -88,7 +90,7 @@ def np_reference(params, grid, shape, traj, dt):
                         behind = i - int(sgn)
                         if 0 <= behind < nx and O[behind, j, k] and not O[i, j, k]:
                             depth = max(-cz[k], 0)
-                            acc += min(max(N[i, j, k], 0), 1) * B * depth
+                            acc += min(max(N[i, j, k], 0), 1) * (B * depth + (B_c if cz[k] < 0 else 0.0))
             fx -= sgn * hy * hz * acc
         forces.append((fx, fy, fz))
         occ = O
@@ -102,8 +104,9 @@ def make_traj(T=40, depth=0.02, drag=0.02):
     return np.stack([x, np.zeros(T), z, np.zeros(T)], 1).astype(np.float32)
 
 
-def test_discrete_matches_numpy_loops(maybe_jit):
-    params = params_for()
+@pytest.mark.parametrize("B_c", [None, 3e3])
+def test_discrete_matches_numpy_loops(maybe_jit, B_c):
+    params = params_for(B_c=B_c)
     traj = make_traj()
     run = maybe_jit(lambda st, tr: ptp.simulate(params, st, tr, 0.01, grid=GRID, shape=SHAPE))
     final, out = run(ptp.init_state(GRID, pos0=traj[0, :3]), jnp.asarray(traj))
@@ -255,3 +258,23 @@ def test_moving_bed_gives_fresh_soil_one_period_away():
     f = np.asarray(out.force[:, 2])
     np.testing.assert_allclose(f[-12:], f[:12], rtol=1e-5, atol=1e-6)
     assert f[:12].max() > 1.0
+
+
+def test_bulldozing_scales_like_passive_earth_pressure():
+    """A cuboid (30 mm wide) dragged at depth d through the discrete bed resists with the passive
+    earth pressure on its front face, w·(B_c·d + ½·B·d²) (no shear: c = tan φ = 0): the cohesive
+    part linear in depth, the frictional part quadratic, as the closed form (Wong ch. 2) has it."""
+    shape = objects.OBJECTS["cuboid235"]
+    h = 0.005
+    grid = ptp.make_grid((-0.03, 0.09), (-0.03, 0.03), 0.05, h)
+    w = shape.dims[1]
+    for B, B_c in ((2e5, 0.0), (0.0, 3e3), (2e5, 3e3)):
+        p = params_for(shape=shape, hz=h, L=20, B=B, B_c=B_c).replace(c=jnp.asarray(0.0), tan_phi=jnp.asarray(0.0))
+        for d in (0.015, 0.03):
+            z = np.concatenate([np.linspace(0.002, -d, 40), np.full(60, -d)])
+            x = np.concatenate([np.zeros(40), np.linspace(0.0, 0.05, 60)])
+            traj = np.stack([x, 0 * x, z, 0 * x], 1).astype(np.float32)
+            _, out = ptp.simulate(p, ptp.init_state(grid, traj[0, :3]), jnp.asarray(traj), 0.01, grid=grid, shape=shape)
+            fx = -float(np.median(np.asarray(out.force[70:, 0])))
+            want = w * (B_c * d + 0.5 * B * d * d)
+            assert abs(fx - want) <= 0.05 * want, (B, B_c, d, fx, want)

@@ -36,8 +36,24 @@ def test_bekker_and_law_convert_both_ways():
     assert back["k_phi"] == pytest.approx(8e5) and back["k_c"] == pytest.approx(1.5e3) and back["n"] == 1.1
     b = _fit(law=law).bekker(gamma=15e3)
     assert b["k_phi"] == pytest.approx(8e5) and b["gamma"] == 15e3 and _fit(law=None).bekker() is None
-    # Rankine passive pressure coefficient: φ = 30° gives tan²(60°) = 3
+    # Rankine passive pressure coefficient: φ = 30° gives tan²(60°) = 3; cohesive part 2c√K_p
     assert float(soilfit.rankine_B(1e4, math.radians(30))) == pytest.approx(3e4, rel=1e-5)
+    assert float(soilfit.rankine_Bc(1e3, math.tan(math.radians(30)))) == pytest.approx(2e3 * math.sqrt(3), rel=1e-5)
+
+
+def test_version_1_files_read_without_cohesive_bulldozing(tmp_path):
+    """A fit written before the cohesive bulldozing term (format /1) predicts what it was fitted
+    with (B_c = 0); a /2 file carries its B_c, by default 2c√K_p of its c and φ."""
+    p = tmp_path / "f.json"
+    doc = soilfit.write_fit(p, _fit(params=dict(c=1e3, tan_phi=0.5, K=0.01, B=1e5, k_e=1e8)))
+    want = float(soilfit.rankine_Bc(1e3, 0.5))
+    assert doc["params"]["B_c"] == pytest.approx(want, rel=1e-6)
+    assert float(soilfit.read_fit(p).ptp_params().B_c) == pytest.approx(want, rel=1e-6)
+    doc["format"] = "iartec-ptp-fit/1"
+    del doc["params"]["B_c"]
+    p.write_text(json.dumps(doc))
+    sf = soilfit.read_fit(p)
+    assert sf.params["B_c"] == 0.0 and float(sf.ptp_params().B_c) == 0.0
 
 
 def test_ptp_tables_quantise_the_law_at_any_cell_height():
@@ -62,6 +78,7 @@ def test_ptp_tables_quantise_the_law_at_any_cell_height():
     (lambda d: d.pop("table_pa"), "missing field 'table_pa'"),
     (lambda d: d.update(format="x"), "field 'format'"),
     (lambda d: d["params"].update(K=-1), "field 'params.K'"),
+    (lambda d: d["params"].pop("B_c"), "field 'params.B_c'"),
     (lambda d: d["params"].update(k_e=0), "field 'params.k_e'"),
     (lambda d: d.update(table_c_pa_m=[1.0]), "field 'table_c_pa_m'"),
     (lambda d: d["law"].update(n="a"), "field 'law.n'"),
