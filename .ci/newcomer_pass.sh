@@ -55,6 +55,7 @@ check fit.json -- iartec soil fit bad.csv --object S60 --out fit.json
 check fit.json -- iartec soil fit nosuch.csv --object S60 --out fit.json
 check pred.csv -- iartec soil predict bad.json --log bad.csv --out pred.csv
 check pred.csv -- iartec soil predict S60F_nothing --log bad.csv --out pred.csv
+check pred.csv -- iartec soil predict S60F_lete_sand --log bad.csv --object Q7 --out pred.csv
 check chain.yaml -- iartec classify proprio cv emptydir --out cvout
 check cvout -- iartec classify proprio cv nosuchdir --out cvout
 check model -- iartec classify proprio train emptydir --out model

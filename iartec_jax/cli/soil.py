@@ -50,6 +50,8 @@ def add_parser(sub) -> None:
     r.add_argument("--form", choices=("smooth", "discrete"), help="PTP form (default: the fit's)")
     r.add_argument("--cell", type=float, help="re-quantise the fitted law to this cell size [m] "
                                               "(default: the fit's, refined for shallow logs)")
+    r.add_argument("--object", help="the object that made the log, if not the fit's (built-in name or JSON "
+                                    "shape spec): the soil carries over to another foot")
     r.add_argument("--plot", metavar="PNG")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_predict)
@@ -139,10 +141,11 @@ def cmd_fit(args) -> dict:
 
 
 def cmd_predict(args) -> dict:
-    from iartec_jax.soil import fit, logs, soilfit
+    from iartec_jax.soil import fit, logs, objects, soilfit
 
     check_outputs(out=args.out, plot=args.plot)
     try:
+        shape = None if args.object is None else objects.get_object(args.object)
         sf = soilfit.read_fit(args.fit)
         log = logs.read_log(args.log)
     except _errors() as e:
@@ -151,7 +154,7 @@ def cmd_predict(args) -> dict:
         raise CLIError("--cell must be within [0.001, 0.05] m")
     smooth = None if args.form is None else args.form == "smooth"
     try:
-        f, info = fit.predict(sf, log, cell=args.cell, smooth=smooth)
+        f, info = fit.predict(sf, log, cell=args.cell, smooth=smooth, shape=shape)
     except ValueError as e:
         raise CLIError(f"{args.fit}: {e}") from None
     out = {k: log[k] for k in ("t", "x", "y", "z", "yaw")}
@@ -163,7 +166,8 @@ def cmd_predict(args) -> dict:
                                                   f"{info['cell'] * 1e3:.1f} mm cells)")
     print(f"predicted {len(log['t'])} rows ({info['form']}, {info['cell'] * 1e3:.1f} mm cells) → {args.out}: "
           f"NRMSE fz {errs['fz'] * 100:.1f}%, fx {errs['fx'] * 100:.1f}%")
-    return dict(out=args.out, form=info["form"], cell_m=info["cell"], rows=int(len(log["t"])),
+    return dict(out=args.out, object=(sf.shape if shape is None else shape).to_dict(), form=info["form"],
+                cell_m=info["cell"], rows=int(len(log["t"])),
                 nrmse_fz=errs["fz"], nrmse_fx=errs["fx"], nrmse_fy=errs["fy"])
 
 

@@ -325,25 +325,33 @@ def prediction_cell(sf: soilfit.SoilFit, log: dict, min_cell: float = 0.002) -> 
     return float(np.clip(depth / 3.0, min(min_cell, h), h))
 
 
-def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth: bool | None = None):
+def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth: bool | None = None,
+            shape: Shape | None = None):
     """Replay a log's trajectory through a fitted soil (soilfit.SoilFit, e.g. soilfit.read_fit).
 
     With the fit's pressure law the tables are re-quantised (Eq 4.27) to `cell` [m] (default
     `prediction_cell`); a table fit predicts with its stored tables at its own cell size only
-    (ValueError for another `cell`). Returns (forces (T, 3) [N], dict(cell=…, form=…)).
+    (ValueError for another `cell`). `shape`: the object that made the log (default the fit's): the
+    soil carries over — the law's k_c/b term takes b from the other object's contact patch, shear
+    and bulldozing act on its own footprint and front — but a table fit's λ belongs to its object
+    (ValueError). Returns (forces (T, 3) [N], dict(cell=…, form=…)).
     """
     smooth = (sf.form == "smooth") if smooth is None else smooth
+    if shape is not None and shape != sf.shape and sf.law is None:
+        raise ValueError("a table fit's λ(N) belongs to the object it was fitted with; predicting another object "
+                         "needs a fit with a pressure law (method lm or adam)")
+    shape = sf.shape if shape is None else shape
     if sf.law is None:
         h = float(sf.h[2])
         if cell is not None and abs(float(cell) - h) > 1e-12:
             raise ValueError(f"a table fit predicts at its own cell size {h * 1e3:g} mm only (asked for "
                              f"{float(cell) * 1e3:g} mm)")
         params = sf.ptp_params()
-        case = prepare(log, sf.shape, h, stride=1)
-        case = LogCase(sf.shape, case.grid, int(params.table.shape[0]), case.traj, case.dt, case.target, case.weight,
+        case = prepare(log, shape, h, stride=1)
+        case = LogCase(shape, case.grid, int(params.table.shape[0]), case.traj, case.dt, case.target, case.weight,
                        1, log)
     else:
         h = float(cell or prediction_cell(sf, log))
-        case = prepare(log, sf.shape, h, stride=1)
+        case = prepare(log, shape, h, stride=1)
         params = sf.ptp_params(h, case.n_levels)
     return np.asarray(forces(params, case, smooth=smooth)), dict(cell=h, form="smooth" if smooth else "discrete")

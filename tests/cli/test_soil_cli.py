@@ -10,6 +10,9 @@ def last_json(capsys):
     return json.loads(out[-1])
 
 
+PLATE_FROM_FOOT_FZ = 0.05     # a plate's log predicted from a fit of the S60F foot (measured 0.007)
+
+
 def test_experiment_fit_predict_round_trip(tmp_path, capsys):
     pen, drag, other = tmp_path / "pen.csv", tmp_path / "drag.csv", tmp_path / "other.csv"
     assert main(["soil", "experiment", "RE20", "--soil", "lete_sand", "--out", str(pen), "--json"]) == 0
@@ -39,6 +42,14 @@ def test_experiment_fit_predict_round_trip(tmp_path, capsys):
     assert s["nrmse_fz"] < 0.10
     assert pred.read_text().splitlines()[0].startswith("t,x,y,z,fx,fy,fz")
     assert png.read_bytes()[:4] == b"\x89PNG"
+    # the soil carries over to another foot: the flat 50 mm plate's 40 mm penetration (RE41)
+    plate = tmp_path / "plate.csv"
+    assert main(["soil", "experiment", "RE41", "--soil", "lete_sand", "--out", str(plate), "--seed", "3"]) == 0
+    capsys.readouterr()
+    assert main(["soil", "predict", str(fitp), "--log", str(plate), "--object", "plate50", "--out",
+                 str(tmp_path / "pp.csv"), "--json"]) == 0
+    s = last_json(capsys)
+    assert s["object"]["kind"] == "cylinder" and s["nrmse_fz"] < PLATE_FROM_FOOT_FZ, s
 
 
 @pytest.mark.parametrize("argv,needle", [
@@ -47,6 +58,7 @@ def test_experiment_fit_predict_round_trip(tmp_path, capsys):
     (["soil", "fit", "{log}", "--object", "Q7"], "unknown object"),
     (["soil", "fit", "{bad}", "--object", "S60"], "missing column"),
     (["soil", "predict", "{bad}", "--log", "{log}"], "invalid JSON"),
+    (["soil", "predict", "{bad}", "--log", "{log}", "--object", "Q7"], "unknown object"),
 ])
 def test_bad_input_one_line_error_no_output(tmp_path, capsys, argv, needle):
     log = tmp_path / "log.csv"
@@ -86,3 +98,7 @@ def test_table_fit_then_predict_with_stored_tables(tmp_path, capsys):
     s = last_json(capsys)
     assert s["cell_m"] == 0.005 and s["nrmse_fz"] < 0.10
     assert (tmp_path / "fit.png").read_bytes()[:4] == b"\x89PNG"
+    out = tmp_path / "q.csv"        # a table's λ(N) is its object's: another object is a clear error
+    assert main(["soil", "predict", str(fitp), "--log", str(log), "--object", "S60", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "belongs to the object" in err[0] and not out.exists()
