@@ -140,9 +140,10 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
              ptp_smooth: bool = False) -> Sim:
     """A Sim of the CREX-like hexapod logging at `rate` [Hz] (a divisor of the 500 Hz physics rate).
 
-    The same arguments (on the same device) give the same Sim object: a Sim is immutable, and the
-    programs compiled for it (rollouts, walk programs, MJX traces; all cached per Sim) then serve
-    every later caller in the process instead of being traced and compiled again.
+    The same arguments (on the same device, with the same float width: `jax_enable_x64` decides the
+    dtype of the model's arrays) give the same Sim object: a Sim is immutable, and the programs
+    compiled for it (rollouts, walk programs, MJX traces; all cached per Sim) then serve every
+    later caller in the process instead of being traced and compiled again.
 
     contact: "penalty" (the spherical-foot Bekker model per foot, soil.penalty) or "ptp" (the six
     feet on one shared PTP particle bed, soil.ptp: deformation persists, footprints stay);
@@ -152,11 +153,11 @@ def make_sim(rate: float = 100.0, geometry: CrexGeometry = CrexGeometry(), ramp_
     length; ptp_smooth: the smooth (differentiable) PTP form instead of the discrete one.
     """
     return _make_sim(float(rate), geometry, float(ramp_time), float(clearance), contact, ptp_grid, int(ptp_levels),
-                     bool(ptp_smooth), jax.local_devices()[0])
+                     bool(ptp_smooth), jax.local_devices()[0], bool(jax.config.jax_enable_x64))
 
 
 @functools.lru_cache(maxsize=16)
-def _make_sim(rate, geometry, ramp_time, clearance, contact, ptp_grid, ptp_levels, ptp_smooth, dev) -> Sim:
+def _make_sim(rate, geometry, ramp_time, clearance, contact, ptp_grid, ptp_levels, ptp_smooth, dev, x64) -> Sim:
     import mujoco
 
     from iartec_jax.soil import ptp

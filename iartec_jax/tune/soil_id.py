@@ -260,9 +260,8 @@ def compiled_batch(sim, n_steps: int):
     return rollout.jit_walk(jax.vmap(lambda th, *a: jnp.mean(r(th, *a) ** 2), in_axes=(0,) + (None,) * 7))
 
 
-@functools.lru_cache(maxsize=4)
 def _sim(rate: float, ramp_time: float):
-    return rollout.make_sim(rate=rate, ramp_time=ramp_time)
+    return rollout.make_sim(rate=rate, ramp_time=ramp_time)          # one Sim per arguments (make_sim)
 
 
 def residual_fn(rp: Replay, y_log, command):
