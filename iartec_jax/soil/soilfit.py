@@ -13,7 +13,8 @@ Bulldozing is passive earth pressure on the submerged front of a dragged foot (R
 *Theory of Ground Vehicles*, ch. 2): p(u) = B_c + B·u at depth u, so the resistance per unit
 width is B_c·d + ½·B·d² at depth d. For a published soil B = γ K_p (`rankine_B`) and
 B_c = 2 c √K_p (`rankine_Bc`), K_p = tan²(45° + φ/2); a fit fits B and takes B_c from its fitted
-c and φ (so one drag depth fixes both the linear and the quadratic part).
+c and φ. Drags at two depths are needed to separate the linear part from the quadratic one (and
+both from shear): with one depth c and B trade off.
 
 File (JSON, format iartec-ptp-fit/2): object, density (cell sizes [m]), form, table_pa (λ_φ(N)
 [Pa]), table_c_pa_m (λ_c(N) [Pa·m] or null), params, law (or null), soil (the Bekker fields, or
