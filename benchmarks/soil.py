@@ -99,6 +99,16 @@ def bench_steps(quick):
     for _ in range(reps):
         sim(st6, trajs).block_until_ready()
     us_6 = (time.perf_counter() - t0) / reps / T * 1e6
+    # the same step with particle transport (the pile), on a bed with room above the surface
+    grid_t = ptp.make_grid((-0.1, 0.1), (-0.1, 0.1), 0.05, H, n_above=3)
+    p_t = p.replace(transport=jnp.asarray(1.0))
+    sim_t = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p_t, s, tr, 0.002, grid=grid_t, shape=SHAPE, unroll=4)[1].force))
+    st6_t = jax.vmap(lambda tr: ptp.init_state(grid_t, tr[0, :3]))(trajs)
+    sim_t(st6_t, trajs).block_until_ready()
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        sim_t(st6_t, trajs).block_until_ready()
+    us_6_t = (time.perf_counter() - t0) / reps / T * 1e6
     # numpy: same model, same trajectories
     Tn = min(T, 200)
     t0 = time.perf_counter()
@@ -125,7 +135,8 @@ def bench_steps(quick):
     t0 = time.perf_counter()
     simb(stb, tb).block_until_ready()
     batch_steps = B * Tb / (time.perf_counter() - t0)
-    return dict(us_per_step_6_feet=us_6, numpy_us_per_step_6_feet=us_np, speedup_vs_numpy=us_np / us_6,
+    return dict(us_per_step_6_feet=us_6, us_per_step_6_feet_transport=us_6_t, transport_step_ratio=us_6_t / us_6,
+                numpy_us_per_step_6_feet=us_np, speedup_vs_numpy=us_np / us_6,
                 numpy_max_rel_force_diff=err, batch_robots=B, batch_steps_per_s=batch_steps,
                 compile_s=compile_s)
 
@@ -181,6 +192,8 @@ def main():
     print(f"PTP step, 6 feet (one robot):   {r['us_per_step_6_feet']:8.1f} us   numpy same model: "
           f"{r['numpy_us_per_step_6_feet']:8.1f} us   speedup {r['speedup_vs_numpy']:.1f}x "
           f"(max rel force diff {r['numpy_max_rel_force_diff']:.1e})")
+    print(f"PTP step, 6 feet, with particle transport (pile, slumping): {r['us_per_step_6_feet_transport']:8.1f} us "
+          f"= {r['transport_step_ratio']:.2f}x the step without")
     print(f"PTP batch of {r['batch_robots']} robots x 6 feet: {r['batch_steps_per_s']:,.0f} robot-steps/s "
           f"(compile {r['compile_s']:.1f} s)")
     print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.2f} s warm / {r['fit_cold_s']:.2f} s cold, "

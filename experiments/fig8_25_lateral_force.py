@@ -3,12 +3,13 @@ soil ("measured"), and the PTP model fitted to it predicting a drag deeper than 
 
 Two fits per soil: the protocol the README recommends (a 10/20/30 mm penetration staircase and drags
 at two depths, 10 and 15 mm: the cohesive and the frictional bulldozing part, and shear, are then
-separable) and the same staircase with one drag (15 mm) only. Both predict a 25 mm drag. Writes
+separable) and the same staircase with one drag (15 mm) only. Both predict a 25 mm drag; with
+--transport both are fitted a second time with the model's particle transport (the pile). Writes
 fig8_25.png (per soil: fx vs time; fx vs drag distance) and fig8_25.csv (NRMSE of fx and fz per
 soil, fit and experiment) to --out. Sensor noise 0.2 N; the reference is soil.reference (Bekker
 pressure, Janosi shear, Rankine bulldozing with both its terms), independent of the PTP model.
 Usage: python experiments/fig8_25_lateral_force.py [--soils dry_sand,clayey_soil] [--object S60]
-       [--out DIR] [--json]
+       [--transport SHARE] [--out DIR] [--json]
 """
 from __future__ import annotations
 
@@ -59,17 +60,33 @@ def _object(text: str):
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _share(text: str) -> float:
+    """argparse type: a transport share in [0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be within [0, 1], got {v:g}")
+    return v
+
+
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--soils", type=_soil_list, default="dry_sand,clayey_soil",
                     help="built-in soils or soil JSON files, comma-separated")
     ap.add_argument("--object", type=_object, default="S60", help="the dragged object (built-in name or JSON shape spec)")
+    ap.add_argument("--transport", type=_share, metavar="SHARE",
+                    help="also fit both protocols with particle transport (the pile share in [0, 1])")
     a, out = expargs.parse(ap, argv, "experiments/out/fig8_25")
     (obj, shape), soil_of = a.object, a.soils
     names = list(soil_of)
     stairs = testbed.Profile("steps", obj, _pen(0.010) + _pen(0.020) + _pen(0.030))
     fits = {"two depths": (stairs, _drag(obj, 0.010), _drag(obj, 0.015)),
             "one depth": (stairs, _drag(obj, 0.015))}
+    variants = [(label, used, None) for label, used in fits.items()]
+    if a.transport is not None:
+        variants += [(f"{label}, pile {a.transport:g}", used, a.transport) for label, used in fits.items()]
     target = _drag(obj, 0.025)
     fig, axes = plt.subplots(len(names), 2, figsize=(10, 3.4 * len(names)), squeeze=False)
     rows, summary = ["soil,fit,experiment,role,nrmse_fz,nrmse_fx"], {}
@@ -82,8 +99,8 @@ def main(argv=None):
         ax_t.plot(ref["t"], ref["fx"], "k", lw=0.8, label="reference (measured)")
         ax_x.plot(ref["x"] * 1e3, ref["fx"], "k", lw=0.8, label="reference (measured)")
         summary[name] = {}
-        for (label, used), colour in zip(fits.items(), ("tab:blue", "tab:orange")):
-            res = fit.fit([logs[p.name] for p in used], shape, h=CELL)
+        for (label, used, share), colour in zip(variants, ("tab:blue", "tab:orange", "tab:green", "tab:red")):
+            res = fit.fit([logs[p.name] for p in used], shape, h=CELL, transport=share)
             sf = soilfit.from_result(res, shape, (CELL,) * 3, [logs[p.name] for p in used])
             errs = {}
             for p in (*used, target):
@@ -97,7 +114,7 @@ def main(argv=None):
                     ax_t.plot(ref["t"], f[:, 0], color=colour, lw=1, label=tag)
                     ax_x.plot(ref["x"] * 1e3, f[:, 0], color=colour, lw=1, label=tag)
             summary[name][label] = errs
-            print(f"{Path(name).stem:12s} fit on {label:10s}: predicts the 25 mm drag with NRMSE fz "
+            print(f"{Path(name).stem:12s} fit on {label:18s}: predicts the 25 mm drag with NRMSE fz "
                   f"{errs[target.name]['nrmse_fz'] * 100:.1f}%, fx {errs[target.name]['nrmse_fx'] * 100:.1f}% "
                   f"(c {res.params['c']:.0f} Pa, φ {np.degrees(np.arctan(res.params['tan_phi'])):.1f}°, "
                   f"B {res.params['B']:.3g} N/m³)", flush=True)

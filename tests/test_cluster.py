@@ -69,7 +69,8 @@ def test_sim_batch_over_two_processes_equals_one_process(tmp_path, capsys):
     port = _free_port()
     root = Path(__file__).resolve().parents[1]
     # two CPU devices per process: the chunk of 2 is padded to the 4 devices and the padding dropped
-    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env = dict(os.environ, JAX_PLATFORMS="cpu",
+               XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip())
     two = tmp_path / "two"
     procs = _launch([*args, "--out", str(two)], 2, port, root, env)
     one = tmp_path / "one"

@@ -39,6 +39,9 @@ def add_parser(sub) -> None:
                    help="lm: Levenberg–Marquardt on the soil law (default); adam: optax on the law; "
                         "table: optax on the table values themselves (starts from an lm fit)")
     f.add_argument("--iters", type=int, default=30, help="iterations (default 30; table: try 150)")
+    f.add_argument("--transport", type=float, metavar="SHARE",
+                   help="fit the model with particle transport: the share in [0, 1] of the soil a dragged "
+                        "foot carries ahead onto a pile (default: none, every displaced particle compacted)")
     f.add_argument("--plot", metavar="PNG", help="figure of the first log against the fitted model")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_fit)
@@ -109,13 +112,18 @@ def cmd_fit(args) -> dict:
         raise CLIError("--cell must be within [0.001, 0.05] m")
     if args.iters < 1:
         raise CLIError("--iters must be ≥ 1")
+    if args.transport is not None and not 0.0 <= args.transport <= 1.0:
+        raise CLIError(f"--transport must be within [0, 1], got {args.transport:g}")
+    if args.transport is not None and args.method == "table":
+        raise CLIError("--transport: a table fit uses the model without particle transport (use lm or adam)")
     prog = Progress("fit", args.iters)
     report = lambda i, n, c: prog.update(i, f"cost {c:.4g}")  # noqa: E731
     if args.method == "table":
         res, table = fit.fit_table(data, shape, h=args.cell, iters=args.iters, progress=report)
         sf = soilfit.from_result(res, shape, (args.cell,) * 3, data, table=table)
     else:
-        res = fit.fit(data, shape, h=args.cell, method=args.method, iters=args.iters, progress=report)
+        res = fit.fit(data, shape, h=args.cell, method=args.method, iters=args.iters, progress=report,
+                      transport=args.transport)
         sf = soilfit.from_result(res, shape, (args.cell,) * 3, data)
     done = len(res.history) - 1
     prog.update(done, f"cost {res.history[-1]:.4g}, " + ("converged (the cost stopped falling)" if done < args.iters

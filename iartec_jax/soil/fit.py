@@ -74,9 +74,10 @@ class LogCase:
     log: dict
 
 
-def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> LogCase:
+def prepare(log: dict, shape: Shape, h: float, stride: int | None = None, pile: bool = False) -> LogCase:
     """Grid, sub-sampling and residual weights of a log. Lateral axes are fitted where their range
-    exceeds a tenth of fz's (elsewhere they hold only noise)."""
+    exceeds a tenth of fz's (elsewhere they hold only noise). `pile`: room above the surface for
+    the pile of a model with transport (`pile_layers`)."""
     traj, dt = trajectory_of(log)
     if stride is None:
         step = np.abs(np.diff(traj[:, :3], axis=0)).max(axis=1)
@@ -89,10 +90,16 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None) -> Log
     rng = target.max(axis=0) - target.min(axis=0)
     use = np.array([rng[0] > 0.1 * rng[2], rng[1] > 0.1 * rng[2], True])
     weight = np.where(use, 1.0 / (np.maximum(rng, 1e-6) * math.sqrt(len(idx))), 0.0)
-    grid = ptp.grid_for(traj, shape, h)
+    grid = ptp.grid_for(traj, shape, h, n_above=pile_layers(traj, h) if pile else 1)
     n_levels = soilfit.n_levels_for(-traj[:, 2].min(), h)
     return LogCase(shape, grid, n_levels, traj[idx].astype(np.float32), dts.astype(np.float32),
                    target.astype(np.float32), weight.astype(np.float32), stride, log)
+
+
+def pile_layers(traj, h: float) -> int:
+    """Cell layers above the surface for a pile: the deepest sinkage of the trajectory in cells,
+    plus two (a deeper heap's excess stays, counted, in the top layer)."""
+    return int(math.ceil(max(0.0, -float(np.min(np.asarray(traj)[:, 2]))) / h)) + 2
 
 
 def ptp_params(p, hz, n_levels) -> ptp.PTPParams:
@@ -112,9 +119,10 @@ def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
     return out.force
 
 
-def _residual(theta, traj, dt, target, weight, shape, grid, n_levels):
-    """θ → (weighted residual vector, predicted forces (T, 3)) of one log."""
-    params = ptp_params(decode(theta), grid.h[2], n_levels)
+def _residual(theta, traj, dt, target, weight, shape, grid, n_levels, transport=None):
+    """θ → (weighted residual vector, predicted forces (T, 3)) of one log; `transport` (fixed, not
+    fitted): the pile share of the model (None: the model without transport)."""
+    params = ptp_params({**decode(theta), "transport": transport}, grid.h[2], n_levels)
     st = ptp.init_state(grid, pos0=traj[0, :3], yaw0=traj[0, 3])
     _, out = ptp.simulate(params, st, traj, dt, grid=grid, shape=shape, smooth=True)
     return ((out.force - target) * weight).reshape(-1), out.force
@@ -129,16 +137,20 @@ def _with_value(*args):
 _jac = jax.jit(jax.jacfwd(_with_value, has_aux=True), static_argnums=(5, 6, 7))
 
 
-def residual_fn(case: LogCase):
+def residual_fn(case: LogCase, transport=None):
     """θ → (weighted residual vector, predicted forces (T, 3)) of a prepared log."""
     return lambda theta: _residual(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
-                                   case.n_levels)
+                                   case.n_levels, _share(transport))
 
 
-def _jac_fn(case: LogCase):
+def _jac_fn(case: LogCase, transport=None):
     """θ → (J, (residual, forces)) of a prepared log, forward mode, compiled (and cached)."""
     return lambda theta: _jac(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
-                              case.n_levels)
+                              case.n_levels, _share(transport))
+
+
+def _share(transport):
+    return None if transport is None else jnp.float32(transport)
 
 
 def nrmse(pred, target) -> float:
@@ -172,19 +184,25 @@ def initial_theta(cases: list[LogCase]) -> np.ndarray:
 
 
 def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, method: str = "lm",
-        iters: int = 30, theta0=None, progress=None, stride: int | None = None, tol: float = 1e-4) -> FitResult:
+        iters: int = 30, theta0=None, progress=None, stride: int | None = None, tol: float = 1e-4,
+        transport: float | None = None) -> FitResult:
     """Fit the soil parameters to one or several logs jointly (see module docstring).
+
+    `transport` in [0, 1]: fit the model with particle transport (the pile share, held fixed; see
+    soil.ptp), None the model without it (that of the /1 and /2 fit files).
 
     LM stops after `iters` iterations, when no damped step lowers the cost, or when an accepted step
     lowers it by less than the fraction `tol`. FitResult.times holds the elapsed seconds at each
     entry of FitResult.history.
     """
     shapes = shape if isinstance(shape, list) else [shape] * len(logs)
-    cases = [prepare(lg, s, h, stride) for lg, s in zip(logs, shapes)]
+    if transport is not None and not 0.0 <= float(transport) <= 1.0:
+        raise ValueError(f"transport must be in [0, 1], got {transport}")
+    cases = [prepare(lg, s, h, stride, pile=transport is not None) for lg, s in zip(logs, shapes)]
     theta = np.asarray(initial_theta(cases) if theta0 is None else theta0, np.float32)
     t0 = time.perf_counter()
     if method == "lm":
-        jac_fns = [_jac_fn(c) for c in cases]
+        jac_fns = [_jac_fn(c, transport) for c in cases]
 
         def evaluate_at(th):
             # the compiled per-log function does all the JAX work; the 8×8 algebra is numpy float64
@@ -219,7 +237,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
     elif method == "adam":
         opt = optax.adam(0.03)
         state = opt.init(theta)
-        fns = [residual_fn(c) for c in cases]
+        fns = [residual_fn(c, transport) for c in cases]
         vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th)[0] ** 2) for f in fns)))
         history, times = [], []
         for it in range(iters):
@@ -235,6 +253,8 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
         raise ValueError(f"unknown fit method {method!r} (lm, adam)")
     seconds = time.perf_counter() - t0
     p = {k: float(v) for k, v in decode(jnp.asarray(theta, jnp.float32)).items()}
+    if transport is not None:
+        p["transport"] = float(transport)
     errors = {c.log.get("path", "log"): _errors(f, c) for f, c in zip(preds, cases)}
     return FitResult(np.asarray(theta), p, errors, history, seconds, method, times)
 
@@ -268,6 +288,8 @@ def fit_table(logs: list[dict], shape: Shape, *, h: float = 0.004, iters: int = 
     and k_e, by optax Adam, starting from a soil-law fit (`start`, or one run here). The table has
     no patch-size term: it belongs to this object. Returns (FitResult, table (L,) [Pa])."""
     start = start or fit(logs, shape, h=h)
+    if start.params.get("transport") is not None:
+        raise ValueError("a table fit uses the model without particle transport: start it from a fit without one")
     cases = [prepare(lg, shape, h) for lg in logs]
     L = max(c.n_levels for c in cases)
     p0 = {k: jnp.asarray(v, jnp.float32) for k, v in start.params.items()}
@@ -347,11 +369,11 @@ def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth
             raise ValueError(f"a table fit predicts at its own cell size {h * 1e3:g} mm only (asked for "
                              f"{float(cell) * 1e3:g} mm)")
         params = sf.ptp_params()
-        case = prepare(log, shape, h, stride=1)
+        case = prepare(log, shape, h, stride=1, pile=sf.params.get("transport") is not None)
         case = LogCase(shape, case.grid, int(params.table.shape[0]), case.traj, case.dt, case.target, case.weight,
                        1, log)
     else:
         h = float(cell or prediction_cell(sf, log))
-        case = prepare(log, shape, h, stride=1)
+        case = prepare(log, shape, h, stride=1, pile=sf.params.get("transport") is not None)
         params = sf.ptp_params(h, case.n_levels)
     return np.asarray(forces(params, case, smooth=smooth)), dict(cell=h, form="smooth" if smooth else "discrete")

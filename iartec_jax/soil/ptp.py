@@ -1,10 +1,14 @@
 """Plastic terramechanics particle (PTP) model (thesis §4.3, Eq 4.23–4.28), in JAX.
 
 The soil is a 3-D grid of volume cells; every cell below the surface (z < 0) starts with one
-particle. A rigid foot moving through the grid pushes the particles of the cells it newly occupies
-ahead of itself, along its motion: down into the first free cell beneath it (compaction), or
-sideways into the first free cell in front of it. Nothing pushes the particles back when the foot
-withdraws: the deformation is plastic and stays in the state.
+particle. A rigid foot moving through the grid displaces the particles of the cells it newly
+occupies. In the model of the /1 and /2 fits (`PTPParams.transport` None) they all go down into
+the first free cell beneath it (compaction). With transport, the share of them that the foot's
+horizontal motion displaces is carried ahead instead, onto the soil of the first columns in
+front — the pile, which slumps at the angle of repose (`soil.transport`) — while the vertical
+share is compacted beneath; a foot moving down and sideways does both (it excavates). Nothing
+pushes the particles back when the foot withdraws: ruts and piles stay in the state
+(`transport.surface_height` per column).
 
 Forces on the foot (Eq 4.23): every free cell directly beneath the foot (the "contact cells")
 returns A_c·λ(N) upward, where N is its particle count and λ the lookup table (Eq 4.28); the
@@ -12,7 +16,9 @@ contact cells shear with Janosi–Hanamoto, τ = (c + λ tanφ)(1 − e^{−|j|/
 accumulated in contact (Eq 4.24), slip of translation and of twist; the free cells in front of a
 horizontally moving foot resist with a bulldozing pressure B_c + B·depth per unit face area
 (Eq 4.25–4.26 in the passive-earth-pressure form: a cohesive part B_c = 2c√K_p and a frictional
-part B = γK_p, see soil.soilfit), so the resistance per unit width is B_c·d + ½B·d² at depth d.
+part B = γK_p, see soil.soilfit), so the resistance per unit width is B_c·d + ½B·d² at depth d;
+with transport the depth is measured from the front column's own surface, so the pile in front
+raises the face and its weight the pressure (bulldozing from the pile), a rut lowers them.
 
 Two forms share one code path:
 * discrete (``smooth=False``): occupancy is 1 where a cell centre lies inside the foot, particles
@@ -21,7 +27,7 @@ Two forms share one code path:
   the signed distance), pushes are split between the motion axes in proportion, the velocity sign
   is a tanh — piecewise differentiable, for gradient fitting.
 
-Both conserve the particle count exactly (up to float rounding). Units: m, s, N, Pa, rad.
+Both conserve the particle count exactly (up to float rounding), with or without transport. Units: m, s, N, Pa, rad.
 Only a window of cells around the foot is updated per step (static size), so the cost of a step is
 independent of the size of the soil bed.
 """
@@ -34,6 +40,7 @@ import chex
 import jax
 import jax.numpy as jnp
 
+from iartec_jax.soil import transport as cells
 from iartec_jax.soil.objects import Shape, footprint
 
 
@@ -85,7 +92,12 @@ class PTPParams:
     unloading stiffness of the smooth form [Pa/m]; table_c (optional): the cohesive part of λ
     [Pa·m] — with it, λ(N) = table(N) + table_c(N)/b, b the equivalent diameter of the current
     contact patch (Bekker's k_c/b term; b between two cells and the object's width); B_c
-    (optional): cohesive bulldozing pressure [Pa] on the submerged front face (None: 0)."""
+    (optional): cohesive bulldozing pressure [Pa] on the submerged front face (None: 0);
+    transport (optional, in [0, 1]): the share of the particles a foot displaces *along its
+    horizontal motion* that it carries ahead onto the pile (Figs 4.5–4.6; the rest is compacted
+    beneath it), with bulldozing depths measured from each column's own soil surface (so a pile
+    or a rut in front changes the resistance). None: the model of the /1 and /2 fits — every
+    displaced particle compacted beneath, depths from z = 0."""
 
     table: chex.Array
     c: chex.Array
@@ -95,6 +107,7 @@ class PTPParams:
     k_e: chex.Array
     table_c: chex.Array | None = None
     B_c: chex.Array | None = None
+    transport: chex.Array | None = None
 
 
 @chex.dataclass(frozen=True)
@@ -166,31 +179,14 @@ def window_size(grid: Grid, shape: Shape, margin_cells: int = 2) -> tuple[int, i
     return min(wx, grid.shape[0]), min(wy, grid.shape[1])
 
 
-def _behind(O, axis, sign):
-    """O shifted so that element i holds O[i - sign] along `axis` (zero fill)."""
-    n = O.shape[axis]
-    pad = [(0, 0)] * O.ndim
-    if sign > 0:
-        pad[axis] = (1, 0)
-        return jax.lax.slice_in_dim(jnp.pad(O, pad), 0, n, axis=axis)
-    pad[axis] = (0, 1)
-    return jax.lax.slice_in_dim(jnp.pad(O, pad), 1, n + 1, axis=axis)
-
-
-def _front(O, axis, sign):
-    """Unnormalised front weights: free cells whose neighbour behind (along the motion) is occupied."""
-    return (1.0 - O) * _behind(O, axis, sign)
-
-
-def _deposit(D, mass_line, axis, sign):
-    """Spread each line's moved mass over its front cells (normalised), or its end cell if none."""
-    tot = jnp.sum(D, axis=axis, keepdims=True)
-    n = D.shape[axis]
-    idx = jax.lax.broadcasted_iota(jnp.int32, D.shape, axis)
-    end = (idx == (n - 1 if sign > 0 else 0)).astype(D.dtype)
-    ok = tot > 1e-6
-    w = jnp.where(ok, D / jnp.where(ok, tot, 1.0), end)
-    return w * mass_line
+def _face_pressure(params: PTPParams, N, cz, grid: Grid):
+    """Bulldozing pressure B_c + B·depth [Pa] of each cell (…, nz) (or (nz,) for the legacy model):
+    depth below z = 0 (transport None) or below the column's own surface (`transport.surface_height`)."""
+    B_c = 0.0 if params.B_c is None else params.B_c
+    if params.transport is None:
+        return params.B * jnp.maximum(-cz, 0.0) + jnp.where(cz < 0, B_c, 0.0)
+    top = cells.surface_height(N, grid)[..., None]
+    return params.B * jnp.maximum(top - cz, 0.0) + B_c
 
 
 class Columns(NamedTuple):
@@ -221,7 +217,7 @@ def _pressure(params: PTPParams, lam_arg, loaded, grid: Grid, shape: Shape):
     return jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b, 0.0)
 
 
-def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, grid: Grid, shape: Shape) -> Columns:
+def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape) -> Columns:
     """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
     hx, hy, hz = grid.h
     # column coverage weights the forces (continuous in x, y); inside any touched column the
@@ -231,13 +227,15 @@ def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, grid
     occ = jnp.clip(0.5 + (cz[None, None, :] - zb_prev[:, :, None]) / hz, 0.0, 1.0)
     f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
     moved = N * f
-    Dz = _front(O, 2, -1)                                  # contact cells: free, foot above
-    N_new = N - moved + _deposit(Dz, jnp.sum(moved, axis=2, keepdims=True), 2, -1)
+    direction = jnp.tanh(vel / v0)
+    N_new, down = cells.carry(params, N - moved, jnp.sum(moved, axis=2), cov, shares, direction, grid, True)
+    Dz = cells.front(O, 2, -1)                                  # contact cells: free, foot above
+    N_new = N_new + cells.deposit(Dz, down[..., None], 2, -1)
     soil_here = jnp.clip(N_new, 0.0, 1.0)
     Ob = cov[:, :, None] * O
-    press = soil_here * press_z
+    press = soil_here * _face_pressure(params, N_new, cz, grid)
     free = 1.0 - Ob
-    bull = jnp.stack([jnp.sum(free * _behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))])
+    bull = jnp.stack([jnp.sum(free * cells.behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))])
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
     gap = jnp.maximum(zb - zs_new, 0.0)
     chi = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
@@ -251,10 +249,10 @@ def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, grid
         loaded = cov * jnp.clip(1.0 - params.k_e * gap / lam_phi, 0.0, 1.0) * (zs_new < 0)
     lam = _pressure(params, lam_arg, loaded, grid, shape)
     sigma = cov * jnp.maximum(lam - params.k_e * gap, 0.0)
-    return Columns(cov, N_new, zs_new, chi, sigma, jnp.clip(jnp.sum(chi), 0.0, 1.0), bull, jnp.tanh(vel / v0))
+    return Columns(cov, N_new, zs_new, chi, sigma, jnp.clip(jnp.sum(chi), 0.0, 1.0), bull, direction)
 
 
-def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, grid: Grid, shape: Shape) -> Columns:
+def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape) -> Columns:
     """Discrete form on column indices: the foot occupies cells k >= kb of each covered column
     (extruded underside), so pushes, contact cells and front faces are index ranges."""
     nz = N.shape[2]
@@ -265,15 +263,22 @@ def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, gr
     newly = (k >= kb[:, :, None]) & (k < kb_prev[:, :, None])
     moved = jnp.sum(jnp.where(newly, N, 0.0), axis=2)
     kd = jnp.maximum(kb - 1, 0)                            # first free cell beneath (or the bottom)
-    N_new = jnp.where(newly, 0.0, N) + jnp.where(k == kd[:, :, None], moved[:, :, None], 0.0)
+    direction = jnp.sign(vel)
+    N_new, down = cells.carry(params, jnp.where(newly, 0.0, N), moved, covered.astype(N.dtype), shares, direction, grid, False)
+    N_new = N_new + jnp.where(k == kd[:, :, None], down[:, :, None], 0.0)
     front = covered & (kb >= 1) & (kb <= nz - 1)
     N_front = jnp.take_along_axis(N_new, kd[:, :, None], axis=2)[:, :, 0]
+    if params.transport is not None:
+        # particles carried ahead are not compacted beneath, but the underside still bears on soil
+        # at its depth: the contact cell counts at least the cells of its sinkage below z = 0 (what
+        # compacting them all would give), as the smooth form's λ(1 − zs/hz)
+        N_front = jnp.maximum(N_front, jnp.where(front, (nz - grid.n_above) - kb + 1.0, 0.0))
     front_w = front.astype(N.dtype)
     chi = front_w * jnp.clip(N_front, 0.0, 1.0)
     # front faces: cells k in [kb(behind), kb(here)) are free here and occupied behind; prefix sums
     # of the face pressure over z as a small triangular matmul, C[..., j] = Σ_{k<j}
     tri = (jnp.arange(nz)[:, None] < jnp.arange(nz + 1)[None, :]).astype(N.dtype)
-    C = (jnp.clip(N_new, 0.0, 1.0) * press_z) @ tri
+    C = (jnp.clip(N_new, 0.0, 1.0) * _face_pressure(params, N_new, cz, grid)) @ tri
     at = lambda idx: jnp.take_along_axis(C, idx[:, :, None], axis=2)[:, :, 0]  # noqa: E731
     kb_pad = jnp.pad(kb, 1, constant_values=nz)            # no foot beyond the window edge
     behind = (kb_pad[:-2, 1:-1], kb_pad[2:, 1:-1], kb_pad[1:-1, :-2], kb_pad[1:-1, 2:])   # +x, -x, +y, -y
@@ -282,7 +287,7 @@ def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel, v0, gr
     cov = covered.astype(N.dtype)
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
     sigma = front_w * _pressure(params, N_front, chi, grid, shape)   # λ(N) of the contact cells
-    return Columns(cov, N_new, zs_new, chi, sigma, (jnp.sum(chi) > 0.5).astype(jnp.float32), bull, jnp.sign(vel))
+    return Columns(cov, N_new, zs_new, chi, sigma, (jnp.sum(chi) > 0.5).astype(jnp.float32), bull, direction)
 
 
 def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
@@ -312,6 +317,12 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     # window start (cells), centred on the new foot position
     ix0 = jnp.floor((pos[0] - grid.origin[0]) / hx).astype(jnp.int32) - wx // 2
     iy0 = jnp.floor((pos[1] - grid.origin[1]) / hy).astype(jnp.int32) - wy // 2
+    if params.transport is not None:
+        # with pile transport the window leads the motion by a cell (the foot moves less than a cell
+        # per step, so one cell of margin behind still holds its last footprint), so the pile in
+        # front of the foot has columns to slump into
+        ix0 = ix0 + jnp.sign(delta[0]).astype(jnp.int32)
+        iy0 = iy0 + jnp.sign(delta[1]).astype(jnp.int32)
     if grid.wrap:
         # a moving bed: the window's world columns at their periodic cells; a cell that holds
         # another world column (or none yet) is fresh soil for this one
@@ -338,11 +349,9 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     dxw, dyw = (cx - pos[0])[:, None], (cy - pos[1])[None, :]
     d_xy, u = footprint(shape, c * dxw + s_ * dyw, -s_ * dxw + c * dyw)
     zb = pos[2] + u                                        # (wx, wy) underside height [m]
-    # bulldozing pressure B_c + B·depth of the layers below the surface (nz,) [Pa]
-    press_z = params.B * jnp.maximum(-cz, 0.0) + (0.0 if params.B_c is None else jnp.where(cz < 0, params.B_c, 0.0))
     vel = delta / jnp.maximum(dt, 1e-9)
     columns = _smooth_columns if smooth else _discrete_columns
-    col = columns(params, N, zb_prev, zs, d_xy, zb, cz, press_z, vel[:2], v0, grid, shape)
+    col = columns(params, N, zb_prev, zs, d_xy, zb, cz, cells.axis_shares(delta, smooth), vel[:2], v0, grid, shape)
     A_xy = hx * hy
     fz_col = A_xy * col.sigma
 
@@ -400,13 +409,14 @@ def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape:
     return jax.lax.scan(body, state, (traj, dts), unroll=unroll)
 
 
-def grid_for(traj, shape: Shape, h, margin: float = 0.01, depth_cells: int = 3) -> Grid:
+def grid_for(traj, shape: Shape, h, margin: float = 0.01, depth_cells: int = 3, n_above: int = 1) -> Grid:
     """A grid enclosing a trajectory (T, ≥3) of `shape` with horizontal `margin` [m] and
-    `depth_cells` cells for compaction below its deepest point; cell size `h` [m] (scalar or 3)."""
+    `depth_cells` cells for compaction below its deepest point, `n_above` layers above the surface
+    (room for a pile); cell size `h` [m] (scalar or 3)."""
     import numpy as np
 
     traj = np.asarray(traj)
     r = shape.half_extent_xy + margin
     deepest = max(0.0, -float(traj[:, 2].min()))
     return make_grid((traj[:, 0].min() - r, traj[:, 0].max() + r), (traj[:, 1].min() - r, traj[:, 1].max() + r),
-                     deepest + depth_cells * (h if isinstance(h, (int, float)) else h[2]), h)
+                     deepest + depth_cells * (h if isinstance(h, (int, float)) else h[2]), h, n_above)

@@ -16,10 +16,16 @@ B_c = 2 c √K_p (`rankine_Bc`), K_p = tan²(45° + φ/2); a fit fits B and take
 c and φ. Drags at two depths are needed to separate the linear part from the quadratic one (and
 both from shear): with one depth c and B trade off.
 
-File (JSON, format iartec-ptp-fit/2): object, density (cell sizes [m]), form, table_pa (λ_φ(N)
-[Pa]), table_c_pa_m (λ_c(N) [Pa·m] or null), params, law (or null), soil (the Bekker fields, or
-null), provenance (logs with sha256, fit errors, method, code version, time). `read_fit` is its one
-reader, `write_fit` its one writer. Units: SI.
+Particle transport (soil.ptp, soil.transport): `params.transport` is the share of the particles a
+dragged foot carries ahead onto the pile (held fixed by a fit, `soil fit --transport`), null for the
+model without transport.
+
+File (JSON, format iartec-ptp-fit/3): object, density (cell sizes [m]), form, table_pa (λ_φ(N)
+[Pa]), table_c_pa_m (λ_c(N) [Pa·m] or null), params (c, tan_phi, K, B, B_c, k_e, transport),
+law (or null), soil (the Bekker fields, or null), provenance (logs with sha256, fit errors,
+method, code version, time). Version 2 files (no transport field) read with transport null,
+version 1 (before the cohesive bulldozing term) also with B_c = 0 — the models they were fitted
+with. `read_fit` is its one reader, `write_fit` its one writer. Units: SI.
 """
 from __future__ import annotations
 
@@ -36,10 +42,9 @@ from iartec_jax.io import atomic_write_json, read_json
 from iartec_jax.soil.lookup import Z_REF, code_version
 from iartec_jax.soil.objects import Shape, shape_from_dict
 
-FORMAT = "iartec-ptp-fit/2"
-#: formats read_fit accepts: version 1 (before the cohesive bulldozing term) reads with B_c = 0, the
-#: model it was fitted with
-FORMATS = ("iartec-ptp-fit/1", FORMAT)
+FORMAT = "iartec-ptp-fit/3"
+#: formats read_fit accepts (see the module docstring for what the older ones read as)
+FORMATS = ("iartec-ptp-fit/1", "iartec-ptp-fit/2", FORMAT)
 TABLE_MARGIN = 6          # λ levels kept beyond the deepest sinkage of the fitted logs
 PARAMS = ("c", "tan_phi", "K", "B", "B_c", "k_e")
 
@@ -107,7 +112,12 @@ def ptp_params_of(p: dict, hz, n_levels: int):
 
     p = with_bulldozing(p)
     tab, tab_c = quantise_law(Law(p["kphi_ref"], p["kc_ref"], p["n"]), hz, n_levels)
-    return PTPParams(table=tab, table_c=tab_c, **{k: p[k] for k in PARAMS})
+    return PTPParams(table=tab, table_c=tab_c, transport=_share(p.get("transport")), **{k: p[k] for k in PARAMS})
+
+
+def _share(transport):
+    """The particle-transport share of a params dict as PTPParams takes it (None: none)."""
+    return None if transport is None else jnp.asarray(transport, jnp.float32)
 
 
 @dataclass(frozen=True)
@@ -150,11 +160,12 @@ class SoilFit:
             if abs(hz - h0) > 1e-12:
                 raise ValueError(f"a table fit holds λ at its own cell height {h0:g} m only (asked for {hz:g} m)")
             return PTPParams(table=jnp.asarray(self.table, jnp.float32), table_c=None if self.table_c is None else
-                             jnp.asarray(self.table_c, jnp.float32), **p)
+                             jnp.asarray(self.table_c, jnp.float32), transport=_share(self.params.get("transport")),
+                             **p)
         if n_levels is None:
             n_levels = max(int(math.ceil((len(self.table) - TABLE_MARGIN) * h0 / hz)), 0) + TABLE_MARGIN
-        return ptp_params_of({**p, **{k: jnp.asarray(v, jnp.float32) for k, v in self.law._asdict().items()}}, hz,
-                             n_levels)
+        return ptp_params_of({**p, "transport": self.params.get("transport"),
+                              **{k: jnp.asarray(v, jnp.float32) for k, v in self.law._asdict().items()}}, hz, n_levels)
 
 
 def from_result(res, shape: Shape, h, logs, *, table=None, table_c=None) -> SoilFit:
@@ -170,7 +181,10 @@ def from_result(res, shape: Shape, h, logs, *, table=None, table_c=None) -> Soil
     prov = dict(logs=[{"path": lg["path"], "sha256": lg["sha256"], "rows": int(len(lg["t"]))} for lg in logs],
                 fit_error_nrmse=res.errors, method=res.method, code_version=code_version(),
                 created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
-    return SoilFit(shape=shape, h=h, params={k: float(p[k]) for k in PARAMS}, law=law, table=np.asarray(table, float),
+    params = {k: float(p[k]) for k in PARAMS}
+    if p.get("transport") is not None:
+        params["transport"] = float(p["transport"])
+    return SoilFit(shape=shape, h=h, params=params, law=law, table=np.asarray(table, float),
                    table_c=None if table_c is None else np.asarray(table_c, float), provenance=prov)
 
 
@@ -191,7 +205,8 @@ def write_fit(path, sf: SoilFit) -> dict:
         "form": sf.form,
         "table_pa": [float(v) for v in np.asarray(sf.table)],
         "table_c_pa_m": None if sf.table_c is None else [float(v) for v in np.asarray(sf.table_c)],
-        "params": {k: float(with_bulldozing(sf.params)[k]) for k in PARAMS},
+        "params": {**{k: float(with_bulldozing(sf.params)[k]) for k in PARAMS},
+                   "transport": None if sf.params.get("transport") is None else float(sf.params["transport"])},
         "law": None if sf.law is None else {**sf.law._asdict(), "z_ref_m": Z_REF},
         "soil": soil,
         "provenance": sf.provenance,
@@ -261,12 +276,15 @@ def read_fit(path) -> SoilFit:
     for k in ("c", "tan_phi", "K", "B"):
         if not _finite(params.get(k)) or params[k] < 0:
             raise FitFileError(f"{path}: field 'params.{k}' must be a finite number ≥ 0")
-    if doc["format"] == FORMAT:
+    if doc["format"] != FORMATS[0]:
         if not _finite(params.get("B_c")) or params["B_c"] < 0:
             raise FitFileError(f"{path}: field 'params.B_c' must be a finite number ≥ 0")
         B_c = float(params["B_c"])
     else:
         B_c = 0.0                  # version 1: fitted without the cohesive bulldozing term
+    transport = params.get("transport") if doc["format"] == FORMAT else None   # versions 1, 2: none
+    if transport is not None and not (_finite(transport) and 0 <= transport <= 1):
+        raise FitFileError(f"{path}: field 'params.transport' must be null or a number in [0, 1]")
     k_e = params.get("k_e", 1e8)
     if not _finite(k_e) or k_e <= 0:
         raise FitFileError(f"{path}: field 'params.k_e' must be a finite number > 0")
@@ -281,7 +299,9 @@ def read_fit(path) -> SoilFit:
     form = doc.get("form", "smooth")
     if form not in ("smooth", "discrete"):
         raise FitFileError(f"{path}: field 'form' must be 'smooth' or 'discrete'")
-    return SoilFit(shape=shape, h=tuple(float(v) for v in h), params={**{k: float(params[k]) for k in PARAMS[:4]},
-                                                                        "B_c": B_c, "k_e": float(k_e)},
+    fitted = {**{k: float(params[k]) for k in PARAMS[:4]}, "B_c": B_c, "k_e": float(k_e)}
+    if transport is not None:
+        fitted["transport"] = float(transport)
+    return SoilFit(shape=shape, h=tuple(float(v) for v in h), params=fitted,
                    law=law, table=np.asarray(table, float), table_c=None if tc is None else np.asarray(tc, float),
                    form=form, provenance=doc.get("provenance") or {})

@@ -59,6 +59,9 @@ def test_experiment_fit_predict_round_trip(tmp_path, capsys):
     (["soil", "fit", "{bad}", "--object", "S60"], "missing column"),
     (["soil", "predict", "{bad}", "--log", "{log}"], "invalid JSON"),
     (["soil", "predict", "{bad}", "--log", "{log}", "--object", "Q7"], "unknown object"),
+    (["soil", "fit", "{log}", "--object", "S60", "--transport", "1.5"], "--transport must be within [0, 1]"),
+    (["soil", "fit", "{log}", "--object", "S60", "--transport", "nan"], "--transport must be within [0, 1]"),
+    (["soil", "fit", "{log}", "--object", "S60", "--transport", "1", "--method", "table"], "table fit"),
 ])
 def test_bad_input_one_line_error_no_output(tmp_path, capsys, argv, needle):
     log = tmp_path / "log.csv"

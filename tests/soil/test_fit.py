@@ -16,7 +16,10 @@ def _log_from(traj, forces, dt=0.01):
     return d
 
 
-def test_fit_recovers_known_parameters_from_noise_free_ptp_logs():
+@pytest.mark.parametrize("transport", [None, 1.0])
+def test_fit_recovers_known_parameters_from_noise_free_ptp_logs(transport):
+    """Logs of the PTP model itself give back the parameters that made them, by a fit of the same
+    model; with particle transport (the pile) the fit reproduces its logs."""
     shape = objects.OBJECTS["S60"]
     h = 0.005
     true = dict(kphi_ref=2.0e4, kc_ref=0.0, n=1.05, c=1.2e3, tan_phi=0.55, K=0.008, B=3e5, k_e=1.5e8)
@@ -29,19 +32,29 @@ def test_fit_recovers_known_parameters_from_noise_free_ptp_logs():
             for d in (0.018, 0.008)]
     logs = []
     for tr in (pen, *drag):
-        case = fit.prepare(_log_from(tr, np.zeros((len(tr), 3))), shape, h, stride=1)
-        f = np.asarray(fit.forces(fit.model_params({k: jnp.asarray(v) for k, v in true.items()}, case), case))
+        case = fit.prepare(_log_from(tr, np.zeros((len(tr), 3))), shape, h, stride=1, pile=transport is not None)
+        p_true = {**{k: jnp.asarray(v) for k, v in true.items()}, "transport": transport}
+        f = np.asarray(fit.forces(fit.model_params(p_true, case), case))
         logs.append(_log_from(tr, f))
     start = fit.encode(1.3e4, 0.0, 0.8, 2.5e3, 0.35, 0.015, 1e5, 5e7)
-    res = fit.fit(logs, shape, h=h, theta0=start, iters=40, stride=1)
+    res = fit.fit(logs, shape, h=h, theta0=start, iters=40, stride=1, transport=transport)
     p = res.params
+    assert p.get("transport") == transport
+    for errs in res.errors.values():
+        assert errs["fz"] < 0.01
+    if transport is not None:
+        # with the pile the fit refits the logs but does not give the parameters back: φ shapes the
+        # heap (it slumps at φ) as well as the shear, and LM stops in a valley (measured here: cost
+        # 0.085 → 0.0034, fz 0.4 %, fx 3.4 %, n 1.094 for 1.05, tan φ 0.31 for 0.55, B 6.0e5 for
+        # 3e5) — an open identifiability question of the transport model, see the issue notes
+        assert res.history[-1] < 0.1 * res.history[0]
+        assert all(errs["fx"] < 0.05 for errs in res.errors.values())
+        return
     assert p["n"] == pytest.approx(true["n"], rel=0.02)
     assert p["kphi_ref"] + p["kc_ref"] / shape.width == pytest.approx(true["kphi_ref"], rel=0.02)
     assert p["tan_phi"] == pytest.approx(true["tan_phi"], rel=0.1) and p["c"] == pytest.approx(true["c"], rel=0.1)
     assert p["K"] == pytest.approx(true["K"], rel=0.1)
     assert p["B"] == pytest.approx(true["B"], rel=0.15)
-    for errs in res.errors.values():
-        assert errs["fz"] < 0.01
 
 
 @pytest.mark.slow

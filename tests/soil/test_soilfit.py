@@ -56,6 +56,30 @@ def test_version_1_files_read_without_cohesive_bulldozing(tmp_path):
     assert sf.params["B_c"] == 0.0 and float(sf.ptp_params().B_c) == 0.0
 
 
+def test_transport_share_round_trips_and_older_files_have_none(tmp_path):
+    """Format /3 carries params.transport (the pile share of a fit with particle transport, or
+    null); a /2 file (no such field) reads as the model without transport; a share outside [0, 1]
+    is an error naming the field."""
+    p = tmp_path / "f.json"
+    doc = soilfit.write_fit(p, _fit(params=dict(c=1e3, tan_phi=0.5, K=0.01, B=1e5, k_e=1e8, transport=0.75)))
+    assert doc["format"] == "iartec-ptp-fit/3" and doc["params"]["transport"] == 0.75
+    sf = soilfit.read_fit(p)
+    assert sf.params["transport"] == 0.75 and float(sf.ptp_params().transport) == 0.75
+    soilfit.write_fit(tmp_path / "n.json", _fit())
+    assert soilfit.read_fit(tmp_path / "n.json").ptp_params().transport is None
+    doc["format"] = "iartec-ptp-fit/2"
+    assert soilfit.read_fit(_write(p, doc)).ptp_params().transport is None
+    doc["format"] = "iartec-ptp-fit/3"
+    doc["params"]["transport"] = 1.5
+    with pytest.raises(soilfit.FitFileError, match="params.transport"):
+        soilfit.read_fit(_write(p, doc))
+
+
+def _write(path, doc):
+    path.write_text(json.dumps(doc))
+    return path
+
+
 def test_ptp_tables_quantise_the_law_at_any_cell_height():
     sf = _fit()
     for hz in (0.004, 0.002):

@@ -1,0 +1,129 @@
+"""Particle transport in the PTP bed (thesis §4.3, Figs 4.5–4.6): the cell shifts and normalised
+deposits both PTP forms use, and the pile — particles a foot displaces along its horizontal
+motion carried ahead and laid on the soil in front, which then slumps at the angle of repose.
+
+Every operation here moves particles between cells with weights that sum to one, so the count
+is conserved exactly in the discrete form (integral counts stay integral) and to float rounding
+in the smooth one; the smooth weights are piecewise linear in the state (differentiable).
+Arrays are a window of columns (wx, wy, nz), z upward; units: m, particles.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def behind(O, axis, sign):
+    """O shifted so that element i holds O[i - sign] along `axis` (zero fill)."""
+    n = O.shape[axis]
+    pad = [(0, 0)] * O.ndim
+    if sign > 0:
+        pad[axis] = (1, 0)
+        return jax.lax.slice_in_dim(jnp.pad(O, pad), 0, n, axis=axis)
+    pad[axis] = (0, 1)
+    return jax.lax.slice_in_dim(jnp.pad(O, pad), 1, n + 1, axis=axis)
+
+
+def front(O, axis, sign):
+    """Unnormalised front weights: free cells whose neighbour behind (along the motion) is occupied."""
+    return (1.0 - O) * behind(O, axis, sign)
+
+
+def deposit(D, mass_line, axis, sign):
+    """Spread each line's moved mass over its front cells (normalised), or its end cell if none."""
+    tot = jnp.sum(D, axis=axis, keepdims=True)
+    n = D.shape[axis]
+    idx = jax.lax.broadcasted_iota(jnp.int32, D.shape, axis)
+    end = (idx == (n - 1 if sign > 0 else 0)).astype(D.dtype)
+    ok = tot > 1e-6
+    w = jnp.where(ok, D / jnp.where(ok, tot, 1.0), end)
+    return w * mass_line
+
+
+def axis_shares(delta, smooth: bool, eps: float = 1e-7):
+    """How a step's displaced particles split between the motion axes (x, y, z) (3,): discrete
+    form the dominant axis (ties to z), smooth form in proportion to √(d² + eps²) [m]."""
+    a = jnp.abs(delta)
+    if smooth:
+        a = jnp.sqrt(delta * delta + eps * eps)
+        return a / jnp.sum(a)
+    k = jnp.argmax(jnp.stack([a[2], a[0], a[1]]))
+    return jnp.stack([k == 1, k == 2, k == 0]).astype(delta.dtype)
+
+
+def surface_height(N, grid):
+    """Soil surface per column [m] of particle counts N (…, nz): the bed's bottom plus one cell
+    height per cell that holds soil (min(N, 1)) — 0 for an undisturbed column, above 0 under a
+    pile, below 0 in a rut (compaction N > 1 does not raise it)."""
+    return grid.origin[2] + grid.h[2] * jnp.sum(jnp.clip(N, 0.0, 1.0), axis=-1)
+
+
+def lay_on_top(N, col_mass):
+    """Lay column masses (wx, wy) [particles] on each column's soil, one cell height per particle
+    from the surface up (the column's soil taken as contiguous from the bottom, T = Σ min(N, 1)
+    cells high): cell k gains clip(T + m − k, 0, 1) − clip(T − k, 0, 1). Integral masses on
+    integral columns stay integral; what would rise past the bed's top stays in its top cell."""
+    nz = N.shape[-1]
+    T = jnp.sum(jnp.clip(N, 0.0, 1.0), axis=-1, keepdims=True)
+    k = jnp.arange(nz, dtype=N.dtype)
+    fill = jnp.maximum(jnp.clip(T + col_mass[..., None] - k, 0.0, 1.0) - jnp.clip(T - k, 0.0, 1.0), 0.0)
+    over = col_mass - jnp.sum(fill, axis=-1)
+    return N + fill + over[..., None] * (k == nz - 1)
+
+
+def ahead(mass, C, axis: int, sign: int):
+    """Column masses `mass` (wx, wy) carried along `axis` in direction `sign` (static) to the first
+    columns in front that the foot does not cover (coverage C in [0, 1]): the pile's feed of Fig
+    4.6a (normalised weights, conserved)."""
+    return deposit(front(C, axis, sign), jnp.sum(mass, axis=axis, keepdims=True), axis, sign)
+
+
+def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
+    """One relaxation pass at the angle of repose φ: a column that the foot does not cover and whose
+    surface stands more than r = tanφ × spacing / hz cells above a neighbour's (along x or y)
+    sheds soil from its top cell onto that neighbour. Smooth form: a share `rate` of each excess
+    (together at most the top cell's content); discrete form: whole particles, ⌊excess / 2⌋
+    towards the steepest side only. The window's edge columns do not take part. Conserved: what
+    leaves one column lands on its neighbour."""
+    free = 1.0 - C
+    S = jnp.clip(N, 0.0, 1.0)
+    T = jnp.sum(S, axis=2)                                 # surface in cells
+    top_w = S * (1.0 - behind(S, 2, -1))                   # soil cells with no soil above
+    top_w = top_w / jnp.maximum(jnp.sum(top_w, axis=2, keepdims=True), 1e-6)
+    content = jnp.sum(top_w * N, axis=2)
+    excess, moves = [], []
+    for axis in (0, 1):
+        nxt = lambda a, axis=axis: behind(a, axis, -1)     # noqa: E731  element i holds a[i + 1]
+        prv = lambda a, axis=axis: behind(a, axis, 1)      # noqa: E731  element i holds a[i − 1]
+        last = jax.lax.broadcasted_iota(jnp.int32, T.shape, axis) == T.shape[axis] - 1
+        pair = free * nxt(free) * (~last)                  # the pair (i, i + 1) may exchange soil
+        r = tan_phi * grid.h[axis] / grid.h[2]
+        # excess drops towards i + 1 and i − 1, where soil may go (none into the foot or past the window)
+        excess += [jnp.maximum(T - nxt(T) - r, 0.0) * pair, jnp.maximum(T - prv(T) - r, 0.0) * prv(pair)]
+        moves += [prv, nxt]                                # where what goes to i ± 1 arrives from
+    E = jnp.stack(excess)                                  # (4, wx, wy): +x, −x, +y, −y
+    if smooth:
+        flow = rate * E
+    else:
+        steepest = jax.nn.one_hot(jnp.argmax(E, axis=0), 4, axis=0, dtype=N.dtype)
+        flow = steepest * jnp.floor(E / 2)
+    flow = flow * jnp.minimum(1.0, content / jnp.maximum(jnp.sum(flow, axis=0), 1e-9))
+    came = sum(move(f) for move, f in zip(moves, flow))
+    return lay_on_top(N - top_w * jnp.sum(flow, axis=0)[..., None], came)
+
+
+def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool):
+    """Pile transport of a form's displaced column masses `moved_col` (wx, wy): the share
+    transport·(w_x, w_y) goes ahead (split between + and − by the motion's sign, `direction`
+    (2,) in [−1, 1]) onto the pile, which then slumps at the angle of repose (`slump`); returns
+    (N with the pile, the mass left to compact beneath)."""
+    if params.transport is None:
+        return N, moved_col
+    t = jnp.clip(params.transport, 0.0, 1.0)
+    pile = 0.0
+    for axis in (0, 1):
+        m = t * shares[axis] * moved_col
+        p = 0.5 * (1.0 + direction[axis])
+        pile = pile + ahead(m * p, C, axis, 1) + ahead(m * (1.0 - p), C, axis, -1)
+    N = slump(lay_on_top(N, pile), C, params.tan_phi, grid, smooth)
+    return N, moved_col * (1.0 - t * (shares[0] + shares[1]))

@@ -1,0 +1,182 @@
+"""PTP particle transport (Figs 4.5–4.6): conservation under random foot paths in both forms, the
+pile ahead of a drag and the rut behind (mirror-symmetric), repose slumping, a vertical press
+untouched by transport, bulldozing from the pile, smooth-form gradients against finite
+differences and no NaN over the published soils."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from jax.test_util import check_grads
+
+from iartec_jax.soil import objects, ptp, soils, transport
+from tests.soil.test_ptp import params_for
+
+SHAPE = objects.OBJECTS["S60"]
+H = 0.006
+GRID = ptp.make_grid((-0.066, 0.066), (-0.048, 0.048), 0.036, H, n_above=6)   # symmetric about x = 0
+
+
+def _carrying(p, t=1.0):
+    return p.replace(transport=jnp.asarray(t))
+
+
+_RUNS = {}
+
+
+def _run(params, traj, smooth, shape=SHAPE, grid=GRID):
+    key = (shape, smooth, traj.shape, grid)
+    if key not in _RUNS:
+        _RUNS[key] = jax.jit(lambda p, s, tr: ptp.simulate(p, s, tr, 0.01, grid=grid, shape=shape, smooth=smooth))
+    return _RUNS[key](params, ptp.init_state(grid, pos0=traj[0, :3]), jnp.asarray(traj))
+
+
+def _drag(direction=1.0, T=48, depth=0.018, drag=0.03):
+    z = np.concatenate([np.linspace(0.003, -depth, T // 3), np.full(T - T // 3, -depth)])
+    x = np.concatenate([np.zeros(T // 3), np.linspace(0.0, drag, T - T // 3)]) * direction
+    return np.stack([x, np.zeros(T), z, np.zeros(T)], 1).astype(np.float32)
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+@given(data=st.data())
+def test_random_foot_paths_conserve_the_particles(smooth, data):
+    rng = np.random.default_rng(data.draw(st.integers(0, 10_000)))
+    T = 30
+    steps = rng.normal(size=(T, 4)) * np.array([0.002, 0.002, 0.003, 0.05])
+    traj = np.cumsum(steps, axis=0) + np.array([0, 0, -0.004, 0])
+    traj[:, 2] = np.clip(traj[:, 2], -0.025, 0.01)
+    share = data.draw(st.sampled_from([0.5, 1.0]))
+    p = _carrying(params_for(), share)
+    st0 = ptp.init_state(GRID, pos0=traj[0, :3])
+    final, out = _run(p, traj.astype(np.float32), smooth)
+    N = np.asarray(final.N, np.float64)
+    assert N.sum() == pytest.approx(float(np.sum(st0.N)), rel=1e-6)
+    assert N.min() >= -1e-5 and np.isfinite(np.asarray(out.force)).all()
+    if not smooth and share == 1.0:
+        np.testing.assert_array_equal(N, np.round(N))       # whole particles in the discrete form
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_a_drag_leaves_a_pile_ahead_and_a_rut_behind(smooth):
+    p = _carrying(params_for())
+    fwd, _ = _run(p, _drag(+1.0), smooth)
+    back, _ = _run(p, _drag(-1.0), smooth)
+    s = np.asarray(transport.surface_height(fwd.N, GRID))
+    j = s.shape[1] // 2                                      # the centre line y ≈ 0
+    x = GRID.origin[0] + (np.arange(s.shape[0]) + 0.5) * H
+    tip = 0.03 + SHAPE.half_extent_xy                        # the foot's front at the end [m]
+    assert s[(x > tip) & (x < tip + 3 * H), j].max() >= H - 1e-6          # a pile of ≥ 1 cell in front
+    assert s[(x > -0.01) & (x < 0.02), j].max() < -0.01                   # the rut it left behind
+    assert np.all(s[x < -0.04, :] == 0.0) and np.all(s[x > tip + 4 * H, :] == 0.0)   # untouched far off
+    # a drag the other way leaves the mirror image (the grid is symmetric about x = 0) up to where
+    # the foot's window, whose edge columns do not slump, sits on the cell lattice (an even window
+    # cannot be centred on a mirrored position) and the discrete form's tie between equal slopes:
+    # everywhere within a cell, on few columns in the discrete form, the pile's
+    # volume within 3 %, the rut the same (smooth: within a cell, its walls slump too)
+    mirrored = np.asarray(transport.surface_height(back.N, GRID))[::-1]
+    assert np.abs(mirrored - s).max() <= H + 1e-6
+    assert smooth or (np.abs(mirrored - s) > 1e-5).mean() < 0.05
+    pile = lambda a: np.maximum(a, 0.0).sum()               # noqa: E731
+    assert pile(mirrored) == pytest.approx(pile(s), rel=0.03)
+    np.testing.assert_allclose(np.minimum(mirrored, 0.0), np.minimum(s, 0.0), atol=H if smooth else 1e-5)
+    # the legacy model (every displaced particle compacted beneath) leaves no pile
+    legacy, _ = _run(params_for(), _drag(+1.0), smooth)
+    assert float(np.asarray(transport.surface_height(legacy.N, GRID)).max()) <= 1e-6
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_a_heap_slumps_to_the_angle_of_repose(smooth):
+    g = ptp.make_grid((0.0, 0.066), (0.0, 0.066), 0.03, H, n_above=8)
+    N = np.zeros(g.shape)
+    N[:, :, :5] = 1.0
+    N[5, 5, 5:] = 1.0
+    N[5, 5, -1] = 6.0                                        # 14 particles above the surface in one column
+    tan_phi = 0.7
+    M = jnp.asarray(N)
+    for _ in range(40):
+        M = transport.slump(M, jnp.zeros(g.shape[:2]), tan_phi, g, smooth)
+    M = np.asarray(M)
+    assert M.sum() == pytest.approx(N.sum(), rel=1e-6)
+    T = np.asarray(transport.surface_height(jnp.asarray(M), g)) / H   # surface in cells
+    inner = (slice(1, -1), slice(1, -1))                     # the edge columns do not take part
+    allowed = tan_phi + (1e-3 if smooth else 2.0)            # discrete: whole particles, ⌊excess/2⌋
+    assert np.abs(np.diff(T, axis=0)[inner[0]][:, 1:-1]).max() <= allowed + 1e-4
+    assert np.abs(np.diff(T, axis=1)[:, inner[1]][1:-1]).max() <= allowed + 1e-4
+    assert T[5, 5] == T.max() and T[5, 5] < 14               # still a heap, lower than the column was
+    if not smooth:
+        np.testing.assert_array_equal(M, np.round(M))
+
+
+def test_a_vertical_press_is_the_same_with_or_without_transport():
+    z = np.linspace(0.004, -0.025, 40)
+    traj = np.stack([0 * z + 0.001, 0 * z, z, 0 * z], 1).astype(np.float32)
+    (a, fa), (b, fb) = _run(params_for(), traj, False), _run(_carrying(params_for()), traj, False)
+    np.testing.assert_array_equal(np.asarray(a.N), np.asarray(b.N))
+    np.testing.assert_allclose(np.asarray(fb.force), np.asarray(fa.force), rtol=1e-6, atol=1e-6)
+
+
+def test_bulldozing_grows_with_the_pile_in_front():
+    """A cuboid dragged at depth d with no shear (c = tan φ = 0 for the forces; slumping at φ 30°)
+    meets the passive earth pressure of its front face measured from the front columns' own surface:
+    Σ over the face's lines of w_j (B_c·D + ½B·D²), D the height of soil in front of the underside —
+    at the end of the drag equal to the closed form on the state's surface, and rising above the
+    no-pile value w(B_c·d + ½B·d²) as the pile grows (Eq 4.25: the pile's volume resists)."""
+    shape = objects.OBJECTS["cuboid235"]
+    h = 0.005
+    grid = ptp.make_grid((-0.03, 0.1), (-0.03, 0.03), 0.05, h, n_above=8)
+    B, B_c, d = 2e5, 3e3, 0.02
+    p = _carrying(params_for(shape=shape, hz=h, L=20, B=B, B_c=B_c)).replace(c=jnp.asarray(0.0))
+    T = 100
+    z = np.concatenate([np.linspace(0.002, -d, 40), np.full(T - 40, -d)])
+    x = np.concatenate([np.zeros(40), np.linspace(0.0, 0.05, T - 40)])
+    traj = np.stack([x, 0 * x, z, 0 * x], 1).astype(np.float32)
+    p_no_shear = p.replace(tan_phi=jnp.asarray(0.0))
+    # slumping uses tan φ; the shear is switched off through tan φ too, so compare with the same run
+    final, out = _run(p_no_shear, traj, False, shape, grid)
+    fx = -np.asarray(out.force[:, 0])
+    w = shape.dims[1]
+    no_pile = w * (B_c * d + 0.5 * B * d * d)
+    assert fx[-1] > 1.3 * no_pile and fx[-1] > fx[55]                      # the pile adds, and grows
+    # the closed form on the final state: lines j across the face, D_j = surface ahead − underside
+    s = np.asarray(transport.surface_height(final.N, grid))
+    cx = grid.origin[0] + (np.arange(s.shape[0]) + 0.5) * h
+    cy = grid.origin[1] + (np.arange(s.shape[1]) + 0.5) * h
+    front = np.argmax(cx > 0.05 + shape.dims[0] / 2)
+    lines = np.abs(cy) < w / 2
+    D = s[front, lines] + d
+    want = h * np.sum(B_c * D + 0.5 * B * D * D)
+    assert fx[-1] == pytest.approx(want, rel=0.02), (fx[-1], want, D)
+
+
+def test_smooth_gradients_with_transport_match_finite_differences(x64):
+    traj = jnp.asarray(_drag(T=21, depth=0.013, drag=0.012), jnp.float64)
+    base = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), _carrying(params_for(B_c=2e3), 0.8))
+
+    def objective(share, B, tan_phi, z_off):
+        p = base.replace(transport=share, B=B, tan_phi=tan_phi)
+        tr = traj.at[:, 2].add(z_off)
+        _, out = ptp.simulate(p, ptp.init_state(GRID, pos0=tr[0, :3], dtype=jnp.float64), tr, 0.01, grid=GRID,
+                              shape=SHAPE, smooth=True)
+        return jnp.sum(out.force[:, 2]) + 3.0 * jnp.sum(out.force[:, 0])
+
+    args = (0.8, float(base.B), float(base.tan_phi), 0.0011)
+    check_grads(objective, args, order=1, modes=["rev"], eps=1e-6, rtol=1e-3, atol=1e-3)
+
+
+@given(name=st.sampled_from(list(soils.SOILS)), seed=st.integers(0, 1000))
+def test_no_nan_with_transport_over_the_published_soils(name, seed):
+    rng = np.random.default_rng(seed)
+    traj = np.cumsum(rng.normal(size=(20, 4)) * np.array([0.003, 0.003, 0.004, 0.05]), 0).astype(np.float32)
+    traj[:, 2] = np.clip(traj[:, 2], -0.03, 0.01)
+    loss, grads = _grad_fn(_carrying(params_for(name)), jnp.asarray(traj))
+    assert np.isfinite(float(loss))
+    assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree_util.tree_leaves(grads))
+
+
+@jax.jit
+def _grad_fn(params, traj):
+    def loss(p, tr):
+        _, out = ptp.simulate(p, ptp.init_state(GRID, tr[0, :3]), tr, 0.01, grid=GRID, shape=SHAPE, smooth=True)
+        return jnp.sum(out.force**2)
+    return jax.value_and_grad(loss, argnums=(0, 1))(params, traj)
