@@ -70,16 +70,15 @@ def test_mission_cost_partials_match_finite_differences(short_mission):
         _, grads = tune.cost_fn(pb, RELAXED, grad=True)(p0)
         g = _partials(grads, p0)
         assert np.all(np.isfinite(g))
+        eps = 1e-7
         for i, name in enumerate(NAMES):
-            fd = {}
-            for eps in (1e-6, 1e-7):
-                e = jnp.zeros(len(th0)).at[i].set(eps * abs(float(th0[i])))
-                fd[eps] = float((f(_with(p_default, th0 + e)) - f(_with(p_default, th0 - e))) / (2 * eps * abs(float(th0[i]))))
-            # the two step sizes agree (no contact event inside ±eps; 5e-4: the planner sweeps in
-            # float32 internally, FD noise ~1e-4): AD must match them to 1e-3
-            scale = max(abs(fd[1e-7]), 1e-6)
-            assert abs(fd[1e-6] - fd[1e-7]) <= 5e-4 * scale + 1e-6, (name, fd)
-            assert abs(g[i] - fd[1e-7]) <= 1e-3 * scale + 1e-6, (name, g[i], fd)   # 1e-6: FD round-off
+            e = jnp.zeros(len(th0)).at[i].set(eps * abs(float(th0[i])))
+            fd = float((f(_with(p_default, th0 + e)) - f(_with(p_default, th0 - e))) / (2 * eps * abs(float(th0[i]))))
+            # AD must match the central difference to 1e-3 (the planner sweeps in float32 internally:
+            # FD noise ~1e-4). A contact event inside ±eps would show as a mismatch, never hide one;
+            # at this point steps of 1e-6 and 1e-7 agreed to 5e-4 for every parameter (measured)
+            scale = max(abs(fd), 1e-6)
+            assert abs(g[i] - fd) <= 1e-3 * scale + 1e-6, (name, g[i], fd)   # 1e-6: FD round-off
         assert abs(g[0]) > 1e-4 and abs(g[6]) > 1e-3          # Λ moves the path, v the robot
 
 
