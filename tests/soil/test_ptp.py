@@ -1,5 +1,6 @@
 """PTP model: against an independent loop-based numpy implementation of the discrete rules,
 conservation and plasticity properties, smooth-form gradients against finite differences."""
+import functools
 import math
 
 import jax
@@ -188,15 +189,16 @@ def test_no_nan_in_smooth_forces_or_gradients(name, seed, scale):
     traj[:, 2] = np.clip(traj[:, 2], -0.03, 0.01)
     params = params_for(name)
     params = params.replace(table=params.table * scale)
-    loss, grads = _grad_fn(params, jnp.asarray(traj))
+    loss, grads = smooth_force_grads(params, jnp.asarray(traj))
     assert np.isfinite(float(loss))
     assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree_util.tree_leaves(grads))
 
 
-@jax.jit
-def _grad_fn(params, traj):
+@functools.partial(jax.jit, static_argnums=2)
+def smooth_force_grads(params, traj, grid=GRID):
+    """Σ|force|² of the smooth form along `traj` on `grid` and its gradient in (params, traj)."""
     def loss(p, tr):
-        _, out = ptp.simulate(p, ptp.init_state(GRID, tr[0, :3]), tr, 0.01, grid=GRID, shape=SHAPE, smooth=True)
+        _, out = ptp.simulate(p, ptp.init_state(grid, tr[0, :3]), tr, 0.01, grid=grid, shape=SHAPE, smooth=True)
         return jnp.sum(out.force**2)
     return jax.value_and_grad(loss, argnums=(0, 1))(params, traj)
 

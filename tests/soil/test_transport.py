@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from jax.test_util import check_grads
 
 from iartec_jax.soil import objects, ptp, soils, transport
-from tests.soil.test_ptp import params_for
+from tests.soil.test_ptp import params_for, smooth_force_grads
 
 SHAPE = objects.OBJECTS["S60"]
 H = 0.006
@@ -169,14 +169,7 @@ def test_no_nan_with_transport_over_the_published_soils(name, seed):
     rng = np.random.default_rng(seed)
     traj = np.cumsum(rng.normal(size=(20, 4)) * np.array([0.003, 0.003, 0.004, 0.05]), 0).astype(np.float32)
     traj[:, 2] = np.clip(traj[:, 2], -0.03, 0.01)
-    loss, grads = _grad_fn(_carrying(params_for(name)), jnp.asarray(traj))
+    loss, grads = smooth_force_grads(_carrying(params_for(name)), jnp.asarray(traj), GRID)
     assert np.isfinite(float(loss))
     assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree_util.tree_leaves(grads))
 
-
-@jax.jit
-def _grad_fn(params, traj):
-    def loss(p, tr):
-        _, out = ptp.simulate(p, ptp.init_state(GRID, tr[0, :3]), tr, 0.01, grid=GRID, shape=SHAPE, smooth=True)
-        return jnp.sum(out.force**2)
-    return jax.value_and_grad(loss, argnums=(0, 1))(params, traj)
