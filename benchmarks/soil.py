@@ -89,26 +89,27 @@ def bench_steps(quick):
     p = _params()
     T = 200 if quick else 1000
     trajs = jnp.asarray(feet_trajs(T, 6))
-    sim = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p, s, tr, 0.002, grid=GRID, shape=SHAPE, unroll=4)[1].force))
-    st6 = jax.vmap(lambda tr: ptp.init_state(GRID, tr[0, :3]))(trajs)
-    t0 = time.perf_counter()
-    ref_forces = sim(st6, trajs).block_until_ready()
-    compile_s = time.perf_counter() - t0
-    reps = 3
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        sim(st6, trajs).block_until_ready()
-    us_6 = (time.perf_counter() - t0) / reps / T * 1e6
-    # the same step with particle transport (the pile), on a bed with room above the surface
+    # three compiled steps: the model without transport on the benchmark's bed, the same on the
+    # taller bed the pile needs (3 cells above the surface), and with transport on that bed; timed
+    # in turn within each round and the best round kept, so a slow spell of a shared machine hits
+    # all three rather than one (the ratios are what the benchmark is for)
     grid_t = ptp.make_grid((-0.1, 0.1), (-0.1, 0.1), 0.05, H, n_above=3)
     p_t = p.replace(transport=jnp.asarray(1.0))
-    sim_t = jax.jit(jax.vmap(lambda s, tr: ptp.simulate(p_t, s, tr, 0.002, grid=grid_t, shape=SHAPE, unroll=4)[1].force))
-    st6_t = jax.vmap(lambda tr: ptp.init_state(grid_t, tr[0, :3]))(trajs)
-    sim_t(st6_t, trajs).block_until_ready()
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        sim_t(st6_t, trajs).block_until_ready()
-    us_6_t = (time.perf_counter() - t0) / reps / T * 1e6
+    runs = {}
+    for key, pp, grid in (("plain", p, GRID), ("tall", p, grid_t), ("transport", p_t, grid_t)):
+        sim = jax.jit(jax.vmap(lambda s, tr, pp=pp, grid=grid: ptp.simulate(pp, s, tr, 0.002, grid=grid, shape=SHAPE,
+                                                                            unroll=4)[1].force))
+        st = jax.vmap(lambda tr, grid=grid: ptp.init_state(grid, tr[0, :3]))(trajs)
+        t0 = time.perf_counter()
+        forces = sim(st, trajs).block_until_ready()
+        runs[key] = dict(fn=sim, state=st, forces=forces, compile_s=time.perf_counter() - t0, us=[])
+    for _ in range(5):
+        for r in runs.values():
+            t0 = time.perf_counter()
+            r["fn"](r["state"], trajs).block_until_ready()
+            r["us"].append((time.perf_counter() - t0) / T * 1e6)
+    us_6, us_6_tall, us_6_t = (min(runs[k]["us"]) for k in ("plain", "tall", "transport"))
+    st6, ref_forces, compile_s = runs["plain"]["state"], runs["plain"]["forces"], runs["plain"]["compile_s"]
     # numpy: same model, same trajectories
     Tn = min(T, 200)
     t0 = time.perf_counter()
@@ -136,6 +137,7 @@ def bench_steps(quick):
     simb(stb, tb).block_until_ready()
     batch_steps = B * Tb / (time.perf_counter() - t0)
     return dict(us_per_step_6_feet=us_6, us_per_step_6_feet_transport=us_6_t, transport_step_ratio=us_6_t / us_6,
+                us_per_step_6_feet_tall_bed=us_6_tall, transport_step_ratio_same_bed=us_6_t / us_6_tall,
                 numpy_us_per_step_6_feet=us_np, speedup_vs_numpy=us_np / us_6,
                 numpy_max_rel_force_diff=err, batch_robots=B, batch_steps_per_s=batch_steps,
                 compile_s=compile_s)
@@ -193,7 +195,8 @@ def main():
           f"{r['numpy_us_per_step_6_feet']:8.1f} us   speedup {r['speedup_vs_numpy']:.1f}x "
           f"(max rel force diff {r['numpy_max_rel_force_diff']:.1e})")
     print(f"PTP step, 6 feet, with particle transport (pile, slumping): {r['us_per_step_6_feet_transport']:8.1f} us "
-          f"= {r['transport_step_ratio']:.2f}x the step without")
+          f"= {r['transport_step_ratio']:.2f}x the step without ({r['transport_step_ratio_same_bed']:.2f}x the step "
+          f"without on the same taller bed, {r['us_per_step_6_feet_tall_bed']:.1f} us)")
     print(f"PTP batch of {r['batch_robots']} robots x 6 feet: {r['batch_steps_per_s']:,.0f} robot-steps/s "
           f"(compile {r['compile_s']:.1f} s)")
     print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.2f} s warm / {r['fit_cold_s']:.2f} s cold, "

@@ -61,14 +61,16 @@ def surface_height(N, grid):
 def lay_on_top(N, col_mass):
     """Lay column masses (wx, wy) [particles] on each column's soil, one cell height per particle
     from the surface up (the column's soil taken as contiguous from the bottom, T = Σ min(N, 1)
-    cells high): cell k gains clip(T + m − k, 0, 1) − clip(T − k, 0, 1). Integral masses on
-    integral columns stay integral; what would rise past the bed's top stays in its top cell."""
+    cells high): cell k gains clip(T + m − k, 0, 1) − clip(T − k, 0, 1) (m ≥ 0). Integral masses on
+    integral columns stay integral; what would rise past the bed's top stays in its top cell (the
+    fills sum to clip(T + m, 0, nz) − clip(T, 0, nz), so the excess needs no second reduction)."""
     nz = N.shape[-1]
     T = jnp.sum(jnp.clip(N, 0.0, 1.0), axis=-1, keepdims=True)
+    m = col_mass[..., None]
     k = jnp.arange(nz, dtype=N.dtype)
-    fill = jnp.maximum(jnp.clip(T + col_mass[..., None] - k, 0.0, 1.0) - jnp.clip(T - k, 0.0, 1.0), 0.0)
-    over = col_mass - jnp.sum(fill, axis=-1)
-    return N + fill + over[..., None] * (k == nz - 1)
+    fill = jnp.clip(T + m - k, 0.0, 1.0) - jnp.clip(T - k, 0.0, 1.0)
+    over = m - (jnp.clip(T + m, 0.0, nz) - jnp.clip(T, 0.0, nz))
+    return N + fill + over * (k == nz - 1)
 
 
 def ahead(mass, C, axis: int, sign: int):
@@ -88,9 +90,9 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     free = 1.0 - C
     S = jnp.clip(N, 0.0, 1.0)
     T = jnp.sum(S, axis=2)                                 # surface in cells
-    top_w = S * (1.0 - behind(S, 2, -1))                   # soil cells with no soil above
-    top_w = top_w / jnp.maximum(jnp.sum(top_w, axis=2, keepdims=True), 1e-6)
-    content = jnp.sum(top_w * N, axis=2)
+    top = S * (1.0 - behind(S, 2, -1))                     # soil cells with no soil above
+    per_top = 1.0 / jnp.maximum(jnp.sum(top, axis=2), 1e-6)   # their weights top × per_top sum to one
+    content = jnp.sum(top * N, axis=2) * per_top
     excess, moves = [], []
     for axis in (0, 1):
         nxt = lambda a, axis=axis: behind(a, axis, -1)     # noqa: E731  element i holds a[i + 1]
@@ -109,7 +111,7 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
         flow = steepest * jnp.floor(E / 2)
     flow = flow * jnp.minimum(1.0, content / jnp.maximum(jnp.sum(flow, axis=0), 1e-9))
     came = sum(move(f) for move, f in zip(moves, flow))
-    return lay_on_top(N - top_w * jnp.sum(flow, axis=0)[..., None], came)
+    return lay_on_top(N - top * (jnp.sum(flow, axis=0) * per_top)[..., None], came)
 
 
 def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool):
