@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
     s = p.add_subparsers(dest="classify_cmd", required=True, metavar="{proprio,visual}")
     visual.add_classify_parser(s)
     pr = s.add_parser("proprio", help="classify terrain from proprioceptive time series (dataset: DATA/<class>/*.csv)")
-    c = pr.add_subparsers(dest="proprio_cmd", required=True, metavar="{cv,train,eval,select,spec}")
+    c = pr.add_subparsers(dest="proprio_cmd", required=True, metavar="{cv,train,eval,select,novelty,spec}")
 
     def common(q, data=True):
         if data:
@@ -54,6 +54,13 @@ def add_parser(sub) -> None:
     se.add_argument("--tolerance", type=float, default=0.01, help="accuracy tolerance of the selected set (default 0.01)")
     se.add_argument("--out", default="iartec-proprio-select", help="output folder")
     se.set_defaults(func=cmd_select)
+
+    nv = c.add_parser("novelty", help="unknown-terrain detection, measured: each class left out of training in "
+                                      "turn (run-grouped folds): its windows rejected vs known windows rejected")
+    common(nv)
+    nv.add_argument("--quantile", type=float, default=0.95,
+                    help="share of the known classes' windows of new runs to accept, in (0, 1) (default 0.95)")
+    nv.set_defaults(func=cmd_novelty)
 
     sp = c.add_parser("spec", help="print the built-in node-chain spec (YAML) to start your own from")
     sp.add_argument("--json", action="store_true")
@@ -185,6 +192,37 @@ def cmd_eval(args) -> dict:
                              f"{100 * m['accuracy']:.1f} %")
     print(report.summary_text(m))
     return _summary(m, dict(predict_time_s=t))
+
+
+def cmd_novelty(args) -> dict:
+    import numpy as np
+
+    from iartec_jax.classify import novelty
+
+    if not 0.0 < args.quantile < 1.0:                       # NaN fails too
+        raise CLIError(f"--quantile must be within (0, 1), got {args.quantile:g}")
+    spec = _spec(args)
+    data = _load(args.data, spec)
+    if len(data.classes) < 3:
+        raise CLIError(f"{args.data}: leaving a class out needs at least 3 classes, found {len(data.classes)}")
+    cv = spec["nodes"]["CrossValidationSplitter"]
+    prog = Progress("classes left out", len(data.classes))
+    try:
+        r = novelty.leave_class_out(data.F, data.y, data.groups, data.classes, args.quantile, cv["splits"], cv["seed"],
+                                    progress=lambda i, n: prog.update(i))
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    finally:
+        prog.close()
+    print(f"unknown terrain (score above the {args.quantile:g} quantile of known windows of unseen runs), each "
+          f"class left out of training in turn, {cv['splits']} run-grouped folds:")
+    print(f"{'left out':14s} {'its windows rejected':>22s} {'known windows rejected':>24s} {'AUROC':>7s}")
+    for name, v in r["per_class"].items():
+        print(f"{name:14s} {100 * v['true_unknown']:21.1f} % {100 * v['false_unknown']:23.1f} % {v['auroc']:7.3f}")
+    print(f"{'mean':14s} {100 * r['mean_true_unknown']:21.1f} % {100 * r['mean_false_unknown']:23.1f} % "
+          f"{r['mean_auroc']:7.3f}")
+    print("(AUROC: the chance that a window of the left-out class scores above a known one; 0.5 = chance)")
+    return dict(r, classes=list(data.classes), n_windows=int(len(data.y)), n_runs=int(len(np.unique(data.groups))))
 
 
 def cmd_select(args) -> dict:

@@ -99,3 +99,20 @@ def test_help():
         assert e.value.code == 0
 
 
+
+
+def test_novelty_leaves_each_class_out(ds, capsys, tmp_path):
+    _, data, spec = ds
+    assert main(["classify", "proprio", "novelty", str(data), "--spec", str(spec), "--json"]) == 0
+    s = last_json(capsys)
+    assert set(s["per_class"]) == {"grass", "gravel", "tile"} and s["n_runs"] == 9 and s["quantile"] == 0.95
+    for v in s["per_class"].values():
+        assert 0.0 <= v["true_unknown"] <= 1.0 and 0.0 <= v["false_unknown"] <= 1.0 and 0.0 <= v["auroc"] <= 1.0
+    for bad in ("1.5", "0", "nan"):
+        assert main(["classify", "proprio", "novelty", str(data), "--quantile", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--quantile must be within (0, 1)" in err[0]
+    two = write_dataset(tmp_path / "two", n_runs=2, seconds=5.0, classes=("grass", "tile"))
+    assert main(["classify", "proprio", "novelty", str(two), "--spec", str(spec)]) == 2
+    assert "at least 3 classes" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two"]            # nothing written
