@@ -113,10 +113,13 @@ def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mas
     others; a fold that holds every run of a class is skipped)."""
     if not 0.0 < quantile < 1.0:
         raise ValueError(f"quantile must be within (0, 1), got {quantile}")
-    F = jnp.asarray(F, jnp.float32)
     y, groups = np.asarray(y), np.asarray(groups)
-    K = int(y.max()) + 1
     idx = np.arange(len(y)) if mask is None else np.flatnonzero(mask)
+    bad = ~np.isfinite(np.asarray(F, np.float32)[idx]).all(axis=1)
+    if bad.any():
+        raise ValueError(f"novelty: window {int(idx[np.argmax(bad)])} has a NaN or infinite feature")
+    F = jnp.asarray(F, jnp.float32)
+    K = int(y.max()) + 1
     n_present = len(np.unique(y[idx]))
     held = []
     for tr, te in validate.grouped_folds(y[idx], groups[idx], folds, seed):

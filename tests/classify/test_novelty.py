@@ -91,5 +91,9 @@ def test_bad_arguments():
         novelty.fit(F, np.zeros(10, int), np.arange(10), quantile=1.0)
     with pytest.raises(ValueError, match="at least 3 classes"):
         novelty.leave_class_out(F, np.r_[np.zeros(5, int), np.ones(5, int)], np.arange(10), ["a", "b"])
+    G = np.random.default_rng(0).standard_normal((30, 2)).astype(np.float32)
+    G[7, 1] = np.nan
+    with pytest.raises(ValueError, match="window 7 has a NaN"):
+        novelty.fit(G, np.repeat([0, 1, 2], 10), np.arange(30))
     with pytest.raises(ValueError, match="both"):
         novelty.auroc([], [1.0])
