@@ -140,17 +140,13 @@ _jac = jax.jit(jax.jacfwd(_with_value, has_aux=True), static_argnums=(5, 6, 7))
 def residual_fn(case: LogCase, transport=None):
     """θ → (weighted residual vector, predicted forces (T, 3)) of a prepared log."""
     return lambda theta: _residual(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
-                                   case.n_levels, _share(transport))
+                                   case.n_levels, soilfit.transport_share(transport))
 
 
 def _jac_fn(case: LogCase, transport=None):
     """θ → (J, (residual, forces)) of a prepared log, forward mode, compiled (and cached)."""
     return lambda theta: _jac(theta, case.traj, case.dt, case.target, case.weight, case.shape, case.grid,
-                              case.n_levels, _share(transport))
-
-
-def _share(transport):
-    return None if transport is None else jnp.float32(transport)
+                              case.n_levels, soilfit.transport_share(transport))
 
 
 def nrmse(pred, target) -> float:

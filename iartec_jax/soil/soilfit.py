@@ -112,10 +112,10 @@ def ptp_params_of(p: dict, hz, n_levels: int):
 
     p = with_bulldozing(p)
     tab, tab_c = quantise_law(Law(p["kphi_ref"], p["kc_ref"], p["n"]), hz, n_levels)
-    return PTPParams(table=tab, table_c=tab_c, transport=_share(p.get("transport")), **{k: p[k] for k in PARAMS})
+    return PTPParams(table=tab, table_c=tab_c, transport=transport_share(p.get("transport")), **{k: p[k] for k in PARAMS})
 
 
-def _share(transport):
+def transport_share(transport):
     """The particle-transport share of a params dict as PTPParams takes it (None: none)."""
     return None if transport is None else jnp.asarray(transport, jnp.float32)
 
@@ -160,7 +160,7 @@ class SoilFit:
             if abs(hz - h0) > 1e-12:
                 raise ValueError(f"a table fit holds λ at its own cell height {h0:g} m only (asked for {hz:g} m)")
             return PTPParams(table=jnp.asarray(self.table, jnp.float32), table_c=None if self.table_c is None else
-                             jnp.asarray(self.table_c, jnp.float32), transport=_share(self.params.get("transport")),
+                             jnp.asarray(self.table_c, jnp.float32), transport=transport_share(self.params.get("transport")),
                              **p)
         if n_levels is None:
             n_levels = max(int(math.ceil((len(self.table) - TABLE_MARGIN) * h0 / hz)), 0) + TABLE_MARGIN

@@ -133,15 +133,18 @@ def test_flat_plate_quantises_bekker():
         assert rel.max() < tol, (smooth, rel.max())
 
 
+def random_foot_path(rng, T: int = 30, z_offset: float = -0.005, z_min: float = -0.03):
+    """A random walk of the foot pose (x, y, z, yaw) (T, 4) float32, its height clipped to [z_min, 0.01] m."""
+    steps = rng.normal(size=(T, 4)) * np.array([0.002, 0.002, 0.003, 0.05])
+    traj = np.cumsum(steps, axis=0) + np.array([0, 0, z_offset, 0])
+    traj[:, 2] = np.clip(traj[:, 2], z_min, 0.01)
+    return traj.astype(np.float32)
+
+
 @pytest.mark.parametrize("smooth", [False, True])
 @given(data=st.data())
 def test_particles_conserved_and_plastic(smooth, data):
-    rng = np.random.default_rng(data.draw(st.integers(0, 10_000)))
-    T = 30
-    steps = rng.normal(size=(T, 4)) * np.array([0.002, 0.002, 0.003, 0.05])
-    traj = np.cumsum(steps, axis=0) + np.array([0, 0, -0.005, 0])
-    traj[:, 2] = np.clip(traj[:, 2], -0.03, 0.01)
-    traj = traj.astype(np.float32)
+    traj = random_foot_path(np.random.default_rng(data.draw(st.integers(0, 10_000))))
     shape = data.draw(st.sampled_from([objects.OBJECTS[k] for k in ("S60", "cuboid235", "D70")]))
     params = params_for(shape=shape)
     st0 = ptp.init_state(GRID, pos0=traj[0, :3])

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from jax.test_util import check_grads
 
 from iartec_jax.soil import objects, ptp, soils, transport
-from tests.soil.test_ptp import params_for, smooth_force_grads
+from tests.soil.test_ptp import params_for, random_foot_path, smooth_force_grads
 
 SHAPE = objects.OBJECTS["S60"]
 H = 0.006
@@ -41,15 +41,11 @@ def _drag(direction=1.0, T=48, depth=0.018, drag=0.03):
 @pytest.mark.parametrize("smooth", [False, True])
 @given(data=st.data())
 def test_random_foot_paths_conserve_the_particles(smooth, data):
-    rng = np.random.default_rng(data.draw(st.integers(0, 10_000)))
-    T = 30
-    steps = rng.normal(size=(T, 4)) * np.array([0.002, 0.002, 0.003, 0.05])
-    traj = np.cumsum(steps, axis=0) + np.array([0, 0, -0.004, 0])
-    traj[:, 2] = np.clip(traj[:, 2], -0.025, 0.01)
+    traj = random_foot_path(np.random.default_rng(data.draw(st.integers(0, 10_000))), z_offset=-0.004, z_min=-0.025)
     share = data.draw(st.sampled_from([0.5, 1.0]))
     p = _carrying(params_for(), share)
     st0 = ptp.init_state(GRID, pos0=traj[0, :3])
-    final, out = _run(p, traj.astype(np.float32), smooth)
+    final, out = _run(p, traj, smooth)
     N = np.asarray(final.N, np.float64)
     assert N.sum() == pytest.approx(float(np.sum(st0.N)), rel=1e-6)
     assert N.min() >= -1e-5 and np.isfinite(np.asarray(out.force)).all()
