@@ -84,13 +84,19 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     """One relaxation pass at the angle of repose φ: a column that the foot does not cover and whose
     surface stands more than r = tanφ × spacing / hz cells above a neighbour's (along x or y)
     sheds soil from its top cell onto that neighbour. Smooth form: a share `rate` of each excess
-    (together at most the top cell's content); discrete form: whole particles, ⌊excess / 2⌋
-    towards the steepest side only. The window's edge columns do not take part. Conserved: what
-    leaves one column lands on its neighbour."""
+    (together at most the top cell's content); discrete form: whole particles, ⌊excess / 2⌋ (at
+    most what the column's highest soil cell holds) towards the steepest side only, so counts stay
+    integral. The window's edge columns do not take part. Conserved: what leaves one column lands
+    on its neighbour."""
     free = 1.0 - C
     S = jnp.clip(N, 0.0, 1.0)
     T = jnp.sum(S, axis=2)                                 # surface in cells
-    top = S * (1.0 - behind(S, 2, -1))                     # soil cells with no soil above
+    if smooth:
+        top = S * (1.0 - behind(S, 2, -1))                 # soil cells with no soil above
+    else:                                                  # whole particles: the column's highest soil cell
+        k = jax.lax.broadcasted_iota(jnp.int32, N.shape, 2)
+        highest = jnp.max(jnp.where(N > 0, k, -1), axis=2, keepdims=True)
+        top = (k == highest).astype(N.dtype)
     per_top = 1.0 / jnp.maximum(jnp.sum(top, axis=2), 1e-6)   # their weights top × per_top sum to one
     content = jnp.sum(top * N, axis=2) * per_top
     excess, moves = [], []
@@ -106,10 +112,10 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     E = jnp.stack(excess)                                  # (4, wx, wy): +x, −x, +y, −y
     if smooth:
         flow = rate * E
-    else:
+        flow = flow * jnp.minimum(1.0, content / jnp.maximum(jnp.sum(flow, axis=0), 1e-9))
+    else:                              # one direction, whole particles: capped by the top cell's (integral) content
         steepest = jax.nn.one_hot(jnp.argmax(E, axis=0), 4, axis=0, dtype=N.dtype)
-        flow = steepest * jnp.floor(E / 2)
-    flow = flow * jnp.minimum(1.0, content / jnp.maximum(jnp.sum(flow, axis=0), 1e-9))
+        flow = steepest * jnp.minimum(jnp.floor(E / 2), jnp.floor(content))
     came = sum(move(f) for move, f in zip(moves, flow))
     return lay_on_top(N - top * (jnp.sum(flow, axis=0) * per_top)[..., None], came)
 
