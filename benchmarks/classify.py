@@ -5,7 +5,9 @@
 - kernel: `KernelSVM` (RBF, one-vs-one, working-set solver) vs `SVC` (libsvm) on 3,200 × 200, 5 classes;
 - optionally (`--data DIR`) both on the node-chain features of a real dataset folder (e.g.
   ../shared/data/borealtc), one run-grouped train/test split (`kernel_time_ratio_vs_libsvm_real`,
-  `linear_time_ratio_vs_liblinear_real` in `--json`).
+  `linear_time_ratio_vs_liblinear_real` in `--json`), and beside them the CNN node (the built-in
+  "cnn" chain: log spectrograms, early-stopped on an inner run-grouped split of the training runs)
+  on the same split: its training time (compilation included) and per-window accuracy (`cnn_real`).
 
 Times are train + predict, wall clock, after one warm-up fit of ours (compilation is reported
 separately); ratios are ours / sklearn (< 1: ours faster). Accuracy gaps are ours − sklearn on the
@@ -76,6 +78,24 @@ def real_split(root):
     return Z[tr], Z[te], d.y[tr], d.y[te]
 
 
+def cnn_split(root):
+    """The built-in CNN chain on the same run-grouped split as `real_split`: training time [s]
+    (first fit: compilation included), per-window accuracy, epochs run."""
+    from iartec_jax.classify import chain, datasets, spec, validate
+
+    sp = spec.load_spec("cnn")
+    runs, classes = datasets.load_dataset(root, min_seconds=sp["source"]["min_seconds"])
+    d = chain.extract(sp, runs, classes)
+    tr, te = validate.grouped_folds(d.y, d.groups, 5, 0)[0]
+    t = time.perf_counter()
+    m = chain.fit(sp, d, tr)
+    t_fit = time.perf_counter() - t
+    acc = float(np.mean(chain.predict(m, d.F[te]) == d.y[te]))
+    print(f"{'CNN node on dataset spectrograms':<34} train {t_fit:7.2f} s ({len(m.estimator.history_)} epochs) "
+          f"acc {100 * acc:5.1f} % per window, {d.F.shape[1]} inputs {d.feature_shape}")
+    return dict(train_s=t_fit, acc=acc, epochs=len(m.estimator.history_), inputs=list(d.feature_shape))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--json", action="store_true")
@@ -99,6 +119,7 @@ def main(argv=None):
                                      lambda: LinearSVC(C=0.01, loss="hinge", class_weight="balanced", max_iter=10000),
                                      split)
         out["data_kernel"] = compare("rbf on dataset features", lambda: svm.KernelSVM(C=1.0), lambda: SVC(C=1.0), split)
+        out["cnn_real"] = cnn_split(a.data)
     summary = dict(linear_time_ratio_vs_sklearn=out["linear"]["ratio"], kernel_time_ratio_vs_sklearn=out["kernel"]["ratio"],
                    linear_accuracy_gap=out["linear"]["gap"], kernel_accuracy_gap=out["kernel"]["gap"],
                    **{k: v for k, v in out.items() if k not in ("linear", "kernel")},

@@ -1,5 +1,6 @@
 """The proprioceptive node chain (thesis §8.3.2): dataset runs → time-series nodes → windows →
-statistical features → normalisation → SVM, with run-grouped cross-validation and grid search.
+statistical features (or log spectrograms) → normalisation → SVM (or the CNN node, `classify.cnn`),
+with run-grouped cross-validation and grid search.
 
 `extract(spec, runs)` turns runs into a feature matrix; `fit(spec, data)` trains a `Model`
 (channel list, rate, normalisation and SVM, all arrays); `predict(model, F)`; `cross_validate`
@@ -35,6 +36,7 @@ class Data:
     channels: list
     rate: float
     feature_names: list = field(default_factory=list)
+    feature_shape: tuple = ()
 
 
 def nominal_rate(runs) -> float:
@@ -98,10 +100,32 @@ def _feature_fn(rate, order, bands, f_lo, stats):
     return jax.jit(lambda w: features.statistical_features(w, rate, order, bands, stats, f_lo))
 
 
+@functools.lru_cache(maxsize=16)
+def _spectrogram_fn(rate, segment, hop, f_max):
+    return jax.jit(lambda w: features.log_spectrogram(w, rate, segment, hop, f_max).reshape(w.shape[0], -1))
+
+
 def window_features(spec, W, rate, chunk: int = 256) -> np.ndarray:
-    """Statistical_Features of windows W (n, L, C), in fixed-size chunks (one compile)."""
+    """The feature node's features of windows W (n, L, C) (Statistical_Features, or the flattened
+    Spectrogram_Features), in fixed-size chunks (one compile)."""
+    if "Spectrogram_Features" in spec["nodes"]:
+        p = spec["nodes"]["Spectrogram_Features"]
+        return in_chunks(_spectrogram_fn(float(rate), p["segment"], p["hop"], p["f_max"]), W, chunk)
     p = spec["nodes"]["Statistical_Features"]
     return in_chunks(_feature_fn(float(rate), p["order"], p["bands"], p["f_lo"], tuple(p["stats"])), W, chunk)
+
+
+def feature_layout(spec, channels, L: int, rate: float) -> tuple[list, tuple]:
+    """(column names, shape) of the feature node's output for windows of L samples at `rate` [Hz]:
+    shape (C, F, T) for spectrograms, (D,) for statistical features."""
+    if "Spectrogram_Features" in spec["nodes"]:
+        p = spec["nodes"]["Spectrogram_Features"]
+        names = features.spectrogram_names(channels, L, rate, p["segment"], p["hop"], p["f_max"])
+        _, _, n_f, n_t = features.spectrogram_layout(L, rate, p["segment"], p["hop"], p["f_max"])
+        return names, (len(channels), n_f, n_t)
+    p = spec["nodes"]["Statistical_Features"]
+    names = features.feature_names(channels, p["order"], p["bands"], tuple(p["stats"]))
+    return names, (len(names),)
 
 
 def extract(spec, runs, classes, channels=None, rate=None, progress=None) -> Data:
@@ -127,13 +151,22 @@ def extract(spec, runs, classes, channels=None, rate=None, progress=None) -> Dat
     W = np.concatenate(Ws) if Ws else np.zeros((0, 2, len(channels)), np.float32)
     if not len(W):
         raise datasets.DatasetError(f"no run is long enough for one {src['window']} s window")
-    p = spec["nodes"]["Statistical_Features"]
-    names = features.feature_names(channels, p["order"], p["bands"], tuple(p["stats"]))
+    try:
+        names, shape = feature_layout(spec, channels, W.shape[1], out_rate)
+    except ValueError as e:
+        raise datasets.DatasetError(f"Spectrogram_Features: {e}") from None
     return Data(window_features(spec, W, out_rate), np.asarray(ys), np.asarray(gs), np.asarray(ks), list(runs),
-                list(classes), channels, float(rate), names)
+                list(classes), channels, float(rate), names, shape)
 
 
-def _estimator(spec, params):
+def _estimator(spec, params, shape=()):
+    if "CNN" in spec["nodes"]:
+        from iartec_jax.classify import cnn
+
+        if len(shape) != 3:
+            raise ValueError("the CNN node needs spectrogram features of a known (C, F, T) shape")
+        return cnn.CNN(shape=tuple(shape), val_splits=spec["nodes"]["CrossValidationSplitter"]["inner_splits"],
+                       **spec["nodes"]["CNN"])
     p = spec["nodes"]["SVM"]
     mc = spec["nodes"]["MultiClassLayer"]["strategy"]
     common = dict(C=params["C"], multi_class=mc, class_weight=p["class_weight"], tol=p["tol"], max_epochs=p["max_epochs"])
@@ -159,6 +192,8 @@ class Model:
 
 
 def _grid(spec):
+    if "CNN" in spec["nodes"]:
+        return {}                     # one network; its early stopping has its own inner split
     p = spec["nodes"]["SVM"]
     g = {"C": p["C"]}
     if p["kernel"] != "linear":
@@ -166,12 +201,15 @@ def _grid(spec):
     return g
 
 
-def fit_on(spec, F, y, params):
-    """(normalisation or None, fitted estimator) of the chain's normaliser and SVM on features F
-    (N, D), labels y (N,), with the estimator parameters `params` (C, γ …)."""
+def fit_on(spec, F, y, params, groups=None, shape=()):
+    """(normalisation or None, fitted estimator) of the chain's normaliser and estimator (SVM or
+    CNN) on features F (N, D), labels y (N,), with the estimator parameters `params` (C, γ …).
+    The CNN also takes the windows' run ids `groups` (its early-stopping split) and the features'
+    (C, F, T) `shape`."""
     norm = nodes.fit_normalization(F) if spec["nodes"].get("GaussianFeatureNormalization", 1) is not None else None
     Fn = np.asarray(nodes.normalize(norm, F)) if norm else F
-    return norm, _estimator(spec, params).fit(Fn, y)
+    est = _estimator(spec, params, shape)
+    return norm, (est.fit(Fn, y, groups=groups) if "CNN" in spec["nodes"] else est.fit(Fn, y))
 
 
 def fit(spec, data: Data, idx=None) -> Model:
@@ -182,12 +220,14 @@ def fit(spec, data: Data, idx=None) -> Model:
     cv = spec["nodes"]["CrossValidationSplitter"]
 
     def score(params, tr, te):
-        norm, est = fit_on(spec, F[tr], y[tr], params)
+        norm, est = fit_on(spec, F[tr], y[tr], params, g[tr], data.feature_shape)
         Ft = np.asarray(nodes.normalize(norm, F[te])) if norm else F[te]
         return float(np.mean(est.predict(Ft) == y[te]))
 
     best, table = validate.grid_search(score, y, g, _grid(spec), cv["inner_splits"], cv["seed"])
-    norm, est = fit_on(spec, F, y, best)
+    norm, est = fit_on(spec, F, y, best, g, data.feature_shape)
+    if hasattr(est, "summary"):                       # the CNN: what its early stopping chose
+        best = {**best, **est.summary()}
     return Model(spec, list(data.classes), list(data.channels), data.rate, norm, est, best, table, data.feature_names)
 
 

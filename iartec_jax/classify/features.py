@@ -66,3 +66,38 @@ def statistical_features(x, rate: float, order: int = 4, n_bands: int = 6, stats
     if n_bands:
         parts.append(band_powers(x, rate, n_bands, f_lo).reshape(n, -1))
     return jnp.concatenate([p.reshape(n, -1) for p in parts], 1)
+
+
+# ---- log spectrograms (the input of the CNN node) --------------------------------------------------
+
+def spectrogram_layout(L: int, rate: float, segment: float = 0.32, hop: float = 0.08, f_max=None) -> tuple:
+    """(segment samples, hop samples, frequency bins kept, frames) of the log spectrogram of a
+    window of L samples at `rate` [Hz]: segments of `segment` s every `hop` s (at least 4 and 1
+    samples), bins from 0 Hz up to f_max [Hz] (None: the Nyquist frequency)."""
+    nper = max(4, int(round(segment * rate)))
+    step = max(1, int(round(hop * rate)))
+    if nper > L:
+        raise ValueError(f"a {segment:g} s spectrogram segment ({nper} samples) is longer than the "
+                         f"{L}-sample window")
+    f = np.fft.rfftfreq(nper, 1.0 / rate)
+    n_f = int(np.sum(f <= f_max + 1e-9)) if f_max is not None else len(f)
+    return nper, step, max(n_f, 1), (L - nper) // step + 1
+
+
+def log_spectrogram(x, rate: float, segment: float = 0.32, hop: float = 0.08, f_max=None):
+    """Per-channel log10 power spectrogram (n, C, F, T) of windows x (n, L, C) [recording units]:
+    Hann-windowed segments (`spectrogram_layout`), |rfft|² / segment length, the DC bin kept (it
+    carries each channel's level). Pure jnp; jit/vmap-able and differentiable."""
+    x = jnp.asarray(x, jnp.float32)
+    nper, step, n_f, n_t = spectrogram_layout(x.shape[1], rate, segment, hop, f_max)
+    idx = (np.arange(n_t) * step)[:, None] + np.arange(nper)[None, :]          # (T, nper)
+    seg = x[:, idx, :] * jnp.asarray(np.hanning(nper + 2)[1:-1], jnp.float32)[None, None, :, None]
+    p = jnp.abs(jnp.fft.rfft(seg, axis=2))[:, :, :n_f, :] ** 2 / nper         # (n, T, F, C)
+    return jnp.log10(p + 1e-10).transpose(0, 3, 2, 1)
+
+
+def spectrogram_names(names, L: int, rate: float, segment: float = 0.32, hop: float = 0.08, f_max=None) -> list[str]:
+    """Column names of the flattened spectrogram (channel-major, then bin, then frame)."""
+    nper, _, n_f, n_t = spectrogram_layout(L, rate, segment, hop, f_max)
+    f = np.fft.rfftfreq(nper, 1.0 / rate)[:n_f]
+    return [f"{c}:spec{fk:.3g}Hz_t{t}" for c in names for fk in f for t in range(n_t)]

@@ -11,7 +11,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from iartec_jax.classify import chain, nodes, svm
+from iartec_jax.classify import chain, cnn, nodes, svm
 from iartec_jax.io import atomic_write_bytes, atomic_write_json, read_json
 
 FORMAT = "iartec-proprio-model/1"
@@ -72,7 +72,12 @@ def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Pat
     arrays = {}
     if model.norm is not None:
         arrays["norm_mean"], arrays["norm_scale"] = np.asarray(model.norm.mean), np.asarray(model.norm.scale)
-    if isinstance(est, svm.LinearSVM):
+    if isinstance(est, cnn.CNN):
+        kind = "cnn"
+        arrays.update({f"cnn_{k}": np.asarray(v) for k, v in est.params_._asdict().items()})
+        hyper = dict(arch=est.arch_._asdict(), settings=est.get_params())
+        hyper["settings"]["shape"] = list(est.shape)
+    elif isinstance(est, svm.LinearSVM):
         kind = "linear"
         arrays["w"], arrays["b"] = np.asarray(est.model_.w), np.asarray(est.model_.b)
         hyper = dict(multi_class=est.multi_class)
@@ -105,6 +110,15 @@ def load(path) -> chain.Model:
         est.model_ = svm.KernelModel(jnp.asarray(arr["X"]), jnp.asarray(arr["coef"]), jnp.asarray(arr["b"]),
                                      jnp.asarray(h["gamma"], jnp.float32), jnp.asarray(h["coef0"], jnp.float32),
                                      int(h["degree"]), h["kernel"], float(h["bias_k"]))
+    elif meta["estimator"] == "cnn":
+        try:
+            arch = cnn.Arch(**h["arch"])
+            params = cnn.CNNParams(*(jnp.asarray(arr[f"cnn_{k}"]) for k in cnn.CNNParams._fields))
+            est = cnn.CNN.from_params(params, arch, dict(h["settings"], shape=tuple(h["settings"]["shape"])))
+        except (KeyError, TypeError) as e:
+            raise ModelError(f"{js}: hyper: malformed CNN description ({e})") from None
+        if arch.n_classes != len(classes):
+            raise ModelError(f"{js}: the CNN has {arch.n_classes} outputs for {len(classes)} classes")
     else:
         raise ModelError(f"{js}: unknown estimator {meta['estimator']!r}")
     est.classes_ = np.arange(len(classes))

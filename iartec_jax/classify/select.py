@@ -68,12 +68,20 @@ def _weights(spec, data, cols, params):
     return (np.asarray(est.coef_) ** 2).sum(0)
 
 
+def check_spec(spec) -> None:
+    """ValueError unless the chain can be run on subsets of the channels: sensor selection ranks
+    and refits SVMs on feature columns (a CNN's input planes are fixed by its channels)."""
+    if "SVM" not in spec["nodes"]:
+        raise ValueError("sensor selection needs a chain with the SVM node (this one has the CNN node)")
+
+
 def backward_elimination(spec, data: chain.Data, groups: dict, method: str = "auto", tolerance: float = 0.01,
                          progress=None) -> dict:
     """Eliminate sensor groups one at a time down to one.
 
     Returns {curve: [{n_groups, n_channels, accuracy, window_accuracy, removed, kept}], best,
     selected (the smallest kept set within `tolerance` of the best accuracy), params}."""
+    check_spec(spec)
     if method == "auto":
         method = "wrapper" if len(groups) <= 12 else "rfe"
     if method not in ("wrapper", "rfe"):

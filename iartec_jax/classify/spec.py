@@ -23,6 +23,10 @@
         parameters: {windows: 12}
       - node: PerformanceSink
 
+Alternatives: a Spectrogram_Features node (per-channel log spectrograms: segment, hop [s], f_max
+[Hz]) in place of Statistical_Features, and a CNN node (`classify.cnn`; it needs the spectrograms)
+in place of the SVM — the built-in chain "cnn" (`load_spec("cnn")`, `--spec cnn`).
+
 Every field is checked; an error names the spec file, the node (number and name) and the field.
 Times in s, rates in Hz. Lists of C / gamma values are searched by inner run-grouped CV.
 """
@@ -36,8 +40,10 @@ import yaml
 from iartec_jax.io import read_text
 
 ORDER = ["NaN2Number", "Int2Float", "ChannelNameSelector", "Decimation", "Statistical_Features",
-         "GaussianFeatureNormalization", "CrossValidationSplitter", "MultiClassLayer", "SVM", "DecisionSmoothing",
-         "PerformanceSink"]
+         "Spectrogram_Features", "GaussianFeatureNormalization", "CrossValidationSplitter", "MultiClassLayer", "SVM",
+         "CNN", "DecisionSmoothing", "PerformanceSink"]
+FEATURE_NODES = ("Statistical_Features", "Spectrogram_Features")
+ESTIMATOR_NODES = ("SVM", "CNN")
 ALIASES = {"StatisticalFeatures": "Statistical_Features", "LinearSVM": "SVM", "LibSVMClassifier": "SVM",
            "SVMClassifier": "SVM", "LibLinearClassifier": "SVM", "Normalization": "GaussianFeatureNormalization"}
 SOURCE = dict(window=1.7, stride=0.85, min_seconds=2.0, too_short="skip", channels="common",
@@ -48,15 +54,24 @@ PARAMS = {
     "ChannelNameSelector": dict(include=["*"], exclude=[]),
     "Decimation": dict(target_rate=None, passband=0.8, attenuation_db=70.0),
     "Statistical_Features": dict(order=4, bands=8, f_lo=0.5, stats=["mean", "std", "min", "max", "median"]),
+    "Spectrogram_Features": dict(segment=0.32, hop=0.08, f_max=None),
     "GaussianFeatureNormalization": {},
     "CrossValidationSplitter": dict(splits=5, seed=0, inner_splits=5),
     "MultiClassLayer": dict(strategy="ovr"),
     "SVM": dict(kernel="linear", C=[0.001, 0.003, 0.01, 0.03, 0.1], gamma=["scale"], degree=3, coef0=0.0,
                 class_weight="balanced", tol=1e-3, max_epochs=200),
+    "CNN": dict(c1=16, c2=32, hidden=64, dropout=0.2, epochs=60, batch=64, lr=1e-3, weight_decay=1e-4, patience=8,
+                seed=0),
     "DecisionSmoothing": dict(windows=12),
     "PerformanceSink": {},
 }
-DEFAULT = dict(source=dict(SOURCE), node_chain=[dict(node=n, parameters=copy.deepcopy(p)) for n, p in PARAMS.items()])
+# the default chain: statistical features and a linear SVM (the alternatives are opt-in nodes)
+DEFAULT = dict(source=dict(SOURCE), node_chain=[dict(node=n, parameters=copy.deepcopy(p)) for n, p in PARAMS.items()
+                                                if n not in ("Spectrogram_Features", "CNN")])
+# the CNN chain: the default's source and time-series nodes, log spectrograms, the CNN node
+CNN_CHAIN = dict(source=dict(SOURCE), node_chain=[dict(node=n, parameters=copy.deepcopy(p)) for n, p in PARAMS.items()
+                                                  if n not in ("Statistical_Features", "SVM")])
+BUILTIN = {"default": DEFAULT, "cnn": CNN_CHAIN}
 
 
 class SpecError(ValueError):
@@ -101,6 +116,20 @@ def _check_node(where, name, p):
         p["bands"] = _num(where, "bands", p["bands"], -1, 64, integer=True)
         p["f_lo"] = _num(where, "f_lo", p["f_lo"], 0)
         p["stats"] = _list(where, "stats", p["stats"], lambda s: _choice(where, "stats", s, PARAMS[name]["stats"]))
+    elif name == "Spectrogram_Features":
+        p["segment"] = _num(where, "segment", p["segment"], 0)
+        p["hop"] = _num(where, "hop", p["hop"], 0)
+        p["f_max"] = _num(where, "f_max", p["f_max"], 0, allow_none=True)
+    elif name == "CNN":
+        for k in ("c1", "c2", "hidden"):
+            p[k] = _num(where, k, p[k], 0, 1024, integer=True)
+        p["epochs"] = _num(where, "epochs", p["epochs"], 0, 100000, integer=True)
+        p["batch"] = _num(where, "batch", p["batch"], 0, 65536, integer=True)
+        p["patience"] = _num(where, "patience", p["patience"], 0, 100000, integer=True)
+        p["seed"] = _num(where, "seed", p["seed"], -1, None, integer=True)
+        p["dropout"] = float(_num(where, "dropout", p["dropout"], -1e-12, 0.9))
+        p["lr"] = _num(where, "lr", p["lr"], 0, 1.0)
+        p["weight_decay"] = _num(where, "weight_decay", p["weight_decay"], -1e-12, 1.0)
     elif name == "CrossValidationSplitter":
         p["splits"] = _num(where, "splits", p["splits"], 1, 100, integer=True)
         p["inner_splits"] = _num(where, "inner_splits", p["inner_splits"], 1, 100, integer=True)
@@ -181,9 +210,13 @@ def parse_spec(doc, source_name: str = "<spec>") -> dict:
     if [n for n in nodes] != order:
         raise SpecError(f"{source_name}: nodes out of order: have {', '.join(nodes)}; expected the order "
                         f"{', '.join(order)}")
-    for required in ("Statistical_Features", "SVM"):
-        if required not in nodes:
-            raise SpecError(f"{source_name}: the chain needs a {required} node")
+    for kind in (FEATURE_NODES, ESTIMATOR_NODES):
+        have = [n for n in kind if n in nodes]
+        if len(have) != 1:
+            raise SpecError(f"{source_name}: the chain needs exactly one of the nodes {' or '.join(kind)}"
+                            f"{', has ' + ' and '.join(have) if have else ''}")
+    if "CNN" in nodes and "Spectrogram_Features" not in nodes:
+        raise SpecError(f"{source_name}: the CNN node needs a Spectrogram_Features node (it convolves spectrograms)")
     for optional in ("CrossValidationSplitter", "MultiClassLayer", "GaussianFeatureNormalization",
                      "DecisionSmoothing"):
         nodes.setdefault(optional, copy.deepcopy(PARAMS[optional]) if optional != "GaussianFeatureNormalization" else None)
@@ -191,9 +224,12 @@ def parse_spec(doc, source_name: str = "<spec>") -> dict:
 
 
 def load_spec(path=None) -> dict:
-    """The validated spec of a YAML file, or the built-in default (path None)."""
+    """The validated spec of a YAML file, or a built-in chain: the default (path None or
+    "default") or "cnn" (names of `BUILTIN`; a file of that name wins)."""
     if path is None:
-        return parse_spec(copy.deepcopy(DEFAULT), "<default spec>")
+        path = "default"
+    if str(path) in BUILTIN and not Path(path).exists():
+        return parse_spec(copy.deepcopy(BUILTIN[str(path)]), f"<built-in spec {path}>")
     path = Path(path)
     text = read_text(path, SpecError, "the spec")
     try:

@@ -19,7 +19,8 @@ def add_parser(sub) -> None:
     def common(q, data=True):
         if data:
             q.add_argument("data", metavar="DATA", help="dataset folder: one sub-folder per class, CSV runs inside")
-        q.add_argument("--spec", help="node-chain YAML (default: the built-in chain; see `… proprio spec`)")
+        q.add_argument("--spec", help="node-chain YAML, or a built-in chain: default, cnn (default: default; "
+                                         "see `… proprio spec`)")
         q.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
 
     cv = c.add_parser("cv", help="run-grouped cross-validation: metrics, confusion-matrix PNG")
@@ -62,7 +63,9 @@ def add_parser(sub) -> None:
                     help="share of the known classes' windows of new runs to accept, in (0, 1) (default 0.95)")
     nv.set_defaults(func=cmd_novelty)
 
-    sp = c.add_parser("spec", help="print the built-in node-chain spec (YAML) to start your own from")
+    sp = c.add_parser("spec", help="print a built-in node-chain spec (YAML) to start your own from")
+    sp.add_argument("name", nargs="?", default="default", choices=("default", "cnn"),
+                    help="which built-in chain (default: default; cnn: log spectrograms and the CNN node)")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=cmd_spec)
 
@@ -233,6 +236,10 @@ def cmd_select(args) -> dict:
     check_output_folders(out=args.out)
     spec = _spec(args)
     try:
+        select.check_spec(spec)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    try:
         lengths = [float(v) for v in args.windows.split(",") if v.strip()]
     except ValueError:
         raise CLIError(f"--windows: expected comma-separated seconds, got {args.windows!r}") from None
@@ -287,7 +294,8 @@ def cmd_select(args) -> dict:
 def cmd_spec(args) -> dict:
     import yaml
 
-    from iartec_jax.classify.spec import DEFAULT
+    from iartec_jax.classify.spec import BUILTIN
 
-    print(yaml.safe_dump(DEFAULT, sort_keys=False), end="")
-    return dict(nodes=[n["node"] for n in DEFAULT["node_chain"]])
+    doc = BUILTIN[args.name]
+    print(yaml.safe_dump(doc, sort_keys=False), end="")
+    return dict(name=args.name, nodes=[n["node"] for n in doc["node_chain"]])

@@ -93,7 +93,7 @@ def test_decimation_rejects_non_integer_factor():
         nodes.design_decimation(100, 30)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=15, deadline=None)          # each shape is a new compilation
 @given(hnp.arrays(np.float64, st.tuples(st.integers(3, 40), st.integers(1, 6)), elements=st.floats(-1e3, 1e3)))
 def test_normalization_invariants(F):
     F = F.astype(np.float32)

@@ -35,7 +35,7 @@ def test_short_form_aliases_and_defaults(tmp_path):
     ("node_chain:\n  - Statistical_Features: {}\n  - SVM: {kernel: cubic}\n", r"'kernel' must be one of"),
     ("node_chain:\n  - Foo: {}\n", r"node 1: unknown node 'Foo'"),
     ("node_chain:\n  - SVM: {}\n  - Statistical_Features: {}\n", r"out of order"),
-    ("node_chain:\n  - SVM: {}\n", r"needs a Statistical_Features node"),
+    ("node_chain:\n  - SVM: {}\n", r"needs exactly one of the nodes Statistical_Features or Spectrogram_Features"),
     ("source: {window: 0}\n", r"source: 'window' = 0"),
     ("source: {stride: 1, windw: 2}\n", r"source: unknown field 'windw'"),
     ("bogus: 1\n", r"unknown top-level field"),

@@ -70,8 +70,31 @@ def test_spec_prints_a_valid_default(capsys, tmp_path):
     assert load_spec(p) == load_spec()
 
 
+def test_cnn_spec_train_and_eval(ds, capsys, tmp_path):
+    """The built-in "cnn" chain prints and reads back; a (small) CNN chain trains to model files
+    that `eval` applies to new runs."""
+    root, data, _ = ds
+    assert main(["classify", "proprio", "spec", "cnn"]) == 0
+    p = tmp_path / "cnn.yaml"
+    p.write_text(capsys.readouterr().out)
+    from iartec_jax.classify.spec import load_spec
+    assert load_spec(p) == load_spec("cnn") and "CNN" in load_spec(p)["nodes"]
+    p.write_text("source: {window: 1.0, stride: 0.5}\nnode_chain:\n  - NaN2Number: {}\n"
+                 "  - ChannelNameSelector: {include: ['*'], exclude: [noise]}\n  - Decimation: {target_rate: 50}\n"
+                 "  - Spectrogram_Features: {segment: 0.32, hop: 0.08}\n  - GaussianFeatureNormalization: {}\n"
+                 "  - CNN: {c1: 4, c2: 8, hidden: 16, epochs: 25, batch: 32}\n  - DecisionSmoothing: {windows: 3}\n")
+    assert main(["classify", "proprio", "train", str(data), "--spec", str(p), "--out", str(tmp_path / "m"),
+                 "--json"]) == 0
+    assert json.loads((tmp_path / "m.json").read_text())["estimator"] == "cnn"
+    capsys.readouterr()
+    new = write_dataset(tmp_path / "new", n_runs=2, seconds=5.0, seed=9, classes=("grass", "tile"))
+    assert main(["classify", "proprio", "eval", str(tmp_path / "m"), str(new), "--json"]) == 0
+    assert last_json(capsys)["accuracy"] >= 0.9
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["cv", "NOPE"], "not a folder"),
+    (["select", "{data}", "--spec", "cnn"], "needs a chain with the SVM node"),
     (["cv", "{data}", "--spec", "{root}/missing.yaml"], "cannot read"),
     (["eval", "{root}/nomodel", "{data}"], "cannot read model metadata"),
     (["select", "{data}", "--windows", "a,b"], "--windows"),

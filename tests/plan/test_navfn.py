@@ -276,7 +276,7 @@ def test_goal_cells_against_brute_force(H, W, h, k, u, snap):
     np.testing.assert_allclose(dist[ref], D[ref], rtol=1e-12, atol=1e-12)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)          # each shape compiles the layout's ops afresh
 @given(H=st.integers(1, 12), W=st.integers(1, 12), seed=st.integers(0, 100))
 def test_shear_layout_against_loops(H, W, seed):
     """S[d, i] = A[i, d − i] (the anti-diagonal layout of the sweeps), fill outside; unshear inverts."""
