@@ -189,6 +189,21 @@ class Model:
     params: dict
     search: list = field(default_factory=list)
     feature_names: list = field(default_factory=list)
+    novelty: object = None                  # the reject option (classify.novelty.Novelty) or None
+
+
+def with_reject(model: Model, data: Data, quantile: float = 0.95) -> Model:
+    """The model with a reject option ("unknown terrain", `classify.novelty`) fitted on the
+    windows of `data` (the model's training data): a density of its classes' features and the
+    threshold that rejects 1 − quantile of the known windows of runs it has not seen (calibrated
+    on the spec's run-grouped folds). ValueError where the runs cannot calibrate it."""
+    import dataclasses
+
+    from iartec_jax.classify import novelty
+
+    cv = model.spec["nodes"]["CrossValidationSplitter"]
+    nov = novelty.fit(data.F, data.y, data.groups, quantile, cv["splits"], cv["seed"])
+    return dataclasses.replace(model, novelty=nov)
 
 
 def _grid(spec):
@@ -269,7 +284,8 @@ def predict(model: Model, F, groups=None, order=None) -> np.ndarray:
 def evaluate(model: Model, data: Data) -> dict:
     """Metrics (validate.metrics) of the model on the windows of `data` (extracted with the model's
     channels and rate), decisions smoothed per run as trained, plus window_accuracy (no
-    smoothing), n_runs and predict_time_s (the smoothed prediction)."""
+    smoothing), n_runs and predict_time_s (the smoothed prediction); with a reject option, the
+    share of windows it rejects as unknown terrain (overall and per class)."""
     import time
 
     t0 = time.perf_counter()
@@ -278,7 +294,22 @@ def evaluate(model: Model, data: Data) -> dict:
     raw = predict(model, data.F)
     m = validate.metrics(data.y, pred, len(model.classes), model.classes)
     m.update(window_accuracy=float((raw == data.y).mean()), n_runs=len(data.runs), predict_time_s=t)
+    if model.novelty is not None:             # the share of windows the reject option calls unknown
+        m["unknown_share"], m["unknown_share_per_class"] = unknown_shares(model, data)
     return m
+
+
+def unknown_shares(model: Model, data: Data) -> tuple[float, dict]:
+    """(share of all windows, {class of data: share or None}) that the model's reject option flags
+    as unknown terrain; `data` extracted with the model's channels and rate, its classes the
+    model's or new ones (terrain the model was not trained on)."""
+    from iartec_jax.classify import novelty
+
+    if model.novelty is None:
+        raise ValueError("the model has no reject option (train it with --reject)")
+    unk = np.asarray(novelty.is_unknown(model.novelty, data.F))
+    per = {c: (float(unk[data.y == k].mean()) if (data.y == k).any() else None) for k, c in enumerate(data.classes)}
+    return float(unk.mean()), per
 
 
 def vote_decisions(model: Model, d) -> np.ndarray:

@@ -87,8 +87,16 @@ def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Pat
         arrays.update(X=np.asarray(m.X), coef=np.asarray(m.coef), b=np.asarray(m.b))
         hyper = dict(multi_class=est.multi_class, kernel=m.kernel, gamma=float(m.gamma), degree=int(m.degree),
                      coef0=float(m.coef0), bias_k=float(m.bias_k))
-    meta = dict(format=FORMAT, estimator=kind, hyper=hyper, classes=list(model.classes), channels=list(model.channels),
-                rate=model.rate, params=model.params, spec=model.spec, search=model.search,
+    reject = None
+    if model.novelty is not None:
+        d = model.novelty.density
+        arrays.update(reject_mean=np.asarray(d.norm.mean), reject_scale=np.asarray(d.norm.scale),
+                      reject_means=np.asarray(d.means), reject_present=np.asarray(d.present),
+                      reject_precision=np.asarray(d.precision))
+        reject = dict(threshold=float(model.novelty.threshold), quantile=float(model.novelty.quantile),
+                      shrinkage=float(d.shrinkage))
+    meta = dict(format=FORMAT, estimator=kind, hyper=hyper, reject=reject, classes=list(model.classes),
+                channels=list(model.channels), rate=model.rate, params=model.params, spec=model.spec, search=model.search,
                 feature_names=list(model.feature_names), arrays=sorted(arrays), **(extra or {}))
     return write(path, arrays, meta)
 
@@ -131,7 +139,26 @@ def load(path) -> chain.Model:
     except SpecError as e:
         raise ModelError(str(e)) from None
     return chain.Model(spec, list(meta["classes"]), list(meta["channels"]), float(meta["rate"]), norm, est,
-                       dict(meta["params"]), list(meta.get("search", [])), list(meta.get("feature_names", [])))
+                       dict(meta["params"]), list(meta.get("search", [])), list(meta.get("feature_names", [])),
+                       _reject(meta, arr, path))
+
+
+def _reject(meta: dict, arr: dict, path):
+    """The stored reject option (classify.novelty.Novelty), or None (models without one)."""
+    from iartec_jax.classify import novelty
+
+    r = meta.get("reject")
+    if r is None:
+        return None
+    js = paths(path)[1]
+    if not isinstance(r, dict) or not all(isinstance(r.get(k), (int, float)) for k in ("threshold", "quantile")):
+        raise ModelError(f"{js}: field 'reject' must hold a numeric threshold and quantile")
+    names = ("reject_mean", "reject_scale", "reject_means", "reject_present", "reject_precision")
+    require(arr, names, path, ModelError)
+    d = novelty.Density(nodes.Normalization(jnp.asarray(arr["reject_mean"]), jnp.asarray(arr["reject_scale"])),
+                        jnp.asarray(arr["reject_means"]), jnp.asarray(arr["reject_present"]),
+                        jnp.asarray(arr["reject_precision"]), jnp.asarray(r.get("shrinkage", 0.0), jnp.float32))
+    return novelty.Novelty(d, float(r["threshold"]), float(r["quantile"]))
 
 
 def _as_doc(spec: dict) -> dict:

@@ -87,6 +87,9 @@ def summary_text(m: dict) -> str:
     pct = lambda v: "   n/a" if v is None else f"{100 * v:6.1f}"     # noqa: E731
     for c in m["classes"]:
         lines.append(f"{c:<16}{pct(m['recall'][c]):>8}{pct(m['tnr'][c]):>8}{pct(m['precision'][c]):>8}")
+    if "unknown_share" in m:
+        per = ", ".join(f"{c} {pct(v).strip()} %" for c, v in m["unknown_share_per_class"].items() if v is not None)
+        lines.append(f"rejected as unknown terrain {100 * m['unknown_share']:.1f} % of windows ({per})")
     if "train_time_s" in m:
         lines.append(f"train {m['train_time_s']:.1f} s, predict {m['predict_time_s']:.2f} s")
     return "\n".join(lines)

@@ -35,9 +35,13 @@ def add_parser(sub) -> None:
     tr = c.add_parser("train", help="train on all runs (grid search inside) → MODEL.npz + MODEL.json")
     common(tr)
     tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json are written)")
+    tr.add_argument("--reject", type=float, default=0.95, metavar="Q",
+                    help="reject option stored with the model: accept the share Q of known windows of new runs, "
+                         "flag the rest unknown (default 0.95; 0: none)")
     tr.set_defaults(func=cmd_train)
 
-    ev = c.add_parser("eval", help="evaluate a trained model on a dataset (same layout)")
+    ev = c.add_parser("eval", help="evaluate a trained model on a dataset (same layout; class folders the model "
+                                   "does not know are scored by its reject option)")
     ev.add_argument("model", metavar="MODEL", help="model written by `train` (.npz, .json or their stem)")
     ev.add_argument("data", metavar="DATA", help="dataset folder")
     ev.add_argument("--confusion", metavar="PNG", help="write the confusion matrix figure")
@@ -96,7 +100,7 @@ def _load(data, spec, **kw):
 
 def _summary(m, extra=None) -> dict:
     keys = ("accuracy", "balanced_accuracy", "weighted_accuracy", "window_accuracy", "recall", "tnr", "precision",
-            "confusion", "classes", "n_windows", "n_runs")
+            "confusion", "classes", "n_windows", "n_runs", "unknown_share", "unknown_share_per_class")
     return {k: m[k] for k in keys if k in m} | (extra or {})
 
 
@@ -144,6 +148,8 @@ def cmd_train(args) -> dict:
     out = Path(args.out)
     if not out.parent.exists():
         raise CLIError(f"{out.parent}: output folder does not exist")
+    if not (args.reject == 0 or 0.0 < args.reject < 1.0):                  # NaN fails too
+        raise CLIError(f"--reject must be 0 (none) or within (0, 1), got {args.reject:g}")
     data = _load(args.data, spec)
     if len(data.classes) < 2:
         raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
@@ -157,13 +163,25 @@ def cmd_train(args) -> dict:
         raise CLIError(str(e)) from None
     finally:
         prog.close()
+    reject_note = None
+    if args.reject:
+        try:
+            mdl = chain.with_reject(mdl, data, args.reject)
+        except ValueError as e:
+            reject_note = f"no reject option stored ({e})"
     t = time.perf_counter() - t0
     acc = float((chain.predict(mdl, data.F, data.groups, data.order) == data.y).mean())
     npz, js = model.save(mdl, out, dict(trained_on=str(args.data), n_windows=int(len(data.y)), n_runs=len(data.runs),
                                         train_time_s=t, training_accuracy=acc))
     print(f"classes {', '.join(data.classes)}; {len(data.channels)} channels; chosen {mdl.params}; training accuracy "
           f"{100 * acc:.1f} % ({t:.1f} s) → {npz}, {js}")
-    return dict(model=str(js), classes=data.classes, params=mdl.params, training_accuracy=acc,
+    if mdl.novelty is not None:
+        print(f"reject option: novelty score threshold {mdl.novelty.threshold:.4g} (rejects ≈ "
+              f"{100 * (1 - mdl.novelty.quantile):.0f} % of known windows of new runs; `eval` reports the unknown share)")
+    elif reject_note:
+        print(reject_note)
+    reject = None if mdl.novelty is None else dict(threshold=mdl.novelty.threshold, quantile=mdl.novelty.quantile)
+    return dict(model=str(js), classes=data.classes, params=mdl.params, training_accuracy=acc, reject=reject,
                 n_windows=int(len(data.y)), n_runs=len(data.runs), train_time_s=t)
 
 
@@ -178,23 +196,36 @@ def cmd_eval(args) -> dict:
     src = spec["source"]
     try:
         runs, classes = datasets.load_dataset(args.data, min_seconds=src["min_seconds"], too_short=src["too_short"])
-        unknown = [c for c in classes if c not in mdl.classes]
-        if unknown:
-            raise CLIError(f"{args.data}: class folder(s) {', '.join(unknown)} unknown to the model "
-                           f"(model classes: {', '.join(mdl.classes)})")
+        new = [c for c in classes if c not in mdl.classes]
+        if new and mdl.novelty is None:
+            raise CLIError(f"{args.data}: class folder(s) {', '.join(new)} unknown to the model "
+                           f"(model classes: {', '.join(mdl.classes)}), and the model has no reject option "
+                           "to test them with (train it with --reject)")
+        known_runs = [r for r in runs if r.label in mdl.classes]
+        new_runs = [r for r in runs if r.label in new]
         prog = Progress("features", len(runs))
-        data = chain.extract(spec, runs, mdl.classes, channels=mdl.channels, rate=mdl.rate,
-                             progress=lambda i, n: prog.update(i))
+        data = (chain.extract(spec, known_runs, mdl.classes, channels=mdl.channels, rate=mdl.rate,
+                              progress=lambda i, n: prog.update(i)) if known_runs else None)
+        data_new = (chain.extract(spec, new_runs, new, channels=mdl.channels, rate=mdl.rate,
+                                  progress=lambda i, n: prog.update(len(known_runs) + i)) if new_runs else None)
         prog.close()
     except datasets.DatasetError as e:
         raise CLIError(str(e)) from None
-    m = chain.evaluate(mdl, data)
-    t = m["predict_time_s"]
-    if args.confusion:
-        report.confusion_png(args.confusion, m["confusion"], m["classes"], f"{Path(args.data).name}: accuracy "
-                             f"{100 * m['accuracy']:.1f} %")
-    print(report.summary_text(m))
-    return _summary(m, dict(predict_time_s=t))
+    out = {}
+    if data is not None:
+        m = chain.evaluate(mdl, data)
+        if args.confusion:
+            report.confusion_png(args.confusion, m["confusion"], m["classes"], f"{Path(args.data).name}: accuracy "
+                                 f"{100 * m['accuracy']:.1f} %")
+        print(report.summary_text(m))
+        out = _summary(m, dict(predict_time_s=m["predict_time_s"]))
+    if data_new is not None:                       # terrain the model was not trained on: the reject option
+        share, per = chain.unknown_shares(mdl, data_new)
+        print(f"new terrain (not among the model's classes): {100 * share:.1f} % of {len(data_new.y)} windows "
+              f"rejected as unknown ({', '.join(f'{c} {100 * v:.1f} %' for c, v in per.items() if v is not None)})")
+        out.update(new_classes=new, new_unknown_share=share, new_unknown_share_per_class=per,
+                   new_n_windows=int(len(data_new.y)))
+    return out
 
 
 def cmd_novelty(args) -> dict:

@@ -107,12 +107,30 @@ def test_bad_input_exits_2(ds, capsys, tmp_path, argv, needle):
 
 
 def test_eval_rejects_unknown_classes(ds, capsys, tmp_path):
+    """Without a reject option, class folders the model does not know are an error; with it (the
+    default), their windows are scored as new terrain beside the known classes' metrics."""
     _, data, spec = ds
-    assert main(["classify", "proprio", "train", str(data), "--spec", str(spec), "--out", str(tmp_path / "m")]) == 0
-    other = write_dataset(tmp_path / "o", n_runs=1, seconds=4.0, classes=("grass", "mud"))
+    assert main(["classify", "proprio", "train", str(data), "--spec", str(spec), "--out", str(tmp_path / "m"),
+                 "--reject", "0"]) == 0
+    # mud: a fourth class of the generator (26 Hz, above the chain's 25 Hz band; motor current 1.6
+    # where the known classes have 1.0–1.4)
+    other = write_dataset(tmp_path / "o", n_runs=2, seconds=6.0, seed=4, classes=("grass", "gravel", "tile", "mud"))
     capsys.readouterr()
     assert main(["classify", "proprio", "eval", str(tmp_path / "m"), str(other)]) == 2
     assert "mud" in capsys.readouterr().err
+    assert main(["classify", "proprio", "train", str(data), "--spec", str(spec), "--out", str(tmp_path / "r"),
+                 "--json"]) == 0
+    t = last_json(capsys)
+    assert t["reject"]["quantile"] == 0.95 and t["reject"]["threshold"] > 0
+    assert main(["classify", "proprio", "eval", str(tmp_path / "r"), str(other), "--json"]) == 0
+    e = last_json(capsys)
+    assert e["new_classes"] == ["mud"] and e["new_unknown_share"] >= 0.8, e      # a terrain it never felt
+    assert e["unknown_share_per_class"]["grass"] <= 0.2 and e["recall"]["grass"] >= 0.9
+    from iartec_jax.classify import model as M
+    assert M.load(tmp_path / "r").novelty.threshold == pytest.approx(t["reject"]["threshold"])
+    assert main(["classify", "proprio", "train", str(data), "--out", str(tmp_path / "x"), "--reject", "1"]) == 2
+    assert "--reject must be 0 (none) or within (0, 1)" in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
 
 
 def test_help():
