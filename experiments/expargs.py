@@ -11,14 +11,18 @@ def parser(doc: str) -> argparse.ArgumentParser:
     return argparse.ArgumentParser(description=" ".join(doc.split("\n\n")[0].split()))
 
 
-def parse(ap: argparse.ArgumentParser, argv, out_default: str):
+def parse(ap: argparse.ArgumentParser, argv, out_default: str, check=None):
     """Add --out (default `out_default`) and --json, parse argv, create the output folder; returns
-    (args, out folder). An --out that names a file is an error before any work."""
+    (args, out folder). An --out that names a file is an error before any work, as is what
+    `check(args)` returns (an error message, or None), before the folder is made."""
     ap.add_argument("--out", default=out_default, help=f"output folder (default {out_default})")
     ap.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
     a = ap.parse_args(argv)
     out = Path(a.out)
     if out.exists() and not out.is_dir():
         ap.error(f"--out {out}: is a file (it names a folder)")
+    msg = check(a) if check else None
+    if msg:
+        ap.error(msg)
     out.mkdir(parents=True, exist_ok=True)
     return a, out
