@@ -37,7 +37,7 @@ def test_fit_recovers_known_parameters_from_noise_free_ptp_logs(transport):
         f = np.asarray(fit.forces(fit.model_params(p_true, case), case))
         logs.append(_log_from(tr, f))
     start = fit.encode(1.3e4, 0.0, 0.8, 2.5e3, 0.35, 0.015, 1e5, 5e7)
-    res = fit.fit(logs, shape, h=h, theta0=start, iters=40, stride=1, transport=transport)
+    res = fit.fit(logs, shape, h=h, theta0=start, iters=40 if transport is None else 15, stride=1, transport=transport)
     p = res.params
     assert p.get("transport") == transport
     for errs in res.errors.values():
@@ -46,7 +46,8 @@ def test_fit_recovers_known_parameters_from_noise_free_ptp_logs(transport):
         # with the pile the fit refits the logs but does not give the parameters back: φ shapes the
         # heap (it slumps at φ) as well as the shear, and LM stops in a valley (measured here: cost
         # 0.085 → 0.0034, fz 0.4 %, fx 3.4 %, n 1.094 for 1.05, tan φ 0.31 for 0.55, B 6.0e5 for
-        # 3e5) — an open identifiability question of the transport model, see the issue notes
+        # 3e5, with 40 iterations) — an open identifiability question of the transport model, see the
+        # issue notes; 15 iterations already refit the logs as asserted here
         assert res.history[-1] < 0.1 * res.history[0]
         assert all(errs["fx"] < 0.05 for errs in res.errors.values())
         return
