@@ -216,20 +216,21 @@ def _grid(spec):
     return g
 
 
-def fit_on(spec, F, y, params, groups=None, shape=()):
+def fit_on(spec, F, y, params, groups=None, shape=(), progress=None):
     """(normalisation or None, fitted estimator) of the chain's normaliser and estimator (SVM or
     CNN) on features F (N, D), labels y (N,), with the estimator parameters `params` (C, γ …).
     The CNN also takes the windows' run ids `groups` (its early-stopping split) and the features'
-    (C, F, T) `shape`."""
+    (C, F, T) `shape`; `progress(epoch, epochs)` follows its training."""
     norm = nodes.fit_normalization(F) if spec["nodes"].get("GaussianFeatureNormalization", 1) is not None else None
     Fn = np.asarray(nodes.normalize(norm, F)) if norm else F
     est = _estimator(spec, params, shape)
-    return norm, (est.fit(Fn, y, groups=groups) if "CNN" in spec["nodes"] else est.fit(Fn, y))
+    return norm, (est.fit(Fn, y, groups=groups, progress=progress) if "CNN" in spec["nodes"] else est.fit(Fn, y))
 
 
-def fit(spec, data: Data, idx=None) -> Model:
+def fit(spec, data: Data, idx=None, progress=None) -> Model:
     """Train on the windows `idx` (all by default): grid search by inner run-grouped CV when the spec
-    lists several C (γ) values, then a fit on all of them."""
+    lists several C (γ) values, then a fit on all of them (a CNN's epochs reported to
+    `progress(epoch, epochs)`)."""
     idx = np.arange(len(data.y)) if idx is None else np.asarray(idx)
     F, y, g = data.F[idx], data.y[idx], data.groups[idx]
     cv = spec["nodes"]["CrossValidationSplitter"]
@@ -240,7 +241,7 @@ def fit(spec, data: Data, idx=None) -> Model:
         return float(np.mean(est.predict(Ft) == y[te]))
 
     best, table = validate.grid_search(score, y, g, _grid(spec), cv["inner_splits"], cv["seed"])
-    norm, est = fit_on(spec, F, y, best, g, data.feature_shape)
+    norm, est = fit_on(spec, F, y, best, g, data.feature_shape, progress)
     if hasattr(est, "summary"):                       # the CNN: what its early stopping chose
         best = {**best, **est.summary()}
     return Model(spec, list(data.classes), list(data.channels), data.rate, norm, est, best, table, data.feature_names)

@@ -154,11 +154,13 @@ def cmd_train(args) -> dict:
     if len(data.classes) < 2:
         raise CLIError(f"{args.data}: need at least 2 classes, found {len(data.classes)}")
     t0 = time.perf_counter()
-    prog = Progress("training", 1)
+    cnn = spec["nodes"].get("CNN")
+    prog = Progress("training the CNN (epochs; early stopping may end it sooner)" if cnn else "training",
+                    cnn["epochs"] if cnn else 1)
     prog.update(0, f"{plural(len(data.y), 'window')} of {plural(len(data.runs), 'run')}, {data.F.shape[1]} features "
-                   "(parameter search, final fit)")
+                   + ("" if cnn else "(parameter search, final fit)"))
     try:
-        mdl = chain.fit(spec, data)
+        mdl = chain.fit(spec, data, progress=(lambda i, n: prog.update(i)) if cnn else None)
     except ValueError as e:
         raise CLIError(str(e)) from None
     finally:
