@@ -34,7 +34,8 @@ _FOOT_ACC = np.array([[sensors.channel_names().index(f"{leg}_foot_acc_{a}") for 
 @dataclass
 class CellObs:
     """A closed cell: (ix, iy), time span [s], contact samples, metrics, local class index (−1:
-    span too short to classify) and its confidence (softmax of the mean decision)."""
+    span too short to classify) and its confidence (softmax of the mean decision), and whether the
+    classifier's reject option flagged most of the span's windows as unknown terrain."""
 
     cell: tuple
     t0: float
@@ -43,6 +44,7 @@ class CellObs:
     metrics: dict
     local_class: int = -1
     local_confidence: float = 0.0
+    unknown: bool = False                  # the classifier's reject option called the terrain new
 
 
 @dataclass
@@ -110,16 +112,18 @@ def cell_metrics(log: dict, touches) -> tuple[dict, float, float]:
     return dict(sinkage=sink, slip=slip, vibration=vib, foot_vibration=fvib, energy_per_m=epm, time_in_cell=t1 - t0), t0, t1
 
 
-def classify_spans(model, log: dict, spans) -> list[tuple[int, float]]:
+def classify_spans(model, log: dict, spans, with_unknown: bool = False) -> list[tuple]:
     """[(class index, confidence)] of the proprioceptive classifier over each time span (t0, t1) [s]
     of the log (all spans' windows in one feature pass); (−1, 0) for a span shorter than the
     classifier's window. Confidence: softmax share of the class in the span's mean decision values
-    (one-vs-rest), or 1 for one-vs-one votes."""
-    from iartec_jax.classify import chain, datasets
+    (one-vs-rest), or 1 for one-vs-one votes. with_unknown: (class, confidence, unknown) triples,
+    unknown where the model's reject option (`chain.Model.novelty`) flags more than half of the
+    span's windows (False without one)."""
+    from iartec_jax.classify import chain, datasets, novelty
 
     t = np.asarray(log["t"])
     X = np.asarray(log["channels"])
-    out = [(-1, 0.0)] * len(spans)
+    out = [(-1, 0.0, False) if with_unknown else (-1, 0.0)] * len(spans)
     runs, which = [], []
     for i, (t0, t1) in enumerate(spans):
         m = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
@@ -134,13 +138,15 @@ def classify_spans(model, log: dict, spans) -> list[tuple[int, float]]:
     except (datasets.DatasetError, ValueError):
         return out
     dec = np.asarray(chain.decision(model, data.F))
+    nov = getattr(model, "novelty", None)
+    unk = np.asarray(novelty.is_unknown(nov, data.F)) if with_unknown and nov is not None else np.zeros(len(dec), bool)
     for g, i in enumerate(which):
         sel = data.groups == g
         if not sel.any():
             continue
         p = class_share(model, dec[sel].mean(0))
         k = int(np.argmax(p))
-        out[i] = (k, float(p[k]))
+        out[i] = (k, float(p[k]), bool(unk[sel].mean() > 0.5)) if with_unknown else (k, float(p[k]))
     return out
 
 
@@ -162,15 +168,15 @@ def class_share(model, d) -> np.ndarray:
 def observe(model, log: dict, closing, feet=None) -> list[CellObs]:
     """CellObs of the cells being closed (output of `update`): labelled by the per-foot models
     `feet` (`feet.FeetModel`) when given, else by the whole-body chain `model` over the cell's span
-    (None: unlabelled)."""
+    (None: unlabelled), whose reject option (if it has one) marks cells of unknown terrain."""
     from iartec_jax.mission import feet as feet_mod
 
     mets = [cell_metrics(log, touches) for _, touches in closing]
     if feet is not None:
-        labels = feet_mod.classify_cells(feet, log, [touches for _, touches in closing])
+        labels = [(c, p, False) for c, p in feet_mod.classify_cells(feet, log, [touches for _, touches in closing])]
     elif model is not None:
-        labels = classify_spans(model, log, [(t0, t1) for _, t0, t1 in mets])
+        labels = classify_spans(model, log, [(t0, t1) for _, t0, t1 in mets], with_unknown=True)
     else:
-        labels = [(-1, 0.0)] * len(mets)
-    return [CellObs(cell=key, t0=t0, t1=t1, n_contacts=len(touches), metrics=met, local_class=cls, local_confidence=conf)
-            for (key, touches), (met, t0, t1), (cls, conf) in zip(closing, mets, labels)]
+        labels = [(-1, 0.0, False)] * len(mets)
+    return [CellObs(cell=key, t0=t0, t1=t1, n_contacts=len(touches), metrics=met, local_class=cls, local_confidence=conf,
+                    unknown=unk) for (key, touches), (met, t0, t1), (cls, conf, unk) in zip(closing, mets, labels)]

@@ -79,7 +79,8 @@ class LoopConfig:
 @dataclass
 class RunTrace:
     """One run's record: the mission, seed, iARTEC flag, store run id, remote map, tracker, walked
-    log segments, planned paths (time, world points), closed cells, Λ used last."""
+    log segments, planned paths (time, world points), closed cells, Λ used last, and the cells
+    whose felt terrain the proprioceptive classifier's reject option called unknown."""
 
     mission: object
     seed: int
@@ -94,6 +95,7 @@ class RunTrace:
     J: np.ndarray | None = None
     T: np.ndarray | None = None
     done_t: float | None = None
+    felt_unknown: set = field(default_factory=set)    # cells (ix, iy) the reject option called new terrain
 
     def log(self) -> dict:
         return {k: np.concatenate([s[k] for s in self.segments]) for k in self.segments[0]} if self.segments else {}
@@ -246,6 +248,7 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
                 tr.lam, unseen = _lam_for(tr, store, vis, cfg, present)
                 lc = metric.cell_lambda(remote.distribution(tr.remote), tr.remote.weight, metric.lambda_vector(tr.lam, vis),
                                         cfg.min_weight)
+                lc = felt_unknown_lambda(lc, tr.felt_unknown)
                 if unseen is not None:
                     lc = np.where(np.isnan(lc), unseen, lc)
                 J = metric.lambda_cost(lc, m.unknown, g.cell, cfg.footprint)
@@ -283,6 +286,17 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
     return traces
 
 
+def felt_unknown_lambda(lam_cells, cells) -> np.ndarray:
+    """Λ per cell (H, W) with the cells (ix, iy) whose felt terrain was rejected as unknown set to
+    NaN, so the planner treats them by the mission's unknown-terrain strategy (`plan.mtcn`), as it
+    does cells the camera has not classified: what the feet found there is no terrain the robot
+    knows, whatever the camera made of it."""
+    lc = np.array(lam_cells, dtype=float, copy=True)
+    for ix, iy in cells:
+        lc[iy, ix] = np.nan
+    return lc
+
+
 def _feel(tr: RunTrace, models, cfg, store, g, true_names, vis, final: bool) -> None:
     """Local acquisition of one run: close the cells the feet have left, classify, associate, store."""
     lg = tr.log()
@@ -301,7 +315,9 @@ def _feel(tr: RunTrace, models, cfg, store, g, true_names, vis, final: bool) -> 
         rows.append(dict(cell=o.cell, xy=cc[iy, ix], true_class=true_names[iy, ix], obs=o, local_class=lc,
                          remote_class=rc, remote_confidence=float(tr.remote.weight[iy, ix]) if rc else None))
         tr.cells.append(dict(cell=o.cell, t0=o.t0, t1=o.t1, metrics=o.metrics, local_class=lc, remote_class=rc,
-                             true_class=true_names[iy, ix]))
+                             true_class=true_names[iy, ix], unknown=o.unknown))
+        if o.unknown:
+            tr.felt_unknown.add(tuple(o.cell))
     store.record(tr.run_id, world_key(tr.mission), local=rows)
 
 
@@ -324,4 +340,5 @@ def summarize(tr: RunTrace, cfg: LoopConfig, vis, better, wall_s: float) -> dict
     return dict(iartec=tr.iartec, seed=tr.seed, path_length_m=analysis.path_length(xy), fraction_on=fr,
                 route=analysis.route_of(fr, better), reached_goal=bool(final <= cfg.reach_tol), final_distance_m=final,
                 time_s=tr.done_t, wall_s=wall_s, cells_seen=seen, map_accuracy=acc, cells_felt=len(tr.cells),
-                local_accuracy=local_acc, remote_local_agreement=agree, mtcn={k: round(v, 4) for k, v in tr.lam.items()})
+                cells_felt_unknown=len(tr.felt_unknown), local_accuracy=local_acc, remote_local_agreement=agree,
+                mtcn={k: round(v, 4) for k, v in tr.lam.items()})

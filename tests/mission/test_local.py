@@ -69,3 +69,39 @@ def test_short_spans_are_not_classified():
         classes = ["tile"]
 
     assert local.classify_spans(FakeModel(), lg, [(0.0, 1.0)]) == [(-1, 0.0)]
+
+
+def _signal(kind, t, rng):
+    """body_acc_x, body_acc_y of a terrain: a (3 Hz, level 1), b (9 Hz, 1.5), new (18 Hz, 6)."""
+    f, a = {"a": (3.0, 1.0), "b": (9.0, 1.5), "new": (18.0, 6.0)}[kind]
+    x = a * np.sin(2 * np.pi * f * t + rng.uniform(0, 6)) + 0.2 * rng.standard_normal(len(t))
+    return np.c_[x, 0.5 * a + 0.1 * rng.standard_normal(len(t))]
+
+
+def test_the_reject_option_marks_cells_of_unknown_terrain():
+    """A whole-body model with a reject option: the span of a terrain it was trained on is labelled
+    and kept, the span of a new terrain is flagged unknown (CellObs.unknown), and the loop turns
+    such cells' Λ into NaN, the unknown-terrain strategy's input."""
+    from iartec_jax.classify import chain, datasets, spec as S
+    from iartec_jax.mission import loop
+
+    sp = S.parse_spec({"source": {"window": 1.0, "stride": 0.5},
+                       "node_chain": ["NaN2Number", {"ChannelNameSelector": {"include": ["body_acc_x", "body_acc_y"]}},
+                                      {"Statistical_Features": {"order": 2, "bands": 4}}, "GaussianFeatureNormalization",
+                                      {"SVM": {"C": [1.0]}}, {"DecisionSmoothing": {"windows": 1}}]})
+    rng = np.random.default_rng(1)
+    t = np.arange(400) / 50.0
+    runs = [datasets.Run(c, f"{c}{r}", ["synthetic"], t, _signal(c, t, rng), ["body_acc_x", "body_acc_y"])
+            for c in ("a", "b") for r in range(4)]
+    data = chain.extract(sp, runs, ["a", "b"])
+    model = chain.with_reject(chain.fit(sp, data), data, 0.95)
+    lg, _ = _log(S=400)
+    names = sensors.channel_names()
+    lg["channels"][:200, [names.index("body_acc_x"), names.index("body_acc_y")]] = _signal("b", t[:200], rng)
+    lg["channels"][200:, [names.index("body_acc_x"), names.index("body_acc_y")]] = _signal("new", t[200:], rng)
+    spans = [(lg["t"][0], lg["t"][199]), (lg["t"][200], lg["t"][399])]
+    (k0, p0, u0), (_, _, u1) = local.classify_spans(model, lg, spans, with_unknown=True)
+    assert model.classes[k0] == "b" and p0 > 0.5 and not u0 and u1
+    assert [len(x) for x in local.classify_spans(model, lg, spans)] == [2, 2]       # pairs without the flag
+    lc = loop.felt_unknown_lambda(np.ones((3, 4)), {(2, 1)})
+    assert np.isnan(lc[1, 2]) and np.isfinite(np.delete(lc.ravel(), 1 * 4 + 2)).all()
