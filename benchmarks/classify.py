@@ -66,13 +66,21 @@ def compare(name, ours, peer, data):
     return dict(ours_s=to, ours_first_s=cold, sklearn_s=tp, ours_acc=ao, sklearn_acc=ap, ratio=to / tp, gap=ao - ap)
 
 
-def real_split(root):
-    from iartec_jax.classify import chain, datasets, nodes, spec, validate
+def _fold0(root, name):
+    """The dataset's chain data under the built-in chain `name` and the first run-grouped fold."""
+    from iartec_jax.classify import chain, datasets, spec, validate
 
-    sp = spec.load_spec()
+    sp = spec.load_spec(name)
     runs, classes = datasets.load_dataset(root, min_seconds=sp["source"]["min_seconds"])
     d = chain.extract(sp, runs, classes)
     tr, te = validate.grouped_folds(d.y, d.groups, 5, 0)[0]
+    return sp, d, tr, te
+
+
+def real_split(root):
+    from iartec_jax.classify import nodes
+
+    _, d, tr, te = _fold0(root, "default")
     norm = nodes.fit_normalization(d.F[tr])
     Z = np.asarray(nodes.normalize(norm, d.F))
     return Z[tr], Z[te], d.y[tr], d.y[te]
@@ -81,12 +89,9 @@ def real_split(root):
 def cnn_split(root):
     """The built-in CNN chain on the same run-grouped split as `real_split`: training time [s]
     (first fit: compilation included), per-window accuracy, epochs run."""
-    from iartec_jax.classify import chain, datasets, spec, validate
+    from iartec_jax.classify import chain
 
-    sp = spec.load_spec("cnn")
-    runs, classes = datasets.load_dataset(root, min_seconds=sp["source"]["min_seconds"])
-    d = chain.extract(sp, runs, classes)
-    tr, te = validate.grouped_folds(d.y, d.groups, 5, 0)[0]
+    sp, d, tr, te = _fold0(root, "cnn")
     t = time.perf_counter()
     m = chain.fit(sp, d, tr)
     t_fit = time.perf_counter() - t

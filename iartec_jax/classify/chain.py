@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import jax
 import jax.numpy as jnp
@@ -197,13 +197,11 @@ def with_reject(model: Model, data: Data, quantile: float = 0.95) -> Model:
     windows of `data` (the model's training data): a density of its classes' features and the
     threshold that rejects 1 − quantile of the known windows of runs it has not seen (calibrated
     on the spec's run-grouped folds). ValueError where the runs cannot calibrate it."""
-    import dataclasses
-
     from iartec_jax.classify import novelty
 
     cv = model.spec["nodes"]["CrossValidationSplitter"]
     nov = novelty.fit(data.F, data.y, data.groups, quantile, cv["splits"], cv["seed"])
-    return dataclasses.replace(model, novelty=nov)
+    return replace(model, novelty=nov)
 
 
 def _grid(spec):

@@ -27,6 +27,7 @@ import optax
 from sklearn.base import BaseEstimator, ClassifierMixin
 
 from iartec_jax.batching import in_chunks
+from iartec_jax.classify import svm
 
 
 class Arch(NamedTuple):
@@ -138,10 +139,8 @@ def _pad(X, y, w, multiple: int):
 
 
 def balanced_weights(y, n_classes: int) -> np.ndarray:
-    """Row weights n/(K·n_c) (class-balanced; a class without rows gets none)."""
-    counts = np.bincount(y, minlength=n_classes).astype(np.float64)
-    cw = np.where(counts > 0, len(y) / (n_classes * np.maximum(counts, 1)), 0.0)
-    return cw[y].astype(np.float32)
+    """Row weights n/(K·n_c) (class-balanced, `svm.balanced_class_weights`)."""
+    return svm.balanced_class_weights(y, n_classes)[y].astype(np.float32)
 
 
 def train(arch: Arch, tr: Training, X, y, X_val=None, y_val=None, *, epochs: int = 60, patience: int = 8,

@@ -215,6 +215,13 @@ def _bucket(n: int) -> int:
     return -(-n // step) * step
 
 
+def balanced_class_weights(y, n_classes: int) -> np.ndarray:
+    """Per-class weights n/(K·n_c) of labels y (n,) in [0, K) (scikit-learn's "balanced"; a class
+    without samples gets 0). Shared by the SVMs (C per class) and the CNN (loss weight per row)."""
+    counts = np.bincount(y, minlength=n_classes).astype(np.float64)
+    return np.where(counts > 0, len(y) / (n_classes * np.maximum(counts, 1)), 0.0)
+
+
 class _Base(ClassifierMixin, BaseEstimator):
     """scikit-learn estimator plumbing shared by LinearSVM and KernelSVM."""
 
@@ -228,10 +235,7 @@ class _Base(ClassifierMixin, BaseEstimator):
         if len(self.classes_) < 2:
             raise ValueError(f"need at least 2 classes, got {len(self.classes_)}")
         self.n_features_in_ = X.shape[1]
-        cw = None
-        if self.class_weight == "balanced":
-            counts = np.bincount(yi, minlength=len(self.classes_))
-            cw = len(yi) / (len(self.classes_) * counts)
+        cw = balanced_class_weights(yi, len(self.classes_)) if self.class_weight == "balanced" else None
         sw = np.ones(len(yi), np.float32) if sample_weight is None else np.asarray(sample_weight, np.float32)
         if sw.shape != yi.shape or not np.all(np.isfinite(sw)) or np.any(sw < 0):
             raise ValueError("sample_weight must be (n,) finite and ≥ 0")
