@@ -64,6 +64,7 @@ check selout -- iartec classify proprio select emptydir --out selout
 check - -- iartec classify proprio novelty short
 check - -- iartec classify proprio novelty emptydir --quantile 2
 check model -- iartec classify proprio train short --reject 2 --out model
+check folder_out.json -- iartec classify proprio train short --out folder_out
 check selout -- iartec classify proprio select short --spec cnn --out selout
 check cvout -- iartec classify proprio cv short --protocol borealtc --out cvout
 check - -- iartec classify proprio cv short --out bad.csv

@@ -4,7 +4,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, add_cluster_args, check_output_folders, join_cluster, plural
+from iartec_jax.cli.common import (CLIError, Progress, add_cluster_args, check_output_folders, check_outputs, join_cluster,
+                                   plural)
 
 
 def add_parser(sub) -> None:
@@ -145,9 +146,8 @@ def cmd_train(args) -> dict:
     from iartec_jax.classify import chain, model
 
     spec = _spec(args)
+    check_outputs(out=args.out)
     out = Path(args.out)
-    if not out.parent.exists():
-        raise CLIError(f"{out.parent}: output folder does not exist")
     if not (args.reject == 0 or 0.0 < args.reject < 1.0):                  # NaN fails too
         raise CLIError(f"--reject must be 0 (none) or within (0, 1), got {args.reject:g}")
     data = _load(args.data, spec)
@@ -190,6 +190,7 @@ def cmd_train(args) -> dict:
 def cmd_eval(args) -> dict:
     from iartec_jax.classify import chain, datasets, model, report
 
+    check_outputs(confusion=args.confusion)
     try:
         mdl = model.load(args.model)
     except model.ModelError as e:

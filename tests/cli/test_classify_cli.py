@@ -95,6 +95,7 @@ def test_cnn_spec_train_and_eval(ds, capsys, tmp_path):
 @pytest.mark.parametrize("argv,needle", [
     (["cv", "NOPE"], "not a folder"),
     (["select", "{data}", "--spec", "cnn"], "needs a chain with the SVM node"),
+    (["train", "{data}", "--out", "{root}"], "is a folder (it names a file)"),
     (["cv", "{data}", "--spec", "{root}/missing.yaml"], "cannot read"),
     (["eval", "{root}/nomodel", "{data}"], "cannot read model metadata"),
     (["select", "{data}", "--windows", "a,b"], "--windows"),
