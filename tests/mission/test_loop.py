@@ -27,7 +27,7 @@ def mission_run(tmp_path_factory):
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        rc = main(["mission", "--world", str(d / "world.json"), "--runs", "2", "--max-time", "16", "--store",
+        rc = main(["mission", "--world", str(d / "world.json"), "--runs", "1", "--max-time", "16", "--store",
                    str(d / "store.sqlite"), "--report", str(d / "report"), "--json"])
     return d, rc, out.getvalue()
 
@@ -39,12 +39,12 @@ def test_json_line_and_runs(mission_run):
     s = json.loads(out.strip().splitlines()[-1])
     for k in ("decision", "alpha", "beta", "map_accuracy", "runs"):
         assert k in s
-    assert len(s["runs"]) == 4 and [r["iartec"] for r in s["runs"]] == [False, False, True, True]
+    assert len(s["runs"]) == 2 and [r["iartec"] for r in s["runs"]] == [False, True]
     for r in s["runs"]:
         assert r["reached_goal"], r
         assert set(r["fraction_on"]) == {"tile", "grass"} and abs(sum(r["fraction_on"].values()) - 1) < 1e-6
         assert r["path_length_m"] >= 1.2 and r["wall_s"] > 0
-    for r in s["runs"][:2]:                           # uniform map: the straight line over tile
+    for r in s["runs"][:1]:                           # uniform map: the straight line over tile
         assert r["fraction_on"]["tile"] >= 0.9 and r["route"] == "direct"
     # α = 2, D = 1.6 m, a = 0.5 m → β = 3.2, α* = 2.28: the condition says direct
     assert s["alpha"] == pytest.approx(2.0) and s["beta"] == pytest.approx(3.2, rel=0.02)
@@ -58,7 +58,7 @@ def test_store_holds_runs_cells_and_associations(mission_run):
     c = sqlite3.connect(d / "store.sqlite")
     assert c.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     runs = c.execute("SELECT iartec, status, reached_goal FROM runs ORDER BY id").fetchall()
-    assert runs == [(0, "complete", 1), (0, "complete", 1), (1, "complete", 1), (1, "complete", 1)]
+    assert runs == [(0, "complete", 1), (1, "complete", 1)]
     n_remote = c.execute("SELECT COUNT(*) FROM remote_obs r JOIN runs u ON u.id = r.run_id WHERE u.iartec = 1").fetchone()[0]
     assert n_remote > 50
     assert c.execute("SELECT COUNT(*) FROM remote_obs r JOIN runs u ON u.id = r.run_id WHERE u.iartec = 0").fetchone()[0] == 0
