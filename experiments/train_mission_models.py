@@ -10,9 +10,15 @@
   channels, and one per leg on that leg's channels in one-gait-cycle windows (`mission.feet`),
   trained on closed-loop practice walks (`mission.practice`: the loop's path follower on random
   paths over worlds of patches of the classes, at the loop's rate and speed); walk-grouped
-  cross-validation accuracy per window recorded.
+  cross-validation accuracy per window recorded. With --reject Q the per-leg models carry the
+  reject option (`chain.with_reject`, calibrated on walks the model has not seen), so the loop
+  marks cells of terrain none of them was trained on ("felt unknown"); its rates with each class
+  left out of training in turn are then measured and recorded (`felt_unknown.py` measures it on
+  terrains outside the training set). The shipped models carry none (README: on the mission's
+  own walks it still rejects a third of the known cells). The whole-body model never does (its
+  density over 3800 features would be a 58 MB matrix).
 Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12] [--seconds 30]
-       [--views-per-photo 8] [--skip-visual] [--skip-proprio] [--json]
+       [--views-per-photo 8] [--reject Q] [--skip-visual] [--skip-proprio] [--json]
 """
 from __future__ import annotations
 
@@ -107,7 +113,7 @@ def _shrink(img, side: int = 256):
     return cv2.resize(img, (side, side), interpolation=cv2.INTER_AREA) if s > side else img
 
 
-def train_proprio(out, walks_per_class, seconds, seed=0) -> dict:
+def train_proprio(out, walks_per_class, seconds, seed=0, reject=None) -> dict:
     """Whole-body and per-foot models on closed-loop practice walks over patch worlds (`mission.practice`)."""
     from iartec_jax.classify import chain, model, spec as cspec
     from iartec_jax.mission import feet, practice
@@ -131,6 +137,8 @@ def train_proprio(out, walks_per_class, seconds, seed=0) -> dict:
     print(f"proprio (whole body, all feet on one class): walk-grouped CV accuracy per window "
           f"{100 * cv['window_accuracy']:.1f} %, "
           f"smoothed {100 * cv['accuracy']:.1f} % (balanced {100 * cv['balanced_accuracy']:.1f} %)", flush=True)
+    # no reject option on the whole-body model: its density over 3800 features would be a 58 MB
+    # precision matrix; the mission labels cells with the per-leg models (600 features each)
     mdl = chain.fit(spec, data)
     base = dict(trained_by="experiments/train_mission_models.py", practice_walks=n, seconds=seconds,
                 log_rate=MISSION_RATE, terrains=list(MISSION_TERRAINS), seed=seed, foot_time_share=share,
@@ -148,10 +156,35 @@ def train_proprio(out, walks_per_class, seconds, seed=0) -> dict:
     # whole-body search above is flat from C = 0.003 up
     fspec["nodes"]["SVM"]["C"] = list(FEET_C)
     fspec["nodes"]["CrossValidationSplitter"]["inner_splits"] = 3
-    fm, legcv = feet.fit(fspec, walks, classes, progress=leg_done)
+    fm, legcv = feet.fit(fspec, walks, classes, progress=leg_done, reject=reject)
     leg_acc = {leg: float(c["window_accuracy"]) for leg, c in legcv.items()}
-    feet.save(fm, out / "feet", dict(base, cv_window_accuracy=leg_acc))
-    return dict(prov, feet_cv_window_accuracy=leg_acc)
+    extra = dict(cv_window_accuracy=leg_acc)
+    if reject is not None:
+        extra.update(reject_quantile=reject, held_out_terrain=feet_novelty(fspec, walks, classes, reject))
+    feet.save(fm, out / "feet", dict(base, **extra))
+    return dict(prov, **{f"feet_{k}": v for k, v in extra.items()})
+
+
+def feet_novelty(fspec, walks, classes, reject) -> dict:
+    """Per leg, each terrain left out of training in turn (`novelty.leave_class_out`, grouped by
+    one-class stretch: stretches of one walk may fall on both sides, so the known-terrain rate is
+    if anything low): the share of its windows the reject option calls unknown and that of the
+    known terrains' windows of unseen stretches; printed and returned."""
+    from iartec_jax.classify import chain, novelty
+    from iartec_jax.mission import feet, practice
+    from iartec_jax.sim.crex import LEG_NAMES
+
+    res = {}
+    for i, leg in enumerate(LEG_NAMES):
+        sp = feet.leg_spec(fspec, leg)
+        data = chain.extract(sp, practice.leg_runs(walks, i, feet.WINDOW), list(classes))
+        r = novelty.leave_class_out(data.F, data.y, data.groups, list(classes), reject)
+        res[leg] = dict(true_unknown=r["mean_true_unknown"], false_unknown=r["mean_false_unknown"], auroc=r["mean_auroc"],
+                        per_class={c: v["true_unknown"] for c, v in r["per_class"].items()})
+        print(f"feet: {leg} held-out terrain called unknown {100 * r['mean_true_unknown']:.1f} % "
+              f"(" + ", ".join(f"{c} {100 * v['true_unknown']:.0f}" for c, v in r["per_class"].items())
+              + f" %), known terrain {100 * r['mean_false_unknown']:.1f} %, AUROC {r['mean_auroc']:.3f}", flush=True)
+    return res
 
 
 def _at_least(lo, kind):
@@ -171,12 +204,27 @@ def _at_least(lo, kind):
     return conv
 
 
+def _quantile(v):
+    import argparse
+
+    try:
+        q = float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {v!r}") from None
+    if not 0.0 < q < 1.0:
+        raise argparse.ArgumentTypeError(f"must lie strictly between 0 and 1, got {v}")
+    return q
+
+
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
     ap.add_argument("--walks-per-class", type=_at_least(1, int), default=12)
     ap.add_argument("--seconds", type=_at_least(2.0, float), default=30.0, help="length of each practice walk [s] (≥ 2)")
     ap.add_argument("--views-per-photo", type=_at_least(1, int), default=8)
+    ap.add_argument("--reject", type=_quantile, default=None,
+                    help="give the per-leg models a reject option of this quantile (the share of known-terrain "
+                         "windows it accepts, 0 < q < 1); default none (the shipped models: see the README)")
     ap.add_argument("--skip-visual", action="store_true")
     ap.add_argument("--skip-proprio", action="store_true")
     a, out = expargs.parse(ap, argv, str(ROOT / "iartec_jax" / "data" / "models"))
@@ -184,7 +232,7 @@ def main(argv=None):
     if not a.skip_visual:
         res["visual"] = train_visual(a.photos, out, a.views_per_photo)
     if not a.skip_proprio:
-        res["proprio"] = train_proprio(out, a.walks_per_class, a.seconds)
+        res["proprio"] = train_proprio(out, a.walks_per_class, a.seconds, reject=a.reject)
     if a.json:
         print(json.dumps(res, separators=(",", ":")))
     return res

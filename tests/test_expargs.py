@@ -18,3 +18,14 @@ def test_parser_and_output_folder(tmp_path, capsys):
     with pytest.raises(SystemExit):
         expargs.parse(expargs.parser("d"), ["--out", str(tmp_path / "f")], "x_out")
     assert "is a file" in capsys.readouterr().err
+
+
+def test_felt_unknown_checks_its_inputs_before_the_output_folder(tmp_path, capsys):
+    import felt_unknown
+
+    for argv, msg in ((["--feet", str(tmp_path / "nosuch")], "no per-leg model files"),
+                      (["--feet", str(tmp_path), "--new", "snow,mud"], "unknown terrain(s) mud")):
+        with pytest.raises(SystemExit) as e:
+            felt_unknown.main([*argv, "--out", str(tmp_path / "out")])
+        assert e.value.code == 2 and msg in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

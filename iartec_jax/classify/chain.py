@@ -192,15 +192,16 @@ class Model:
     novelty: object = None                  # the reject option (classify.novelty.Novelty) or None
 
 
-def with_reject(model: Model, data: Data, quantile: float = 0.95) -> Model:
+def with_reject(model: Model, data: Data, quantile: float = 0.95, folds=None) -> Model:
     """The model with a reject option ("unknown terrain", `classify.novelty`) fitted on the
     windows of `data` (the model's training data): a density of its classes' features and the
     threshold that rejects 1 − quantile of the known windows of runs it has not seen (calibrated
-    on the spec's run-grouped folds). ValueError where the runs cannot calibrate it."""
+    on the spec's run-grouped folds, or on `folds` [(train, test) window indices], e.g. folds by
+    the walk several runs were cut from). ValueError where the runs cannot calibrate it."""
     from iartec_jax.classify import novelty
 
     cv = model.spec["nodes"]["CrossValidationSplitter"]
-    nov = novelty.fit(data.F, data.y, data.groups, quantile, cv["splits"], cv["seed"])
+    nov = novelty.fit(data.F, data.y, data.groups, quantile, cv["splits"], cv["seed"], fold_list=folds)
     return replace(model, novelty=nov)
 
 

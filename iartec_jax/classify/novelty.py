@@ -106,11 +106,13 @@ def is_unknown(nov: Novelty, F):
     return score(nov.density, F) > nov.threshold
 
 
-def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mask=None) -> Novelty:
+def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mask=None, fold_list=None) -> Novelty:
     """The reject option of windows F (n, D) with labels y (n,) (ints ≥ 0) and run ids groups (n,),
     using the windows where `mask` (n,) is true (default all): their density, and as threshold the
     `quantile` of their out-of-run scores (each run-grouped fold scored by a density of the
-    others; a fold that holds every run of a class is skipped)."""
+    others; a fold that holds every run of a class is skipped). `fold_list` [(train, test)
+    window indices] replaces the run-grouped folds (e.g. folds by the walk several runs were cut
+    from; without a mask)."""
     if not 0.0 < quantile < 1.0:
         raise ValueError(f"quantile must be within (0, 1), got {quantile}")
     y, groups = np.asarray(y), np.asarray(groups)
@@ -122,7 +124,10 @@ def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mas
     K = int(y.max()) + 1
     n_present = len(np.unique(y[idx]))
     held = []
-    for tr, te in validate.grouped_folds(y[idx], groups[idx], folds, seed):
+    if fold_list is not None and mask is not None:
+        raise ValueError("novelty: give a mask or fold_list, not both")
+    split = validate.grouped_folds(y[idx], groups[idx], folds, seed) if fold_list is None else fold_list
+    for tr, te in split:
         if len(np.unique(y[idx[tr]])) < n_present:
             continue
         w = np.zeros(len(y), np.float32)

@@ -146,6 +146,8 @@ def _print(s):
     for i, r in enumerate(s["runs"]):
         fr = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["fraction_on"].items())
         extra = f", map accuracy {100 * r['map_accuracy']:.0f} %" if r.get("map_accuracy") is not None else ""
+        if r.get("cells_felt_unknown"):
+            extra += f", {r['cells_felt_unknown']} of {r['cells_felt']} felt cells unknown terrain"
         print(f"run {i} ({'with' if r['iartec'] else 'without'} iARTEC): {r['path_length_m']:.2f} m walked ({fr}), "
               f"{r['route']} route, goal {'reached' if r['reached_goal'] else 'NOT reached'} "
               f"({r['final_distance_m']:.2f} m){extra}")

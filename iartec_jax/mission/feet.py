@@ -50,11 +50,15 @@ def leg_spec(spec: dict, leg: str, window: float = WINDOW) -> dict:
     return s
 
 
-def fit(spec: dict, walks, classes, window: float = WINDOW, cross_validate: bool = True, progress=None):
+def fit(spec: dict, walks, classes, window: float = WINDOW, cross_validate: bool = True, progress=None,
+        reject: float | None = None):
     """(FeetModel, {leg: cross-validation summary or None}): one chain per leg, trained on the
     stretches of the practice walks (`practice.PracticeWalk`) in which that leg's foot stays on one
     class (`practice.leg_runs`); with cross_validate, walk-grouped CV first (the stretches of one
-    walk never on both sides; the inner grid search groups by stretch)."""
+    walk never on both sides; the inner grid search groups by stretch). reject (a quantile in
+    (0, 1)): each leg's model gets the reject option of `chain.with_reject`, its threshold
+    calibrated on walks it has not seen (walk-grouped folds), so that about 1 − reject of a known
+    terrain's windows are called unknown."""
     legs, cvs = [], {}
     for i, leg in enumerate(LEG_NAMES):
         sp = leg_spec(spec, leg, window)
@@ -63,7 +67,8 @@ def fit(spec: dict, walks, classes, window: float = WINDOW, cross_validate: bool
         cv = sp["nodes"]["CrossValidationSplitter"]
         folds = practice.window_folds(data, practice.walk_folds(runs, cv["splits"], cv["seed"]))
         cvs[leg] = chain.cross_validate(sp, data, folds=folds) if cross_validate else None
-        legs.append(chain.fit(sp, data))
+        m = chain.fit(sp, data)
+        legs.append(m if reject is None else chain.with_reject(m, data, reject, folds))
         if progress:
             progress(i + 1, len(LEG_NAMES), leg, cvs[leg])
     return FeetModel(tuple(legs)), cvs
@@ -114,12 +119,18 @@ def stance_windows(touches, n_samples: int, length: int) -> list[tuple[int, int]
     return out
 
 
-def classify_cells(fm: FeetModel, log: dict, touch_lists) -> list[tuple[int, float]]:
+def classify_cells(fm: FeetModel, log: dict, touch_lists, with_unknown: bool = False) -> list[tuple]:
     """[(class index, confidence)] per cell from its contact samples (touch_lists[i] = [(sample,
-    foot)] in the run's log: t (S,) [s], channels (S, 215)); (−1, 0) where no window fits."""
+    foot)] in the run's log: t (S,) [s], channels (S, 215)); (−1, 0) where no window fits.
+    with_unknown: (class, confidence, unknown) triples, unknown where the legs' reject options
+    (`chain.Model.novelty`) flag more than half of the cell's stance windows (False for a leg
+    model without one)."""
+    from iartec_jax.classify import novelty
+
     t = np.asarray(log["t"])
     X = np.asarray(log["channels"])
-    out = [(-1, 0.0)] * len(touch_lists)
+    none = (-1, 0.0, False) if with_unknown else (-1, 0.0)
+    out = [none] * len(touch_lists)
     if len(t) < 2:
         return out
     rate = float(f"{1.0 / float(np.median(np.diff(t))):.4g}")     # nominal log rate [Hz]
@@ -129,6 +140,7 @@ def classify_cells(fm: FeetModel, log: dict, touch_lists) -> list[tuple[int, flo
         for f, lo in stance_windows(touches, len(t), _length(fm.legs[0], rate)):
             per_leg.setdefault(f, []).append((i, lo))
     shares = [[] for _ in touch_lists]
+    flags = [[] for _ in touch_lists]
     for f, items in per_leg.items():
         m = fm.legs[f]
         L = _length(m, rate)
@@ -140,13 +152,16 @@ def classify_cells(fm: FeetModel, log: dict, touch_lists) -> list[tuple[int, flo
         except datasets.DatasetError:
             continue
         dec = np.asarray(chain.decision(m, data.F), np.float64)
+        unk = (np.asarray(novelty.is_unknown(m.novelty, data.F)) if with_unknown and m.novelty is not None
+               else np.zeros(len(dec), bool))
         for row, g in enumerate(data.groups):
             shares[items[int(g)][0]].append(local.class_share(m, dec[row]))
+            flags[items[int(g)][0]].append(bool(unk[row]))
     for i, sh in enumerate(shares):
         if sh:
             p = np.mean(sh, axis=0)
             k = int(np.argmax(p))
-            out[i] = (k, float(p[k]))
+            out[i] = (k, float(p[k]), bool(np.mean(flags[i]) > 0.5)) if with_unknown else (k, float(p[k]))
     return out
 
 

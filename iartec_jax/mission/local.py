@@ -168,12 +168,12 @@ def class_share(model, d) -> np.ndarray:
 def observe(model, log: dict, closing, feet=None) -> list[CellObs]:
     """CellObs of the cells being closed (output of `update`): labelled by the per-foot models
     `feet` (`feet.FeetModel`) when given, else by the whole-body chain `model` over the cell's span
-    (None: unlabelled), whose reject option (if it has one) marks cells of unknown terrain."""
+    (None: unlabelled); their reject options (where they have them) mark cells of unknown terrain."""
     from iartec_jax.mission import feet as feet_mod
 
     mets = [cell_metrics(log, touches) for _, touches in closing]
     if feet is not None:
-        labels = [(c, p, False) for c, p in feet_mod.classify_cells(feet, log, [touches for _, touches in closing])]
+        labels = feet_mod.classify_cells(feet, log, [touches for _, touches in closing], with_unknown=True)
     elif model is not None:
         labels = classify_spans(model, log, [(t0, t1) for _, t0, t1 in mets], with_unknown=True)
     else:

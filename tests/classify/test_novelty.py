@@ -80,6 +80,14 @@ def test_calibrated_on_unseen_runs_and_a_distant_class_is_rejected():
     rejected = np.asarray(novelty.is_unknown(nov, F2))
     assert 0.0 < rejected[y2 < 4].mean() < 0.15                                 # about 1 − q of known windows
     assert rejected[y2 == 4].mean() > 0.95
+    # the same folds given explicitly (as the mission's per-leg models give folds by walk): the same threshold
+    from iartec_jax.classify import validate
+
+    folds = validate.grouped_folds(y[known], g[known], 5, 0)
+    nov2 = novelty.fit(F[known], y[known], g[known], quantile=0.95, fold_list=folds)
+    assert nov2.threshold == pytest.approx(nov.threshold, rel=1e-6)
+    with pytest.raises(ValueError, match="mask or fold_list"):
+        novelty.fit(F, y, g, mask=known, fold_list=folds)
     r = novelty.leave_class_out(F, y, g, ["a", "b", "c", "d", "far"])
     assert r["per_class"]["far"]["true_unknown"] > 0.95 and r["per_class"]["far"]["auroc"] > 0.99
     assert r["mean_false_unknown"] < 0.15 and set(r["per_class"]) == {"a", "b", "c", "d", "far"}

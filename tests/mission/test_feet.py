@@ -19,6 +19,8 @@ def _signal(rng, n, cls):
     t = np.arange(n) / RATE
     if cls == "soft":
         return np.sin(2 * np.pi * 1.0 * t + rng.uniform(0, 6)) + 0.3 * rng.normal(size=n)
+    if cls == "new":                                  # a ground no model was trained on: a large slow heave
+        return 8.0 + 6.0 * np.sin(2 * np.pi * 0.3 * t + rng.uniform(0, 6)) + 0.3 * rng.normal(size=n)
     return 2.5 * np.sin(2 * np.pi * 9.0 * t + rng.uniform(0, 6)) + 0.3 * rng.normal(size=n)
 
 
@@ -125,6 +127,31 @@ def test_model_folder_round_trip_and_errors(fm, tmp_path):
         (tmp_path / "g" / f"rf{ext}").write_bytes((tmp_path / "g" / f"lf{ext}").read_bytes())
     with pytest.raises(cmodel.ModelError, match="rf.json.*not the rf leg"):
         feet.load(tmp_path / "g")
+
+
+def test_reject_option_marks_cells_of_ground_no_leg_was_trained_on(tmp_path):
+    rng = np.random.default_rng(4)
+    walks = [_walk(rng, i, 300, [c] * 6) for i, c in enumerate(["soft", "hard"] * 4)]
+    spec = cspec.load_spec(None)
+    spec["nodes"]["SVM"]["C"] = [0.1]
+    spec["nodes"]["CrossValidationSplitter"]["inner_splits"] = 2
+    spec["nodes"]["CrossValidationSplitter"]["splits"] = 4
+    fm, _ = feet.fit(spec, walks, CLASSES, cross_validate=False, reject=0.9)
+    assert all(m.novelty is not None and m.novelty.quantile == 0.9 for m in fm.legs)
+    feet.save(fm, tmp_path / "f")
+    back = feet.load(tmp_path / "f")                               # the reject option travels with the files
+    # left feet on new ground, right feet on hard ground, at the same time
+    t, X = _log(rng, 400, ["new"] * 3 + ["hard"] * 3)
+    left = [(s, f) for s in range(100, 130) for f in (0, 1)]
+    right = [(s, f) for s in range(100, 130) for f in (3, 5)]
+    for m in (fm, back):
+        (_, _, ul), (kr, _, ur) = feet.classify_cells(m, dict(t=t, channels=X), [left, right], with_unknown=True)
+        assert ul and not ur and m.classes[kr] == "hard"
+    # without with_unknown the pairs of before; a leg model without a reject option never says unknown
+    assert len(feet.classify_cells(fm, dict(t=t, channels=X), [left])[0]) == 2
+    plain = feet.FeetModel(tuple(m.__class__(**{**m.__dict__, "novelty": None}) for m in fm.legs))
+    assert feet.classify_cells(plain, dict(t=t, channels=X), [left], with_unknown=True)[0][2] is False
+    assert feet.classify_cells(fm, dict(t=t[:30], channels=X[:30]), [[(5, 0)]], with_unknown=True) == [(-1, 0.0, False)]
 
 
 def test_class_share_is_the_softmax_or_the_vote():
