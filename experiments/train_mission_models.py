@@ -18,7 +18,7 @@
   own walks it still rejects a third of the known cells). The whole-body model never does (its
   density over 3800 features would be a 58 MB matrix).
 Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12] [--seconds 30]
-       [--views-per-photo 8] [--reject Q] [--skip-visual] [--skip-proprio] [--json]
+       [--views-per-photo 8] [--reject Q] [--turn 0.5] [--skip-visual] [--skip-proprio] [--json]
 """
 from __future__ import annotations
 
@@ -113,14 +113,14 @@ def _shrink(img, side: int = 256):
     return cv2.resize(img, (side, side), interpolation=cv2.INTER_AREA) if s > side else img
 
 
-def train_proprio(out, walks_per_class, seconds, seed=0, reject=None) -> dict:
+def train_proprio(out, walks_per_class, seconds, seed=0, reject=None, turn=0.5) -> dict:
     """Whole-body and per-foot models on closed-loop practice walks over patch worlds (`mission.practice`)."""
     from iartec_jax.classify import chain, model, spec as cspec
     from iartec_jax.mission import feet, practice
 
     t0 = time.perf_counter()
     n = walks_per_class * len(MISSION_TERRAINS)
-    walks = practice.practice_walks(MISSION_TERRAINS, walks=n, seconds=seconds, seed=seed,
+    walks = practice.practice_walks(MISSION_TERRAINS, walks=n, seconds=seconds, seed=seed, turn=turn,
                                     progress=lambda i, k: print(f"  practice walks {i}/{k}", file=sys.stderr, flush=True))
     fc = np.concatenate([w.foot_class for w in walks])
     share = {c: float(np.mean(fc == i)) for i, c in enumerate(walks[0].names)}
@@ -141,7 +141,7 @@ def train_proprio(out, walks_per_class, seconds, seed=0, reject=None) -> dict:
     # precision matrix; the mission labels cells with the per-leg models (600 features each)
     mdl = chain.fit(spec, data)
     base = dict(trained_by="experiments/train_mission_models.py", practice_walks=n, seconds=seconds,
-                log_rate=MISSION_RATE, terrains=list(MISSION_TERRAINS), seed=seed, foot_time_share=share,
+                log_rate=MISSION_RATE, terrains=list(MISSION_TERRAINS), seed=seed, turn=turn, foot_time_share=share,
                 walks="closed-loop practice walks over patch worlds (iartec_jax.mission.practice), mission LoopConfig defaults")
     prov = dict(base, cv_accuracy=float(cv["accuracy"]), cv_window_accuracy=float(cv["window_accuracy"]),
                 cv_balanced_accuracy=float(cv["balanced_accuracy"]))
@@ -225,6 +225,8 @@ def main(argv=None):
     ap.add_argument("--reject", type=_quantile, default=None,
                     help="give the per-leg models a reject option of this quantile (the share of known-terrain "
                          "windows it accepts, 0 < q < 1); default none (the shipped models: see the README)")
+    ap.add_argument("--turn", type=_at_least(0.0, float), default=0.5,
+                    help="heading step of the practice paths per waypoint [rad] (mission.practice; default 0.5)")
     ap.add_argument("--skip-visual", action="store_true")
     ap.add_argument("--skip-proprio", action="store_true")
     a, out = expargs.parse(ap, argv, str(ROOT / "iartec_jax" / "data" / "models"))
@@ -232,7 +234,7 @@ def main(argv=None):
     if not a.skip_visual:
         res["visual"] = train_visual(a.photos, out, a.views_per_photo)
     if not a.skip_proprio:
-        res["proprio"] = train_proprio(out, a.walks_per_class, a.seconds, reject=a.reject)
+        res["proprio"] = train_proprio(out, a.walks_per_class, a.seconds, reject=a.reject, turn=a.turn)
     if a.json:
         print(json.dumps(res, separators=(",", ":")))
     return res
