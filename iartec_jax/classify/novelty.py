@@ -115,6 +115,8 @@ def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mas
     from; without a mask)."""
     if not 0.0 < quantile < 1.0:
         raise ValueError(f"quantile must be within (0, 1), got {quantile}")
+    if fold_list is not None and mask is not None:
+        raise ValueError("novelty: give a mask or fold_list, not both")
     y, groups = np.asarray(y), np.asarray(groups)
     idx = np.arange(len(y)) if mask is None else np.flatnonzero(mask)
     bad = ~np.isfinite(np.asarray(F, np.float32)[idx]).all(axis=1)
@@ -124,8 +126,6 @@ def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mas
     K = int(y.max()) + 1
     n_present = len(np.unique(y[idx]))
     held = []
-    if fold_list is not None and mask is not None:
-        raise ValueError("novelty: give a mask or fold_list, not both")
     split = validate.grouped_folds(y[idx], groups[idx], folds, seed) if fold_list is None else fold_list
     for tr, te in split:
         if len(np.unique(y[idx[tr]])) < n_present:

@@ -161,7 +161,7 @@ def classify_cells(fm: FeetModel, log: dict, touch_lists, with_unknown: bool = F
         if sh:
             p = np.mean(sh, axis=0)
             k = int(np.argmax(p))
-            out[i] = (k, float(p[k]), bool(np.mean(flags[i]) > 0.5)) if with_unknown else (k, float(p[k]))
+            out[i] = (k, float(p[k]), local.mostly_unknown(flags[i])) if with_unknown else (k, float(p[k]))
     return out
 
 

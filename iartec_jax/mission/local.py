@@ -146,8 +146,13 @@ def classify_spans(model, log: dict, spans, with_unknown: bool = False) -> list[
             continue
         p = class_share(model, dec[sel].mean(0))
         k = int(np.argmax(p))
-        out[i] = (k, float(p[k]), bool(unk[sel].mean() > 0.5)) if with_unknown else (k, float(p[k]))
+        out[i] = (k, float(p[k]), mostly_unknown(unk[sel])) if with_unknown else (k, float(p[k]))
     return out
+
+
+def mostly_unknown(flags) -> bool:
+    """A cell's terrain is unknown when the reject option flagged more than half of its windows."""
+    return bool(np.mean(flags) > 0.5)
 
 
 def class_share(model, d) -> np.ndarray:
