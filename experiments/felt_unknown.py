@@ -55,6 +55,12 @@ def main(argv=None):
             return f"--new: unknown terrain(s) {', '.join(bad) or '(none)'} (built-in: {', '.join(world.TERRAINS)})"
         if not (Path(a.feet) / "lf.json").is_file():
             return f"--feet {a.feet}: no per-leg model files (lf.json …) there"
+        try:
+            legs = feet.load(a.feet).legs
+        except Exception as e:                       # the model reader's error names the file
+            return f"--feet {a.feet}: {e}"
+        if any(c.novelty is None for c in legs):
+            return f"--feet {a.feet}: the per-leg models carry no reject option (train them with --reject Q)"
         if a.walks < 1 or not a.seconds >= 2.0:
             return "--walks must be ≥ 1 and --seconds ≥ 2"
         return None
@@ -62,8 +68,6 @@ def main(argv=None):
     a, out = expargs.parse(ap, argv, "experiments/results/felt_unknown", check)
     m = models.load_models(feet=a.feet)
     known = tuple(m.feet.classes)
-    if any(c.novelty is None for c in m.feet.legs):
-        raise SystemExit(f"{a.feet}: the per-leg models carry no reject option (train them with --reject Q)")
     new = [t.strip() for t in a.new.split(",") if t.strip()]
     sets = [("known (" + ", ".join(known) + ")", known)] + [(t, (t,)) for t in new]
     rows, t0 = [], time.perf_counter()

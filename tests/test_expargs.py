@@ -24,7 +24,9 @@ def test_felt_unknown_checks_its_inputs_before_the_output_folder(tmp_path, capsy
     import felt_unknown
 
     for argv, msg in ((["--feet", str(tmp_path / "nosuch")], "no per-leg model files"),
-                      (["--feet", str(tmp_path), "--new", "snow,mud"], "unknown terrain(s) mud")):
+                      (["--feet", str(tmp_path), "--new", "snow,mud"], "unknown terrain(s) mud"),
+                      (["--feet", str(Path(__file__).resolve().parents[1] / "iartec_jax" / "data" / "models" / "feet")],
+                       "carry no reject option")):
         with pytest.raises(SystemExit) as e:
             felt_unknown.main([*argv, "--out", str(tmp_path / "out")])
         assert e.value.code == 2 and msg in capsys.readouterr().err
