@@ -2,10 +2,17 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from iartec_jax.cli import classify, mission, plan, sim, soil, tune, visual
-from iartec_jax.cli.common import CLIError, Progress, emit_json
+# XLA's C++ warnings (e.g. one line per program read back from the compilation cache: "Assume version
+# compatibility …") would clutter every run's stderr; errors still print. Set before jax loads; a
+# TF_CPP_MIN_LOG_LEVEL of the user's own wins.
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+
+from iartec_jax import compile_cache  # noqa: E402
+from iartec_jax.cli import classify, mission, plan, sim, soil, tune, visual  # noqa: E402
+from iartec_jax.cli.common import CLIError, Progress, emit_json  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    compile_cache.enable()          # programs compiled by earlier runs are read back (iartec_jax.compile_cache)
     try:
         summary = args.func(args)
     except CLIError as e:
