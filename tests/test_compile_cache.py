@@ -13,9 +13,7 @@ from iartec_jax import compile_cache as cc
 
 
 def test_where_the_cache_lives(tmp_path):
-    home = str(tmp_path / "home")
-    assert cc.cache_dir({"HOME": home}) == Path(os.path.expanduser("~")) / ".cache" / "iartec-jax" / "xla" \
-        or cc.cache_dir({"HOME": home}).parts[-2:] == ("iartec-jax", "xla")
+    assert cc.cache_dir({}) == Path(os.path.expanduser("~")) / ".cache" / "iartec-jax" / "xla"
     assert cc.cache_dir({"XDG_CACHE_HOME": "/c"}) == Path("/c/iartec-jax/xla")
     assert cc.cache_dir({"IARTEC_COMPILE_CACHE": str(tmp_path / "x"), "XDG_CACHE_HOME": "/c"}) == tmp_path / "x"
     for off in ("0", "off", "No", "FALSE"):
