@@ -7,7 +7,8 @@ model, where it has a reject option) calls unknown: on known terrain it should s
 terrain it should be high where the terrain feels different. Writes felt_unknown.json and
 felt_unknown.png; prints the table.
 Usage: python experiments/felt_unknown.py --feet DIR/feet [--new snow,dry_sand,sandy_loam,clayey_soil]
-       [--walks 4] [--seconds 20] [--seed 100] [--out DIR] [--json]
+       [--walks 4] [--seconds 20] [--seed 100] [--turn RAD] [--out DIR] [--json]
+       (the shipped per-leg models carry a reject option: --feet iartec_jax/data/models/feet)
 """
 from __future__ import annotations
 
@@ -45,6 +46,9 @@ def main(argv=None):
     ap.add_argument("--walks", type=int, default=4, help="practice walks per terrain (known: per set)")
     ap.add_argument("--seconds", type=float, default=20.0, help="length of each walk [s]")
     ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--turn", type=float, default=None,
+                    help="heading step of the practice paths per waypoint [rad] (default: the models' own, "
+                         "recorded as 'turn' in their files, else 0.5)")
     ap.add_argument("--feet", required=True,
                     help="a folder of per-leg models with a reject option "
                          "(train_mission_models.py --reject Q --out DIR: DIR/feet)")
@@ -63,23 +67,27 @@ def main(argv=None):
             return f"--feet {a.feet}: the per-leg models carry no reject option (train them with --reject Q)"
         if a.walks < 1 or not a.seconds >= 2.0:
             return "--walks must be ≥ 1 and --seconds ≥ 2"
+        if a.turn is not None and not (0.0 <= a.turn < 3.2):
+            return f"--turn must be within [0, 3.2) rad, got {a.turn:g}"
         return None
 
     a, out = expargs.parse(ap, argv, "experiments/results/felt_unknown", check)
     m = models.load_models(feet=a.feet)
+    if a.turn is None:                               # walks like the ones the models were trained on
+        a.turn = float(json.loads((Path(a.feet) / "lf.json").read_text()).get("turn", 0.5))
     known = tuple(m.feet.classes)
     new = [t.strip() for t in a.new.split(",") if t.strip()]
     sets = [("known (" + ", ".join(known) + ")", known)] + [(t, (t,)) for t in new]
     rows, t0 = [], time.perf_counter()
     for k, (name, terrains) in enumerate(sets):
         walks = practice.practice_walks(terrains, walks=a.walks * (len(terrains) if len(terrains) > 1 else 1),
-                                        seconds=a.seconds, seed=a.seed + 1000 * k)
+                                        seconds=a.seconds, turn=a.turn, seed=a.seed + 1000 * k)
         legs = {}
         for i, leg in enumerate(LEG_NAMES):
             share, n = _shares(m.feet.legs[i], practice.leg_runs(walks, i, feet.WINDOW))
             legs[leg] = dict(unknown_share=share, windows=n)
         body, nb = (_shares(m.proprio, practice.body_runs(walks, m.proprio.spec["source"]["window"]))
-                    if m.proprio.novelty is not None else (None, 0))        # the shipped one has none
+                    if m.proprio.novelty is not None else (None, 0))        # the shipped whole-body one has none
         vals = [v["unknown_share"] for v in legs.values() if v["unknown_share"] is not None]
         rows.append(dict(terrain=name, new=len(terrains) == 1 and terrains[0] not in known, legs=legs,
                          quantile=float(m.feet.legs[0].novelty.quantile),
@@ -88,7 +96,7 @@ def main(argv=None):
         print(f"{name:>45}: legs {100 * rows[-1]['legs_mean']:5.1f} % of windows unknown ({per_leg} %)"
               + (f"; whole body {100 * body:5.1f} % of {nb}" if body is not None else ""), flush=True)
     quant = {c.novelty.quantile for c in m.feet.legs}
-    res = dict(known=list(known), quantile=sorted(quant), walks=a.walks, seconds=a.seconds, seed=a.seed, rows=rows,
+    res = dict(known=list(known), quantile=sorted(quant), walks=a.walks, seconds=a.seconds, seed=a.seed, turn=a.turn, rows=rows,
                wall_s=time.perf_counter() - t0)
     atomic_write_text(out / "felt_unknown.json", json.dumps(res, indent=1))
     _figure(rows, out / "felt_unknown.png")

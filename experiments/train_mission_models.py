@@ -14,8 +14,10 @@
   reject option (`chain.with_reject`, calibrated on walks the model has not seen), so the loop
   marks cells of terrain none of them was trained on ("felt unknown"); its rates with each class
   left out of training in turn are then measured and recorded (`felt_unknown.py` measures it on
-  terrains outside the training set). The shipped models carry none (README: on the mission's
-  own walks it still rejects a third of the known cells). The whole-body model never does (its
+  terrains outside the training set). The shipped per-leg models carry one and come from
+  `--skip-visual --reject 0.95 --turn 1.2` (README: trained on paths turning 0.5 rad, the option
+  rejected a third of the known cells on the mission's own walks, which turn more); the shipped
+  visual and whole-body models from the defaults. The whole-body model never carries one (its
   density over 3800 features would be a 58 MB matrix).
 Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12] [--seconds 30]
        [--views-per-photo 8] [--reject Q] [--turn 0.5] [--skip-visual] [--skip-proprio] [--json]
@@ -224,7 +226,7 @@ def main(argv=None):
     ap.add_argument("--views-per-photo", type=_at_least(1, int), default=8)
     ap.add_argument("--reject", type=_quantile, default=None,
                     help="give the per-leg models a reject option of this quantile (the share of known-terrain "
-                         "windows it accepts, 0 < q < 1); default none (the shipped models: see the README)")
+                         "windows it accepts, 0 < q < 1); default none (the shipped legs: 0.95, see the README)")
     ap.add_argument("--turn", type=_at_least(0.0, float), default=0.5,
                     help="heading step of the practice paths per waypoint [rad] (mission.practice; default 0.5)")
     ap.add_argument("--skip-visual", action="store_true")

@@ -25,9 +25,11 @@ def walk_log(tmp_path_factory):
 
 
 def test_tune_soil_recovers_an_unseen_soil(walk_log, tmp_path, capsys):
+    # the first second of the 1.5 s log is replayed (measured: k_phi, n, φ within 1.1 %; replaying
+    # all of it costs half as much again per replay: a replay costs in proportion to its length)
     capsys.readouterr()
     out = tmp_path / "soil.json"
-    assert main(["tune", "soil", str(walk_log), "--out", str(out), "--seconds", "1.5", "--iters", "8", "--json"]) == 0
+    assert main(["tune", "soil", str(walk_log), "--out", str(out), "--seconds", "1.0", "--iters", "8", "--json"]) == 0
     s = _last_json(capsys)
     true = soils.SOILS["sandy_loam"]
     assert abs(s["k_phi"] - true["k_phi"]) / true["k_phi"] < 0.10, s
