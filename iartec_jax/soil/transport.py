@@ -80,6 +80,29 @@ def ahead(mass, C, axis: int, sign: int):
     return deposit(front(C, axis, sign), jnp.sum(mass, axis=axis, keepdims=True), axis, sign)
 
 
+def neighbours(a):
+    """(next, previous) neighbour arrays of a (wx, wy) from one zero-padded copy: next[axis] holds
+    a[i + 1] along that axis, previous[axis] a[i − 1] (0 past the edge), as `behind` (sign −1, +1)."""
+    P = jnp.pad(a, ((1, 1), (1, 1)))
+    return (P[2:, 1:-1], P[1:-1, 2:]), (P[:-2, 1:-1], P[1:-1, :-2])
+
+
+def ahead_split(mass, p, fronts, axis: int):
+    """`ahead` of the share p (a scalar in [0, 1]) of `mass` (wx, wy) towards + along `axis` and
+    of 1 − p towards −, as one deposit: each line's mass is summed once and the two fronts'
+    weights (`fronts` (2, wx, wy): `front` towards + and −) are normalised together (both deposits
+    are linear in the line's mass). Equal to ahead(p·mass, C, axis, 1) + ahead((1 − p)·mass, C,
+    axis, −1) up to float rounding."""
+    line = jnp.sum(mass, axis=axis, keepdims=True)
+    tot = jnp.sum(fronts, axis=axis + 1, keepdims=True)
+    n = mass.shape[axis]
+    idx = jax.lax.broadcasted_iota(jnp.int32, fronts.shape, axis + 1)
+    end = (idx == jnp.array([n - 1, 0]).reshape((2,) + (1,) * mass.ndim)).astype(mass.dtype)
+    ok = tot > 1e-6
+    w = jnp.where(ok, fronts / jnp.where(ok, tot, 1.0), end)
+    return (p * w[0] + (1.0 - p) * w[1]) * line
+
+
 def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     """One relaxation pass at the angle of repose φ: a column that the foot does not cover and whose
     surface stands more than r = tanφ × spacing / hz cells above a neighbour's (along x or y)
@@ -93,22 +116,25 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     T = jnp.sum(S, axis=2)                                 # surface in cells
     if smooth:
         top = S * (1.0 - behind(S, 2, -1))                 # soil cells with no soil above
+        per_top = 1.0 / jnp.maximum(jnp.sum(top, axis=2), 1e-6)   # their weights top × per_top sum to one
+        content = jnp.sum(top * N, axis=2) * per_top
     else:                                                  # whole particles: the column's highest soil cell
         k = jax.lax.broadcasted_iota(jnp.int32, N.shape, 2)
         highest = jnp.max(jnp.where(N > 0, k, -1), axis=2, keepdims=True)
-        top = (k == highest).astype(N.dtype)
-    per_top = 1.0 / jnp.maximum(jnp.sum(top, axis=2), 1e-6)   # their weights top × per_top sum to one
-    content = jnp.sum(top * N, axis=2) * per_top
-    excess, moves = [], []
+        top = (k == highest).astype(N.dtype)               # one cell per column that holds soil, else none
+        per_top = 1.0
+        content = jnp.take_along_axis(N, jnp.maximum(highest, 0), axis=2)[..., 0] * (highest[..., 0] >= 0)
+    # neighbours by slicing one zero-padded copy of (T, free): no soil moves past the window's edge
+    # (the free share there is 0) and none into the foot
+    TF = jnp.pad(jnp.stack([T, free]), ((0, 0), (1, 1), (1, 1)))
+    nxt = (TF[:, 2:, 1:-1], TF[:, 1:-1, 2:])               # element i holds a[i + 1] along x, y
+    prv = (TF[:, :-2, 1:-1], TF[:, 1:-1, :-2])             # element i holds a[i − 1]
+    excess = []
     for axis in (0, 1):
-        nxt = lambda a, axis=axis: behind(a, axis, -1)     # noqa: E731  element i holds a[i + 1]
-        prv = lambda a, axis=axis: behind(a, axis, 1)      # noqa: E731  element i holds a[i − 1]
-        last = jax.lax.broadcasted_iota(jnp.int32, T.shape, axis) == T.shape[axis] - 1
-        pair = free * nxt(free) * (~last)                  # the pair (i, i + 1) may exchange soil
         r = tan_phi * grid.h[axis] / grid.h[2]
-        # excess drops towards i + 1 and i − 1, where soil may go (none into the foot or past the window)
-        excess += [jnp.maximum(T - nxt(T) - r, 0.0) * pair, jnp.maximum(T - prv(T) - r, 0.0) * prv(pair)]
-        moves += [prv, nxt]                                # where what goes to i ± 1 arrives from
+        (nT, nF), (pT, pF) = nxt[axis], prv[axis]
+        # excess drops towards i + 1 and i − 1 where both columns of the pair are free
+        excess += [jnp.maximum(T - nT - r, 0.0) * (free * nF), jnp.maximum(T - pT - r, 0.0) * (pF * free)]
     E = jnp.stack(excess)                                  # (4, wx, wy): +x, −x, +y, −y
     if smooth:
         flow = rate * E
@@ -116,7 +142,8 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     else:                              # one direction, whole particles: capped by the top cell's (integral) content
         steepest = jax.nn.one_hot(jnp.argmax(E, axis=0), 4, axis=0, dtype=N.dtype)
         flow = steepest * jnp.minimum(jnp.floor(E / 2), jnp.floor(content))
-    came = sum(move(f) for move, f in zip(moves, flow))
+    F = jnp.pad(flow, ((0, 0), (1, 1), (1, 1)))             # what goes to i ± 1 arrives from i ∓ 1
+    came = F[0, :-2, 1:-1] + F[1, 2:, 1:-1] + F[2, 1:-1, :-2] + F[3, 1:-1, 2:]
     return lay_on_top(N - top * (jnp.sum(flow, axis=0) * per_top)[..., None], came)
 
 
@@ -129,9 +156,9 @@ def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool):
         return N, moved_col
     t = jnp.clip(params.transport, 0.0, 1.0)
     pile = 0.0
+    nxt, prv = neighbours(C)
     for axis in (0, 1):
-        m = t * shares[axis] * moved_col
-        p = 0.5 * (1.0 + direction[axis])
-        pile = pile + ahead(m * p, C, axis, 1) + ahead(m * (1.0 - p), C, axis, -1)
+        fronts = jnp.stack([(1.0 - C) * prv[axis], (1.0 - C) * nxt[axis]])   # `front` towards +, −
+        pile = pile + ahead_split(t * shares[axis] * moved_col, 0.5 * (1.0 + direction[axis]), fronts, axis)
     N = slump(lay_on_top(N, pile), C, params.tan_phi, grid, smooth)
     return N, moved_col * (1.0 - t * (shares[0] + shares[1]))

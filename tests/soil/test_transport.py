@@ -169,3 +169,23 @@ def test_no_nan_with_transport_over_the_published_soils(name, seed):
     assert np.isfinite(float(loss))
     assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree_util.tree_leaves(grads))
 
+
+
+@given(seed=st.integers(0, 10_000), p=st.floats(0.0, 1.0), fractional=st.booleans())
+def test_one_deposit_for_both_signs_equals_the_two(seed, p, fractional):
+    """`ahead_split` (one line sum, the ± fronts normalised together, as `carry` uses it) against
+    the two one-sided `ahead` deposits it replaces, on random coverage (0/1 as in the discrete
+    form, fractional as in the smooth one) and masses; the feed conserves the mass."""
+    rng = np.random.default_rng(seed)
+    C = rng.random((7, 9)) if fractional else (rng.random((7, 9)) < 0.3).astype(float)
+    C = jnp.asarray(C, jnp.float32)
+    mass = jnp.asarray(rng.random((7, 9)) * 3.0, jnp.float32)
+    nxt, prv = transport.neighbours(C)
+    for axis in (0, 1):
+        np.testing.assert_array_equal(np.asarray(prv[axis]), np.asarray(transport.behind(C, axis, 1)))
+        np.testing.assert_array_equal(np.asarray(nxt[axis]), np.asarray(transport.behind(C, axis, -1)))
+        fronts = jnp.stack([transport.front(C, axis, 1), transport.front(C, axis, -1)])
+        got = np.asarray(transport.ahead_split(mass, p, fronts, axis))
+        ref = np.asarray(transport.ahead(p * mass, C, axis, 1) + transport.ahead((1 - p) * mass, C, axis, -1))
+        np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
+        assert abs(got.sum() - float(mass.sum())) <= 1e-4 * float(mass.sum())
