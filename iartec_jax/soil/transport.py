@@ -89,18 +89,11 @@ def neighbours(a):
 
 def ahead_split(mass, p, fronts, axis: int):
     """`ahead` of the share p (a scalar in [0, 1]) of `mass` (wx, wy) towards + along `axis` and
-    of 1 − p towards −, as one deposit: each line's mass is summed once and the two fronts'
-    weights (`fronts` (2, wx, wy): `front` towards + and −) are normalised together (both deposits
-    are linear in the line's mass). Equal to ahead(p·mass, C, axis, 1) + ahead((1 − p)·mass, C,
-    axis, −1) up to float rounding."""
+    of 1 − p towards −, with each line's mass summed once (`deposit` is linear in it); `fronts`
+    (2, wx, wy): `front` towards + and −. Equal to ahead(p·mass, C, axis, 1) + ahead((1 − p)·mass,
+    C, axis, −1) up to float rounding."""
     line = jnp.sum(mass, axis=axis, keepdims=True)
-    tot = jnp.sum(fronts, axis=axis + 1, keepdims=True)
-    n = mass.shape[axis]
-    idx = jax.lax.broadcasted_iota(jnp.int32, fronts.shape, axis + 1)
-    end = (idx == jnp.array([n - 1, 0]).reshape((2,) + (1,) * mass.ndim)).astype(mass.dtype)
-    ok = tot > 1e-6
-    w = jnp.where(ok, fronts / jnp.where(ok, tot, 1.0), end)
-    return (p * w[0] + (1.0 - p) * w[1]) * line
+    return deposit(fronts[0], p * line, axis, 1) + deposit(fronts[1], (1.0 - p) * line, axis, -1)
 
 
 def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
@@ -124,15 +117,13 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
         top = (k == highest).astype(N.dtype)               # one cell per column that holds soil, else none
         per_top = 1.0
         content = jnp.take_along_axis(N, jnp.maximum(highest, 0), axis=2)[..., 0] * (highest[..., 0] >= 0)
-    # neighbours by slicing one zero-padded copy of (T, free): no soil moves past the window's edge
-    # (the free share there is 0) and none into the foot
-    TF = jnp.pad(jnp.stack([T, free]), ((0, 0), (1, 1), (1, 1)))
-    nxt = (TF[:, 2:, 1:-1], TF[:, 1:-1, 2:])               # element i holds a[i + 1] along x, y
-    prv = (TF[:, :-2, 1:-1], TF[:, 1:-1, :-2])             # element i holds a[i − 1]
+    # neighbours zero past the window's edge: there the free share is 0, so no soil moves past it
+    # (nor into the foot)
+    (nTx, nTy), (pTx, pTy) = neighbours(T)
+    (nFx, nFy), (pFx, pFy) = neighbours(free)
     excess = []
-    for axis in (0, 1):
+    for axis, (nT, nF, pT, pF) in enumerate(((nTx, nFx, pTx, pFx), (nTy, nFy, pTy, pFy))):
         r = tan_phi * grid.h[axis] / grid.h[2]
-        (nT, nF), (pT, pF) = nxt[axis], prv[axis]
         # excess drops towards i + 1 and i − 1 where both columns of the pair are free
         excess += [jnp.maximum(T - nT - r, 0.0) * (free * nF), jnp.maximum(T - pT - r, 0.0) * (pF * free)]
     E = jnp.stack(excess)                                  # (4, wx, wy): +x, −x, +y, −y
