@@ -49,7 +49,7 @@ def enable(environ=None) -> Path | None:
 
     env = os.environ if environ is None else environ
     d = cache_dir(env)
-    if d is None or env.get("JAX_COMPILATION_CACHE_DIR"):
+    if d is None or env.get("JAX_COMPILATION_CACHE_DIR"):    # off, or JAX's own setting (JAX applies it)
         return d
     try:
         d.mkdir(parents=True, exist_ok=True)
