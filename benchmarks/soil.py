@@ -96,9 +96,12 @@ def bench_steps(quick):
     grid_t = ptp.make_grid((-0.1, 0.1), (-0.1, 0.1), 0.05, H, n_above=3)
     p_t = p.replace(transport=jnp.asarray(1.0))
     runs = {}
-    for key, pp, grid in (("plain", p, GRID), ("tall", p, grid_t), ("transport", p_t, grid_t)):
-        sim = jax.jit(jax.vmap(lambda s, tr, pp=pp, grid=grid: ptp.simulate(pp, s, tr, 0.002, grid=grid, shape=SHAPE,
-                                                                            unroll=4)[1].force))
+    # and the transport step slumping every 4th step (`ptp.simulate(slump_every=4)`: cheaper, the
+    # pile relaxes slower; its force difference to every step is reported)
+    for key, pp, grid, k in (("plain", p, GRID, 1), ("tall", p, grid_t, 1), ("transport", p_t, grid_t, 1),
+                             ("slump4", p_t, grid_t, 4)):
+        sim = jax.jit(jax.vmap(lambda s, tr, pp=pp, grid=grid, k=k: ptp.simulate(pp, s, tr, 0.002, grid=grid, shape=SHAPE,
+                                                                                 unroll=4, slump_every=k)[1].force))
         st = jax.vmap(lambda tr, grid=grid: ptp.init_state(grid, tr[0, :3]))(trajs)
         t0 = time.perf_counter()
         forces = sim(st, trajs).block_until_ready()
@@ -108,7 +111,8 @@ def bench_steps(quick):
             t0 = time.perf_counter()
             r["fn"](r["state"], trajs).block_until_ready()
             r["us"].append((time.perf_counter() - t0) / T * 1e6)
-    us_6, us_6_tall, us_6_t = (min(runs[k]["us"]) for k in ("plain", "tall", "transport"))
+    us_6, us_6_tall, us_6_t, us_6_k4 = (min(runs[k]["us"]) for k in ("plain", "tall", "transport", "slump4"))
+    dfx = np.asarray(runs["slump4"]["forces"][..., 0] - runs["transport"]["forces"][..., 0])
     st6, ref_forces, compile_s = runs["plain"]["state"], runs["plain"]["forces"], runs["plain"]["compile_s"]
     # numpy: same model, same trajectories
     Tn = min(T, 200)
@@ -138,6 +142,8 @@ def bench_steps(quick):
     batch_steps = B * Tb / (time.perf_counter() - t0)
     return dict(us_per_step_6_feet=us_6, us_per_step_6_feet_transport=us_6_t, transport_step_ratio=us_6_t / us_6,
                 us_per_step_6_feet_tall_bed=us_6_tall, transport_step_ratio_same_bed=us_6_t / us_6_tall,
+                us_per_step_6_feet_transport_slump4=us_6_k4, transport_slump4_step_ratio=us_6_k4 / us_6,
+                transport_slump4_fx_rms_diff_n=float(np.sqrt(np.mean(dfx ** 2))),
                 numpy_us_per_step_6_feet=us_np, speedup_vs_numpy=us_np / us_6,
                 numpy_max_rel_force_diff=err, batch_robots=B, batch_steps_per_s=batch_steps,
                 compile_s=compile_s)
@@ -197,6 +203,9 @@ def main():
     print(f"PTP step, 6 feet, with particle transport (pile, slumping): {r['us_per_step_6_feet_transport']:8.1f} us "
           f"= {r['transport_step_ratio']:.2f}x the step without ({r['transport_step_ratio_same_bed']:.2f}x the step "
           f"without on the same taller bed, {r['us_per_step_6_feet_tall_bed']:.1f} us)")
+    print(f"  the same slumping every 4th step: {r['us_per_step_6_feet_transport_slump4']:8.1f} us = "
+          f"{r['transport_slump4_step_ratio']:.2f}x the step without (fx rms {r['transport_slump4_fx_rms_diff_n']:.2f} N "
+          f"from slumping every step)")
     print(f"PTP batch of {r['batch_robots']} robots x 6 feet: {r['batch_steps_per_s']:,.0f} robot-steps/s "
           f"(compile {r['compile_s']:.1f} s)")
     print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.2f} s warm / {r['fit_cold_s']:.2f} s cold, "

@@ -217,7 +217,8 @@ def _pressure(params: PTPParams, lam_arg, loaded, grid: Grid, shape: Shape):
     return jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b, 0.0)
 
 
-def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape) -> Columns:
+def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape,
+                    relax=True) -> Columns:
     """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
     hx, hy, hz = grid.h
     # column coverage weights the forces (continuous in x, y); inside any touched column the
@@ -228,7 +229,8 @@ def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid:
     f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
     moved = N * f
     direction = jnp.tanh(vel / v0)
-    N_new, down = cells.carry(params, N - moved, jnp.sum(moved, axis=2), cov, shares, direction, grid, True)
+    N_new, down = cells.carry(params, N - moved, jnp.sum(moved, axis=2), cov, shares, direction, grid, True,
+                              relax)
     Dz = cells.front(O, 2, -1)                                  # contact cells: free, foot above
     N_new = N_new + cells.deposit(Dz, down[..., None], 2, -1)
     soil_here = jnp.clip(N_new, 0.0, 1.0)
@@ -252,7 +254,8 @@ def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid:
     return Columns(cov, N_new, zs_new, chi, sigma, jnp.clip(jnp.sum(chi), 0.0, 1.0), bull, direction)
 
 
-def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape) -> Columns:
+def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape,
+                      relax=True) -> Columns:
     """Discrete form on column indices: the foot occupies cells k >= kb of each covered column
     (extruded underside), so pushes, contact cells and front faces are index ranges."""
     nz = N.shape[2]
@@ -264,7 +267,8 @@ def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, gri
     moved = jnp.sum(jnp.where(newly, N, 0.0), axis=2)
     kd = jnp.maximum(kb - 1, 0)                            # first free cell beneath (or the bottom)
     direction = jnp.sign(vel)
-    N_new, down = cells.carry(params, jnp.where(newly, 0.0, N), moved, covered.astype(N.dtype), shares, direction, grid, False)
+    N_new, down = cells.carry(params, jnp.where(newly, 0.0, N), moved, covered.astype(N.dtype), shares, direction,
+                              grid, False, relax)
     N_new = N_new + jnp.where(k == kd[:, :, None], down[:, :, None], 0.0)
     front = covered & (kb >= 1) & (kb <= nz - 1)
     N_front = jnp.take_along_axis(N_new, kd[:, :, None], axis=2)[:, :, 0]
@@ -291,7 +295,7 @@ def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, gri
 
 
 def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, shape: Shape,
-             smooth: bool = False, v0: float = 1e-3):
+             smooth: bool = False, v0: float = 1e-3, relax=True):
     """Advance the soil by one foot motion to pose (`pos` (3,) [m], `yaw` [rad]) over `dt` [s].
 
     The updated window extends `window_size`'s margin (2 cells) past the footprint, so the foot must
@@ -301,6 +305,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
       params: PTPParams; state: PTPState; grid, shape, smooth: static (the form: `_smooth_columns`
       or `_discrete_columns`, the one place the two differ).
       v0: velocity scale [m/s] of the smooth sign in the bulldozing direction.
+      relax: with transport, whether the pile slumps in this step (`transport.slump`): True,
+      False or a traced boolean (`simulate` slumps every `slump_every`-th step).
     Returns:
       (new PTPState, StepOut).
     """
@@ -351,7 +357,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     zb = pos[2] + u                                        # (wx, wy) underside height [m]
     vel = delta / jnp.maximum(dt, 1e-9)
     columns = _smooth_columns if smooth else _discrete_columns
-    col = columns(params, N, zb_prev, zs, d_xy, zb, cz, cells.axis_shares(delta, smooth), vel[:2], v0, grid, shape)
+    col = columns(params, N, zb_prev, zs, d_xy, zb, cz, cells.axis_shares(delta, smooth), vel[:2], v0, grid, shape,
+                  relax)
     A_xy = hx * hy
     fz_col = A_xy * col.sigma
 
@@ -393,20 +400,36 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
 
 
 def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape: Shape, smooth=False,
-             unroll: int = 1):
+             unroll: int = 1, slump_every: int = 1):
     """Drive the foot along `traj` (T, 4) rows (x, y, z, yaw) [m, rad]; `dt` [s] is a scalar or the
     (T,) time step ending at each row (lax.scan; `unroll` > 1 trades compile time for speed in long
     rollouts).
 
+    With transport the pile slumps every `slump_every`-th step (static; steps 0, k, 2k, …; default
+    every step). k > 1 trades the pile's relaxation for speed: each pass sheds what one pass does,
+    so the pile relaxes k times slower per step of travel (the discrete form at most one cell per
+    column a pass). Measured on the benchmark's six feet (`benchmarks/soil.py`): k = 4 is 20 %
+    cheaper than k = 1 and moves fx by 0.14 N rms (1.8 N at most of a 63 N peak); with no shear
+    to hold it (tan φ = 0) the discrete pile stands taller, so keep k = 1 to fit or compare.
+
     Returns (final PTPState, StepOut with leading time axis T).
     """
+    k = int(slump_every)
+    if k < 1:
+        raise ValueError(f"slump_every must be a whole number of steps ≥ 1, got {slump_every!r}")
     traj = jnp.asarray(traj, state.N.dtype)
     dts = jnp.broadcast_to(jnp.asarray(dt, state.N.dtype), traj.shape[:1])
+    steps = jnp.arange(traj.shape[0], dtype=jnp.int32)
 
     def body(s, row):
-        return ptp_step(params, s, row[0][:3], row[0][3], row[1], grid=grid, shape=shape, smooth=smooth)
+        # a traced predicate even for k = 1: the pass is then a `lax.cond` branch, which XLA:CPU
+        # compiles apart from the rest of the step — the same numbers, measured 25 % faster with
+        # transport (benchmarks/soil.py) than the pass inlined
+        relax = (row[2] % k) == 0
+        return ptp_step(params, s, row[0][:3], row[0][3], row[1], grid=grid, shape=shape, smooth=smooth,
+                        relax=relax)
 
-    return jax.lax.scan(body, state, (traj, dts), unroll=unroll)
+    return jax.lax.scan(body, state, (traj, dts, steps), unroll=unroll)
 
 
 def grid_for(traj, shape: Shape, h, margin: float = 0.01, depth_cells: int = 3, n_above: int = 1) -> Grid:

@@ -138,11 +138,12 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     return lay_on_top(N - top * (jnp.sum(flow, axis=0) * per_top)[..., None], came)
 
 
-def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool):
+def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool, relax=True):
     """Pile transport of a form's displaced column masses `moved_col` (wx, wy): the share
     transport·(w_x, w_y) goes ahead (split between + and − by the motion's sign, `direction`
-    (2,) in [−1, 1]) onto the pile, which then slumps at the angle of repose (`slump`); returns
-    (N with the pile, the mass left to compact beneath)."""
+    (2,) in [−1, 1]) onto the pile, which then slumps at the angle of repose (`slump`) when
+    `relax` (True, or a traced boolean: the pass is then a `lax.cond` branch, skipped while
+    false); returns (N with the pile, the mass left to compact beneath)."""
     if params.transport is None:
         return N, moved_col
     t = jnp.clip(params.transport, 0.0, 1.0)
@@ -151,5 +152,10 @@ def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool):
     for axis in (0, 1):
         fronts = jnp.stack([(1.0 - C) * prv[axis], (1.0 - C) * nxt[axis]])   # `front` towards +, −
         pile = pile + ahead_split(t * shares[axis] * moved_col, 0.5 * (1.0 + direction[axis]), fronts, axis)
-    N = slump(lay_on_top(N, pile), C, params.tan_phi, grid, smooth)
+    N = lay_on_top(N, pile)
+    relaxed = lambda M: slump(M, C, params.tan_phi, grid, smooth)   # noqa: E731
+    if relax is True:
+        N = relaxed(N)
+    elif relax is not False:
+        N = jax.lax.cond(relax, relaxed, lambda M: M, N)
     return N, moved_col * (1.0 - t * (shares[0] + shares[1]))

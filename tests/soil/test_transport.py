@@ -25,10 +25,11 @@ def _carrying(p, t=1.0):
 _RUNS = {}
 
 
-def _run(params, traj, smooth, shape=SHAPE, grid=GRID):
-    key = (shape, smooth, traj.shape, grid)
+def _run(params, traj, smooth, shape=SHAPE, grid=GRID, slump_every=1):
+    key = (shape, smooth, traj.shape, grid, slump_every)
     if key not in _RUNS:
-        _RUNS[key] = jax.jit(lambda p, s, tr: ptp.simulate(p, s, tr, 0.01, grid=grid, shape=shape, smooth=smooth))
+        _RUNS[key] = jax.jit(lambda p, s, tr: ptp.simulate(p, s, tr, 0.01, grid=grid, shape=shape, smooth=smooth,
+                                                           slump_every=slump_every))
     return _RUNS[key](params, ptp.init_state(grid, pos0=traj[0, :3]), jnp.asarray(traj))
 
 
@@ -43,14 +44,33 @@ def _drag(direction=1.0, T=48, depth=0.018, drag=0.03):
 def test_random_foot_paths_conserve_the_particles(smooth, data):
     traj = random_foot_path(np.random.default_rng(data.draw(st.integers(0, 10_000))), z_offset=-0.004, z_min=-0.025)
     share = data.draw(st.sampled_from([0.5, 1.0]))
+    every = data.draw(st.sampled_from([1, 3]))              # slumping every step, or every third
     p = _carrying(params_for(), share)
     st0 = ptp.init_state(GRID, pos0=traj[0, :3])
-    final, out = _run(p, traj, smooth)
+    final, out = _run(p, traj, smooth, slump_every=every)
     N = np.asarray(final.N, np.float64)
     assert N.sum() == pytest.approx(float(np.sum(st0.N)), rel=1e-6)
     assert N.min() >= -1e-5 and np.isfinite(np.asarray(out.force)).all()
     if not smooth and share == 1.0:
         np.testing.assert_array_equal(N, np.round(N))       # whole particles in the discrete form
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_simulate_is_the_loop_of_steps_and_slumps_every_kth(smooth):
+    """`simulate` (the slump a `lax.cond` branch on the step index) gives the forces of a Python loop
+    of `ptp_step`s slumping every step, and with slump_every=k those of a loop slumping at steps
+    0, k, 2k, …; k < 1 is refused."""
+    p = _carrying(params_for(), 1.0)
+    traj = _drag(T=24)
+    for k in (1, 3):
+        s, forces = ptp.init_state(GRID, pos0=traj[0, :3]), []
+        for i, row in enumerate(jnp.asarray(traj)):
+            s, out = ptp.ptp_step(p, s, row[:3], row[3], 0.01, grid=GRID, shape=SHAPE, smooth=smooth, relax=i % k == 0)
+            forces.append(out.force)
+        _, out = _run(p, traj, smooth, slump_every=k)
+        np.testing.assert_allclose(np.asarray(out.force), np.stack(forces), rtol=1e-5, atol=1e-4)
+    with pytest.raises(ValueError, match="slump_every"):
+        ptp.simulate(p, ptp.init_state(GRID), traj, 0.01, grid=GRID, shape=SHAPE, slump_every=0)
 
 
 @pytest.mark.parametrize("smooth", [False, True])
