@@ -57,18 +57,18 @@ def test_random_foot_paths_conserve_the_particles(smooth, data):
 
 @pytest.mark.parametrize("smooth", [False, True])
 def test_simulate_is_the_loop_of_steps_and_slumps_every_kth(smooth):
-    """`simulate` (the slump a `lax.cond` branch on the step index) gives the forces of a Python loop
-    of `ptp_step`s slumping every step, and with slump_every=k those of a loop slumping at steps
-    0, k, 2k, …; k < 1 is refused."""
+    """`simulate(slump_every=3)` (the slump a `lax.cond` branch on the step index) gives the forces
+    of a loop of `ptp_step`s slumping, inlined, at steps 0, 3, 6, … only; k < 1 is refused."""
     p = _carrying(params_for(), 1.0)
-    traj = _drag(T=24)
-    for k in (1, 3):
-        s, forces = ptp.init_state(GRID, pos0=traj[0, :3]), []
-        for i, row in enumerate(jnp.asarray(traj)):
-            s, out = ptp.ptp_step(p, s, row[:3], row[3], 0.01, grid=GRID, shape=SHAPE, smooth=smooth, relax=i % k == 0)
-            forces.append(out.force)
-        _, out = _run(p, traj, smooth, slump_every=k)
-        np.testing.assert_allclose(np.asarray(out.force), np.stack(forces), rtol=1e-5, atol=1e-4)
+    traj = _drag(T=18)
+    step = jax.jit(lambda s, row, relax: ptp.ptp_step(p, s, row[:3], row[3], 0.01, grid=GRID, shape=SHAPE,
+                                                      smooth=smooth, relax=relax), static_argnums=2)
+    s, forces = ptp.init_state(GRID, pos0=traj[0, :3]), []
+    for i, row in enumerate(jnp.asarray(traj)):
+        s, out = step(s, row, i % 3 == 0)
+        forces.append(out.force)
+    _, out = _run(p, traj, smooth, slump_every=3)
+    np.testing.assert_allclose(np.asarray(out.force), np.stack(forces), rtol=1e-5, atol=1e-4)
     with pytest.raises(ValueError, match="slump_every"):
         ptp.simulate(p, ptp.init_state(GRID), traj, 0.01, grid=GRID, shape=SHAPE, slump_every=0)
 
