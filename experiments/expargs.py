@@ -5,7 +5,12 @@ an earlier run compiled; wall times recorded by a rerun are then shorter, result
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
+
+# as the `iartec` command (cli/main.py): XLA's C++ log lines on cache hits hidden — effective for the
+# scripts that import this module before jax
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 
 def parser(doc: str) -> argparse.ArgumentParser:

@@ -5,10 +5,14 @@ import argparse
 import os
 import sys
 
-# XLA's C++ warnings (e.g. one line per program read back from the compilation cache: "Assume version
-# compatibility …") would clutter every run's stderr; errors still print. Set before jax loads; a
+# XLA's C++ log lines would clutter every run's stderr: per program read back from the compilation
+# cache a warning ("Assume version compatibility …") and, on CPUs whose XLA target carries tuning
+# features (+prefer-no-gather, +prefer-no-scatter: seen on AVX-512/AMX machines), two ERROR lines
+# that the program was compiled for features the host "does not support" — the same machine's own
+# tuning flags, not CPU features (the programs run). Level 3 hides XLA's C++ errors as well; what
+# fails still raises a Python exception with its message. Set before jax loads; a
 # TF_CPP_MIN_LOG_LEVEL of the user's own wins.
-os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 from iartec_jax import compile_cache  # noqa: E402
 from iartec_jax.cli import classify, mission, plan, sim, soil, tune, visual  # noqa: E402

@@ -6,12 +6,18 @@ The modules are the API (`sim.rollout.rollout`, `sim.world.make_world`, …); th
 the ones most callers need (the function `rollout` stays `sim.rollout.rollout`: `sim.rollout`
 is its module)."""
 import contextlib as _contextlib
+import io as _io
 import sys as _sys
 
-# mujoco-mjx prints "Failed to import warp …" on stdout when its optional GPU back end is absent:
-# send it to stderr so that `--json` output stays clean (the first import of mjx happens here)
-with _contextlib.redirect_stdout(_sys.stderr):
+# mujoco-mjx prints "Failed to import warp: …" and "Failed to import mujoco_warp: …" on stdout when
+# its optional GPU back end (NVIDIA Warp) is absent, which this package does not use: those two
+# lines are dropped, anything else mjx prints goes to stderr, so `--json` output stays clean (the
+# first import of mjx happens here)
+with _contextlib.redirect_stdout(_io.StringIO()) as _said:
     from mujoco import mjx as _mjx  # noqa: F401
+for _line in _said.getvalue().splitlines():
+    if _line.strip() and not _line.startswith(("Failed to import warp", "Failed to import mujoco_warp")):
+        print(_line, file=_sys.stderr)
 
 from iartec_jax.sim import blocks, crex, gait, rollout, runs, sensors, world  # noqa: E402
 from iartec_jax.sim.gait import GaitParams, gait_params  # noqa: E402

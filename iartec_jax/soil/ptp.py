@@ -18,7 +18,11 @@ horizontally moving foot resist with a bulldozing pressure B_c + B·depth per un
 (Eq 4.25–4.26 in the passive-earth-pressure form: a cohesive part B_c = 2c√K_p and a frictional
 part B = γK_p, see soil.soilfit), so the resistance per unit width is B_c·d + ½B·d² at depth d;
 with transport the depth is measured from the front column's own surface, so the pile in front
-raises the face and its weight the pressure (bulldozing from the pile), a rut lowers them.
+raises the face and its weight the pressure (bulldozing from the pile), a rut lowers them. The
+discrete form sums the pressure over the free cells of the face; the smooth form integrates it in
+z in closed form at the first untouched column of each line (`_smooth_faces`). Shear: by default
+every contact cell shears against the foot's slip; a state made with `init_state(point_slip=True)`
+keeps each column's own shear displacement (`PTPState.j`).
 
 Two forms share one code path:
 * discrete (``smooth=False``): occupancy is 1 where a cell centre lies inside the foot, particles
@@ -117,7 +121,11 @@ class PTPState:
     the previous occupancy); zs: plastic surface height per column (nx, ny) [m] (the deepest the foot's
     underside has been there, 0 if untouched); pos: foot lowest point (3,) [m]; yaw [rad]; slip:
     translation slip in contact (2,) [m]; twist: rotation slip in contact [rad]; tag (moving beds
-    only, (nx, ny, 2) int32): the world column (I, J) each cell column holds."""
+    only, (nx, ny, 2) int32): the world column (I, J) each cell column holds; j (optional, (nx, ny,
+    2) [m]): the shear displacement of each column's soil under the foot — with it every contact
+    column shears against its own displacement since it came into contact (Wong's j(x): a column
+    the foot has just reached is unsheared), without it (None) all contact columns share the foot's
+    slip and twist (the model of the /1–/3 fits)."""
 
     N: chex.Array
     zb_prev: chex.Array
@@ -127,6 +135,7 @@ class PTPState:
     slip: chex.Array
     twist: chex.Array
     tag: chex.Array | None = None
+    j: chex.Array | None = None
 
 
 class StepOut(NamedTuple):
@@ -139,8 +148,9 @@ class StepOut(NamedTuple):
     sinkage: jax.Array
 
 
-def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32) -> PTPState:
-    """Undisturbed bed: one particle per cell below the surface, foot at `pos0`; floats of `dtype`."""
+def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32, point_slip: bool = False) -> PTPState:
+    """Undisturbed bed: one particle per cell below the surface, foot at `pos0`; floats of `dtype`;
+    `point_slip`: shear per column against its own displacement (`PTPState.j`), else the foot's slip."""
     nx, ny, nz = grid.shape
     below = nz - grid.n_above
     col = jnp.concatenate([jnp.ones(below), jnp.zeros(grid.n_above)])
@@ -148,7 +158,7 @@ def init_state(grid: Grid, pos0=(0.0, 0.0, 0.1), yaw0=0.0, dtype=jnp.float32) ->
     tag = jnp.full((nx, ny, 2), UNUSED, jnp.int32) if grid.wrap else None
     return PTPState(N=N, zb_prev=jnp.full((nx, ny), NO_FOOT, dtype), zs=jnp.zeros((nx, ny), dtype),
                     pos=jnp.asarray(pos0, dtype), yaw=jnp.asarray(yaw0, dtype), slip=jnp.zeros(2, dtype),
-                    twist=jnp.asarray(0.0, dtype), tag=tag)
+                    twist=jnp.asarray(0.0, dtype), tag=tag, j=jnp.zeros((nx, ny, 2), dtype) if point_slip else None)
 
 
 def fresh_column(grid: Grid, dtype=jnp.float32):
@@ -217,6 +227,39 @@ def _pressure(params: PTPParams, lam_arg, loaded, grid: Grid, shape: Shape):
     return jnp.maximum(table_lookup(params.table, lam_arg, False) + table_lookup(params.table_c, lam_arg, False) / b, 0.0)
 
 
+def _smooth_faces(params: PTPParams, N, cov, zb, zs, grid: Grid):
+    """Smooth form's face-pressure sums (4,) [Pa·cells] behind the foot along +x, −x, +y, −y. The
+    smooth form empties every column the foot touches above its underside, so along each line the
+    soil the foot pushes is that of the first untouched column ahead of it: there the soil between
+    the underside of the touched column behind and the soil top meets B_c + B·depth, integrated in
+    z in closed form, ∫ (B_c + B(s − z)) dz, weighted by the line's coverage (the larger of the two
+    columns' behind it). Inside the footprint, where the underside behind is the deeper one (a
+    rounded foot), the soil between the two undersides counts too, weighted by both coverages.
+    The soil top is the column's plastic surface (≤ 0) with depths from z = 0 (transport None),
+    or its surface height, depths from there (transport). No cell quantisation of the face's depth."""
+    hz = grid.h[2]
+    B_c = 0.0 if params.B_c is None else params.B_c
+    if params.transport is None:
+        top, ref = jnp.minimum(zs, 0.0), 0.0
+    else:
+        top = cells.surface_height(N, grid)
+        ref = top
+    z_b = jnp.where(cov > 0, zb, 0.0)                      # finite where unused
+    free = (cov <= 0).astype(cov.dtype)
+
+    def F(a, b):                                           # ∫_a^min(b, top) (B_c + B (ref − z)) dz [Pa·m]
+        hi = jnp.maximum(jnp.minimum(b, top), a)
+        return B_c * (hi - a) + 0.5 * params.B * ((ref - a) ** 2 - (ref - hi) ** 2)
+
+    sums = []
+    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1)):
+        cov_b, z_bb = cells.behind(cov, axis, sign), cells.behind(z_b, axis, sign)
+        line = jnp.maximum(cov_b, cells.behind(cov_b, axis, sign))
+        face = free * (cov_b > 0) * line * F(z_bb, top) + cov * cov_b * F(z_bb, z_b)
+        sums.append(jnp.sum(face) / hz)
+    return jnp.stack(sums)
+
+
 def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape,
                     relax=True) -> Columns:
     """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
@@ -233,12 +276,8 @@ def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid:
                               relax)
     Dz = cells.front(O, 2, -1)                                  # contact cells: free, foot above
     N_new = N_new + cells.deposit(Dz, down[..., None], 2, -1)
-    soil_here = jnp.clip(N_new, 0.0, 1.0)
-    Ob = cov[:, :, None] * O
-    press = soil_here * _face_pressure(params, N_new, cz, grid)
-    free = 1.0 - Ob
-    bull = jnp.stack([jnp.sum(free * cells.behind(Ob, a, sg) * press) for a, sg in ((0, 1), (0, -1), (1, 1), (1, -1))])
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
+    bull = _smooth_faces(params, N_new, cov, zb, zs_new, grid)
     gap = jnp.maximum(zb - zs_new, 0.0)
     chi = cov * jnp.clip(1.0 - gap / (0.25 * hz), 0.0, 1.0) * (zs_new < 0)
     # relaxation: particles are conserved per column, so the compaction beneath the foot is the
@@ -341,11 +380,13 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
         N = jnp.where(fresh[..., None], fresh_column(grid, dtype), state.N[at])
         zb_prev = jnp.where(fresh, NO_FOOT, state.zb_prev[at]).astype(dtype)
         zs = jnp.where(fresh, 0.0, state.zs[at]).astype(dtype)
+        j_col = None if state.j is None else jnp.where(fresh[..., None], 0.0, state.j[at]).astype(dtype)
     else:
         ix0, iy0 = jnp.clip(ix0, 0, nx - wx), jnp.clip(iy0, 0, ny - wy)
         N = jax.lax.dynamic_slice(state.N, (ix0, iy0, zero), (wx, wy, nz))
         zb_prev = jax.lax.dynamic_slice(state.zb_prev, (ix0, iy0), (wx, wy))
         zs = jax.lax.dynamic_slice(state.zs, (ix0, iy0), (wx, wy))
+        j_col = None if state.j is None else jax.lax.dynamic_slice(state.j, (ix0, iy0, zero), (wx, wy, 2))
 
     cx = grid.origin[0] + (ix0 + jnp.arange(wx) + 0.5) * hx
     cy = grid.origin[1] + (iy0 + jnp.arange(wy) + 0.5) * hy
@@ -366,8 +407,15 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     twist = (state.twist + dyaw) * col.contact
     rx = (cx - pos[0])[:, None] * jnp.ones((1, wy))
     ry = jnp.ones((wx, 1)) * (cy - pos[1])[None, :]
-    sx = slip[0] - twist * ry
-    sy = slip[1] + twist * rx
+    if j_col is None:
+        sx = slip[0] - twist * ry
+        sy = slip[1] + twist * rx
+    else:
+        # each column's soil is displaced by this step's motion of the foot point above it, and
+        # forgets its displacement when out of contact (as the reference's ground points)
+        held = (col.chi > 0).astype(dtype)
+        j_col = jnp.stack([(j_col[..., 0] + delta[0] - dyaw * ry) * held, (j_col[..., 1] + delta[1] + dyaw * rx) * held], -1)
+        sx, sy = j_col[..., 0], j_col[..., 1]
     smag = jnp.sqrt(sx * sx + sy * sy + 1e-14)
     tau = (params.c * col.chi + col.sigma * params.tan_phi) * (1.0 - jnp.exp(-smag / params.K))
     fsx = -A_xy * tau * sx / smag
@@ -390,12 +438,13 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
         tag = jnp.stack(jnp.broadcast_arrays(Iw[:, None], Jw[None, :]), -1)
         new = PTPState(N=state.N.at[at].set(col.N), zb_prev=state.zb_prev.at[at].set(zb_new),
                        zs=state.zs.at[at].set(col.zs), pos=pos, yaw=yaw, slip=slip, twist=twist,
-                       tag=state.tag.at[at].set(tag))
+                       tag=state.tag.at[at].set(tag), j=None if j_col is None else state.j.at[at].set(j_col))
     else:
         new = PTPState(N=jax.lax.dynamic_update_slice(state.N, col.N, (ix0, iy0, zero)),
                        zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, zb_new, (ix0, iy0)),
                        zs=jax.lax.dynamic_update_slice(state.zs, col.zs, (ix0, iy0)),
-                       pos=pos, yaw=yaw, slip=slip, twist=twist, tag=state.tag)
+                       pos=pos, yaw=yaw, slip=slip, twist=twist, tag=state.tag,
+                       j=None if j_col is None else jax.lax.dynamic_update_slice(state.j, j_col, (ix0, iy0, zero)))
     return new, out
 
 

@@ -283,3 +283,49 @@ def test_bulldozing_scales_like_passive_earth_pressure():
             fx = -float(np.median(np.asarray(out.force[70:, 0])))
             want = w * (B_c * d + 0.5 * B * d * d)
             assert abs(fx - want) <= 0.05 * want, (B, B_c, d, fx, want)
+
+
+@pytest.mark.parametrize("name, d", [("cuboid235", 0.013), ("plate50", 0.010), ("plate50", 0.022)])
+def test_smooth_bulldozing_is_the_passive_earth_pressure_at_any_depth(name, d):
+    """The smooth form's front face (closed-form depth integral at the first untouched column of
+    each line) resists as w·(B_c·d + ½·B·d²) at depths that are no multiple of the cell (no shear:
+    c = tan φ = 0): within 10 % for the cuboid's flat front and the plate's round one (the
+    coverage ramp of a cell at the edge of a circle)."""
+    shape = objects.OBJECTS[name]
+    h = 0.004
+    w = shape.dims[1] if shape.kind == "box" else 2 * shape.dims[0]       # the width across the drag
+    B, B_c = 2e5, 3e3
+    z = np.concatenate([np.linspace(0.002, -d, 40), np.full(80, -d)])
+    x = np.concatenate([np.zeros(40), np.linspace(0.0, 0.03, 80)])
+    traj = np.stack([x, 0 * x, z, 0 * x], 1).astype(np.float32)
+    grid = ptp.grid_for(traj, shape, h)
+    p = params_for(shape=shape, hz=h, L=20, B=B, B_c=B_c).replace(c=jnp.asarray(0.0), tan_phi=jnp.asarray(0.0))
+    _, out = ptp.simulate(p, ptp.init_state(grid, traj[0, :3]), jnp.asarray(traj), 0.01, grid=grid, shape=shape,
+                          smooth=True)
+    fx = -float(np.median(np.asarray(out.force[80:, 0])))
+    want = w * (B_c * d + 0.5 * B * d * d)
+    assert abs(fx - want) <= 0.10 * want, (name, d, fx, want)
+
+
+def test_point_slip_shears_like_the_reference_ground_points():
+    """With a shear modulus K as long as the plate (snow, 40 mm), each column's own shear
+    displacement (`init_state(point_slip=True)`: a column just reached is unsheared) gives the
+    lateral force of the independent reference (soil.reference, per-point Janosi) with the
+    reference's own soil parameters; the foot's one slip mobilises the whole patch and overshoots."""
+    from iartec_jax.soil import fit, soilfit, testbed
+
+    soil = soils.get_soil("snow")
+    prof = testbed.Profile("drag", "plate50", (("z", 0.012, 0.0075), ("hold", 0.2, 0.0), ("x", 0.08, 0.0125)))
+    log = dict(testbed.run_experiment(prof, soil, noise=0.0, seed=0), path="drag", sha256="-")
+    law = soilfit.law_of_bekker(float(soil.k_c), float(soil.k_phi), float(soil.n))
+    p = soilfit.with_bulldozing({**law._asdict(), "c": float(soil.c), "tan_phi": math.tan(float(soil.phi)),
+                                 "K": float(soil.K), "B": float(soilfit.rankine_B(float(soil.gamma), float(soil.phi))),
+                                 "k_e": float(soil.k_e)})
+    case = fit.prepare(log, objects.OBJECTS["plate50"], 0.004, stride=1)
+    params = fit.model_params(p, case)
+    err = {}
+    for point in (False, True):
+        st0 = ptp.init_state(case.grid, pos0=case.traj[0, :3], point_slip=point)
+        _, out = ptp.simulate(params, st0, case.traj, case.dt, grid=case.grid, shape=case.shape, smooth=True)
+        err[point] = fit.nrmse(np.asarray(out.force[:, 0]), log["fx"])
+    assert err[True] < 0.06 and err[True] < 0.5 * err[False], err
