@@ -411,9 +411,9 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
         sx = slip[0] - twist * ry
         sy = slip[1] + twist * rx
     else:
-        # each column's soil is displaced by this step's motion of the foot point above it, and
-        # forgets its displacement when out of contact (as the reference's ground points)
-        held = (col.chi > 0).astype(dtype)
+        # each column's soil is displaced by this step's motion of the foot point above it while it
+        # is loaded (σ > 0), and starts again from zero after (as the reference's ground points)
+        held = (col.sigma > 0).astype(dtype)
         j_col = jnp.stack([(j_col[..., 0] + delta[0] - dyaw * ry) * held, (j_col[..., 1] + delta[1] + dyaw * rx) * held], -1)
         sx, sy = j_col[..., 0], j_col[..., 1]
     smag = jnp.sqrt(sx * sx + sy * sy + 1e-14)
