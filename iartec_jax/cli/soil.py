@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -139,13 +140,18 @@ def cmd_fit(args) -> dict:
     for path, errs in res.errors.items():
         print(f"{path}: " + ", ".join(f"NRMSE {a} {v * 100:.1f}%" for a, v in errs.items()))
     p = dict(res.params, B_c=sf.params["B_c"])
+    depths = fit.drag_depths(data)
+    if len(depths) == 1:
+        print(f"note: the logs drag at one depth only ({depths[0] * 1e3:.0f} mm): there shear and the cohesive and "
+              "frictional bulldozing parts act together and the fit splits them by guess; a drag at a second "
+              "depth separates them (README: 'What to record for a fit that carries over')", file=sys.stderr)
     what = (f"table of {len(sf.table)} values" if sf.law is None else
             f"n={sf.law.n:.3f}, p_ref={sf.law.kphi_ref + sf.law.kc_ref / shape.width:.0f} Pa at {lookup.Z_REF * 1e3:.0f} mm")
     print(f"fit ({args.method}) in {res.seconds:.1f} s: {what}, c={p['c']:.0f} Pa, "
           f"phi={np.degrees(np.arctan(p['tan_phi'])):.1f} deg, K={p['K'] * 1e3:.1f} mm, B={p['B']:.3g} N/m^3, "
           f"B_c={p['B_c']:.3g} Pa, k_e={p['k_e']:.3g} Pa/m → {args.out}")
     return dict(out=args.out, method=args.method, fit_s=res.seconds, iterations=done,
-                nrmse=res.errors, params=p, soil=sf.bekker())
+                nrmse=res.errors, params=p, soil=sf.bekker(), drag_depths_m=depths)
 
 
 def cmd_predict(args) -> dict:

@@ -149,6 +149,28 @@ def _jac_fn(case: LogCase, transport=None):
                               case.n_levels, soilfit.transport_share(transport))
 
 
+def drag_depths(logs: list[dict], min_travel: float = 0.01, tol: float = 0.003) -> list[float]:
+    """The distinct depths [m] (> 0, ascending) at which the logs drag the object: depths below the
+    surface at which it travels horizontally at least `min_travel` [m] in all, depths within `tol`
+    [m] of each other counted as one. A fit needs two to separate shear from the bulldozing parts
+    (see soil.soilfit)."""
+    travel = {}
+    for lg in logs:
+        x, y, z = (np.asarray(lg[k], float) for k in ("x", "y", "z"))
+        ds = np.hypot(np.diff(x), np.diff(y))
+        depth = -0.5 * (z[1:] + z[:-1])
+        moving = (depth > 0.001) & (ds > 0)
+        for mm, d in zip(np.round(depth[moving] * 1e3).astype(int), ds[moving]):   # 1 mm bins
+            travel[mm] = travel.get(mm, 0.0) + float(d)
+    found = []
+    for mm in sorted(k for k, v in travel.items() if v >= min_travel):
+        if not found or mm * 1e-3 - found[-1][0] > tol:
+            found.append([mm * 1e-3])
+        else:
+            found[-1].append(mm * 1e-3)
+    return [float(np.mean(g)) for g in found]
+
+
 def nrmse(pred, target) -> float:
     """RMSE over the reference's range."""
     rng = float(np.max(target) - np.min(target))

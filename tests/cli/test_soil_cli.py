@@ -31,6 +31,8 @@ def test_experiment_fit_predict_round_trip(tmp_path, capsys):
     assert doc["provenance"]["logs"][0]["sha256"] and doc["object"]["kind"] == "capsule"
     assert s["fit_s"] > 0 and fig.read_bytes()[:4] == b"\x89PNG"
     last = [ln for ln in err.splitlines() if ln.startswith("fit: ")][-1]     # the progress says how it ended
+    # RE37 drags at one depth: the fit says so, and what to record instead
+    assert s["drag_depths_m"] == [pytest.approx(0.03, abs=1e-3)] and "drag at a second depth" in err
     assert ("converged" in last) == (s["iterations"] < 15) and ("iteration limit" in last) == (s["iterations"] == 15)
     # one row of panels per fitted log (the figure's height: 4 in per row at 100 dpi)
     import matplotlib.image

@@ -79,3 +79,17 @@ def test_soil_table_quantisation_eq_4_27():
     tab = np.asarray(fit.soil_table(p, 0.005, 6)[0])
     np.testing.assert_allclose(tab, [0, 0, 1e4 * 0.25, 1e4 * 0.5, 1e4 * 0.75, 1e4], rtol=1e-5)
     assert math.isclose(float(ptp.table_lookup(jnp.asarray(tab), jnp.asarray(7.0))), 1e4 * 1.5, rel_tol=1e-5)
+
+
+def test_drag_depths_of_logs():
+    """The depths a set of logs drags at: none for penetrations, each drag's depth once (drags at
+    depths within 3 mm counted as one), a drag shorter than 10 mm not counted."""
+    def log(depth, travel, n=200):
+        z = np.concatenate([np.linspace(0.003, -depth, n // 2), np.full(n - n // 2, -depth)])
+        x = np.concatenate([np.zeros(n // 2), np.linspace(0.0, travel, n - n // 2)])
+        return dict(x=x, y=np.zeros(n), z=z)
+
+    assert fit.drag_depths([log(0.02, 0.0)]) == []
+    assert fit.drag_depths([log(0.012, 0.05), log(0.0125, 0.05)]) == [pytest.approx(0.012, abs=1e-3)]
+    assert fit.drag_depths([log(0.010, 0.05), log(0.015, 0.05), log(0.025, 0.005)]) == \
+        [pytest.approx(0.010, abs=1e-3), pytest.approx(0.015, abs=1e-3)]
