@@ -65,3 +65,18 @@ def test_a_second_process_reads_the_program_back(tmp_path):
     assert runs[0]["hits"] == 0 and runs[1]["hits"] >= 1, runs
     assert runs[0]["value"] == runs[1]["value"]                 # executables cached, never results
     assert any((tmp_path / "xla").iterdir())
+
+
+def test_the_command_reads_programs_back_with_a_clean_stderr(tmp_path):
+    """A process set up as the `iartec` command (cli/main.py loaded before jax, the sim room
+    imported) reads a program back without XLA's per-program C++ log lines on stderr (on CPUs whose
+    XLA target carries tuning features they were ERROR lines: "Target machine feature
+    +prefer-no-gather is not supported …") and without mujoco-mjx's "Failed to import warp"."""
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", "TF_CPP_MIN_LOG_LEVEL")}
+    env.update(IARTEC_COMPILE_CACHE=str(tmp_path / "xla"), JAX_PLATFORMS="cpu")
+    probe = "import iartec_jax.cli.main\nimport iartec_jax.sim\n" + PROBE
+    runs = [subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    assert json.loads(runs[1].stdout.strip().splitlines()[-1])["hits"] >= 1
+    for r in runs:
+        assert not any(w in r.stderr for w in ("cpu_aot_loader", "pjrt_executable", "Failed to import")), r.stderr[-2000:]
