@@ -76,8 +76,7 @@ def x64():
 LONGEST_FIRST = ("tune/test_mission_cost.py", "tune/test_soil_id.py", "plan/test_navfn.py", "mission/test_loop.py",
                  "plan/test_second_order.py", "cli/test_sim_cli.py", "sim/test_walk.py",
                  "sim/test_ptp_world.py", "soil/test_ptp.py", "sim/test_random_walks.py", "sim/test_ptp_rollout.py",
-                 "tune/test_lambda_gait.py", "cli/test_visual_cli.py", "soil/test_fit.py", "soil/test_transport.py",
-                 "classify/test_cnn.py", "vision/test_refine.py", "vision/test_train.py",
+                 "tune/test_lambda_gait.py", "cli/test_visual_cli.py",
                  # after test_sim_cli.py: its one-process reference walks are that file's, compiled by then
                  "test_cluster.py")
 
