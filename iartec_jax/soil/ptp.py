@@ -189,14 +189,19 @@ def window_size(grid: Grid, shape: Shape, margin_cells: int = 2) -> tuple[int, i
     return min(wx, grid.shape[0]), min(wy, grid.shape[1])
 
 
+def _depth_datum(params: PTPParams, N, grid: Grid):
+    """Height [m] bulldozing depths are measured from: z = 0 (transport None), else each column's own
+    surface (`transport.surface_height`, (wx, wy)). Both forms' faces use it."""
+    return 0.0 if params.transport is None else cells.surface_height(N, grid)
+
+
 def _face_pressure(params: PTPParams, N, cz, grid: Grid):
-    """Bulldozing pressure B_c + B·depth [Pa] of each cell (…, nz) (or (nz,) for the legacy model):
-    depth below z = 0 (transport None) or below the column's own surface (`transport.surface_height`)."""
+    """Discrete form: bulldozing pressure B_c + B·depth [Pa] of each cell (…, nz) (or (nz,) for the
+    legacy model), depth below `_depth_datum`."""
     B_c = 0.0 if params.B_c is None else params.B_c
     if params.transport is None:
         return params.B * jnp.maximum(-cz, 0.0) + jnp.where(cz < 0, B_c, 0.0)
-    top = cells.surface_height(N, grid)[..., None]
-    return params.B * jnp.maximum(top - cz, 0.0) + B_c
+    return params.B * jnp.maximum(_depth_datum(params, N, grid)[..., None] - cz, 0.0) + B_c
 
 
 class Columns(NamedTuple):
@@ -239,11 +244,8 @@ def _smooth_faces(params: PTPParams, N, cov, zb, zs, grid: Grid):
     or its surface height, depths from there (transport). No cell quantisation of the face's depth."""
     hz = grid.h[2]
     B_c = 0.0 if params.B_c is None else params.B_c
-    if params.transport is None:
-        top, ref = jnp.minimum(zs, 0.0), 0.0
-    else:
-        top = cells.surface_height(N, grid)
-        ref = top
+    ref = _depth_datum(params, N, grid)
+    top = jnp.minimum(zs, 0.0) if params.transport is None else ref      # the soil's top per column
     z_b = jnp.where(cov > 0, zb, 0.0)                      # finite where unused
     free = (cov <= 0).astype(cov.dtype)
 
