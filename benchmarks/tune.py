@@ -3,7 +3,8 @@ forward rollout measured in the same run: the full mission cost (planner → pat
 walk; reverse mode), a walk's cost of transport w.r.t. gait and soil (reverse mode, and forward
 mode with 1 and 4 tangents: the soil identification's Jacobian is forward mode), and the route
 cost of the Λ tuning (navfn adjoint); and bare mjx.step calls, forward and reverse, for the
-physics engine's own ratio. Batch 1 and a vmapped batch.
+physics engine's own ratio, beside the walks' own physics step (its damped solve differentiated
+by its own rule, sim.blocks.spd_solve). Batch 1 and a vmapped batch.
 Usage: python benchmarks/tune.py [--seconds 2] [--batch 4] [--json]
 """
 from __future__ import annotations
@@ -19,11 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax import tune
-from iartec_jax.sim import rollout, world
+from iartec_jax.sim import blocks, rollout, world
 from iartec_jax.tune import lambda_tune as LT
 
 
-def _time(fn, *args, reps: int = 3):
+def _time(fn, *args, reps: int = 7):
     t0 = time.perf_counter()
     jax.block_until_ready(fn(*args))
     compile_s = time.perf_counter() - t0
@@ -72,9 +73,17 @@ def main(argv=None):
         d, _ = jax.lax.scan(lambda d, _: (mjx.step(sim.mx, d), None), d0, None, length=n_steps)
         return jnp.sum(d.qpos ** 2)
 
+    def bare_walk_step(q):     # the walks' own physics step: MJX's stages, the damped solve by blocks.spd_solve
+        d0 = sim.dx0.replace(qvel=sim.dx0.qvel.at[0].set(q[0]))
+        d, _ = jax.lax.scan(jax.checkpoint(lambda d, _: (blocks.step_from_kinematics(sim.mx, mjx.kinematics(sim.mx, d)),
+                                                         None)), d0, None, length=n_steps)
+        return jnp.sum(d.qpos ** 2)
+
     q0 = jnp.array([0.1])
     jw = rollout.jit_walk
     add(f"bare mjx.step scan, reverse ({n_steps} steps)", _time(jw(bare), q0), _time(jw(jax.grad(bare)), q0))
+    add("bare walk step scan, reverse (checkpointed)", _time(jw(bare_walk_step), q0),
+        _time(jw(jax.grad(bare_walk_step)), q0))
     fwd = _time(jw(cot), th)
     add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jw(jax.grad(cot)), th))
     add("walk CoT, forward mode 1 tangent", fwd, _time(jw(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))

@@ -50,8 +50,9 @@ def step_from_kinematics(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     (`mjx.kinematics` computed them to place the soil forces): the step without computing them
     again, and without the undamped mass-matrix factorisation and solve whose acceleration the
     Euler integrator's implicit damping replaces. qpos, qvel and every field the walks read are
-    bitwise those of mjx.step (d.qacc and the camera frames, unused by the walks, keep their
-    previous values); a model with constraints, tendons, sensors, another integrator or Euler
+    bitwise those of mjx.step (d.qacc holds the damped acceleration, the camera frames, unused by
+    the walks, keep their previous values), and its derivatives go through the damped solve by
+    `spd_solve`'s rule; a model with constraints, tendons, sensors, another integrator or Euler
     without implicit damping takes mjx.step itself. Saves ~30 % of a step's time and of its
     compilation (checked against MuJoCo C in tests/sim/test_crex.py)."""
     if not split_step_exact(mx):
@@ -63,7 +64,39 @@ def step_from_kinematics(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     d = mjx.fwd_actuation(mx, d)
     d = d.replace(qfrc_smooth=d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied
                   + mjx.xfrc_accumulate(mx, d))
-    return mjx.euler(mx, d)
+    return damped_euler(mx, d)
+
+
+def damped_euler(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """mjx.euler (semi-implicit Euler with implicit joint damping) with the damped solve by
+    `spd_solve`: the same values, a cheaper derivative. d.qacc holds the damped acceleration."""
+    M = d._impl.M
+    if M.shape[-2:] != (mx.nv, mx.nv):                   # a sparse mass matrix: MJX's own Euler step
+        return mjx.euler(mx, d)
+    # (M + dt·D) qacc = qfrc, solved as mjx.euler solves it, then the state advanced by mjx.euler
+    # itself told that the acceleration is already damped
+    qacc = spd_solve(M + jnp.diag(mx.opt.timestep * mx.dof_damping), d.qfrc_smooth + d.qfrc_constraint)
+    undamped = mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | mjx.DisableBit.EULERDAMP))
+    return mjx.euler(undamped, d.replace(qacc=qacc))
+
+
+@jax.custom_jvp
+def spd_solve(M, b):
+    """x = M⁻¹ b for a symmetric positive definite M (n, n), by Cholesky factorisation (the values
+    are those of MJX's Euler step). Its derivative is the solve's own, ẋ = M⁻¹(ḃ − Ṁ x), with the
+    factor reused: automatic differentiation would go through the factorisation instead, two
+    triangular solves with (n, n) right-hand sides per step and their transposes (this halved the
+    reverse-mode cost of a walk's physics step on a 2-core CPU, `benchmarks/tune.py`)."""
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), b)
+
+
+@spd_solve.defjvp
+def _spd_solve_jvp(primals, tangents):
+    M, b = primals
+    dM, db = tangents
+    c = jax.scipy.linalg.cho_factor(M)
+    x = jax.scipy.linalg.cho_solve(c, b)
+    return x, jax.scipy.linalg.cho_solve(c, db - dM @ x)
 
 
 def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps: int, *, feet,

@@ -1,11 +1,13 @@
 """The CREX-like MJCF: loads in MuJoCo C, matches Table 3.1, MJX agrees with C under applied forces."""
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
 
 from iartec_jax.sim import blocks, crex
+from tests.conftest import enable_x64
 
 
 @pytest.fixture(scope="module")
@@ -84,3 +86,51 @@ def test_no_constraints(model):
     d.qpos[7:] = np.random.default_rng(1).uniform(-3, 3, model.nq - 7)
     mujoco.mj_forward(model, d)
     assert d.nefc == 0 and not np.any(model.jnt_limited)
+
+
+def test_the_damped_solve_differentiates_like_a_plain_solve():
+    """blocks.spd_solve: its values are the Cholesky solve's; its derivatives (the solve's own rule,
+    the factor reused) equal jnp.linalg.solve's (LU, JAX's own rule) in both modes and central
+    finite differences, for random SPD matrices in float64."""
+    rng = np.random.default_rng(3)
+    with enable_x64():
+        for n in (3, 12):
+            A = rng.normal(size=(n, n))
+            M = jnp.asarray(A @ A.T + n * np.eye(n))
+            b = jnp.asarray(rng.normal(size=n))
+            np.testing.assert_allclose(blocks.spd_solve(M, b), np.linalg.solve(np.asarray(M), np.asarray(b)), rtol=1e-12)
+            for jac in (jax.jacrev, jax.jacfwd):
+                for arg in (0, 1):
+                    ours = jac(blocks.spd_solve, argnums=arg)(M, b)
+                    ref = jac(jnp.linalg.solve, argnums=arg)(M, b)
+                    np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-12)
+            dM = jnp.asarray(rng.normal(size=(n, n)))
+            dM = dM + dM.T
+            eps = 1e-6
+            fd = (blocks.spd_solve(M + eps * dM, b) - blocks.spd_solve(M - eps * dM, b)) / (2 * eps)
+            _, jv = jax.jvp(blocks.spd_solve, (M, b), (dM, jnp.zeros(n)))
+            np.testing.assert_allclose(jv, fd, rtol=1e-6, atol=1e-9)
+
+
+def test_the_damped_euler_step_equals_mjx_euler_with_its_derivative(model):
+    """blocks.damped_euler (the walks' step tail) gives mjx.euler's state bitwise, and its
+    derivative (forward mode: the mode spd_solve's rule defines; reverse mode is its transpose,
+    checked above) w.r.t. the mass matrix, the forces and the velocity equals mjx.euler's, whose
+    derivative goes through MJX's own factorisation."""
+    mx = mjx.put_model(model)
+    d = jax.jit(lambda d: mjx.forward(mx, d))(mjx.put_data(model, mujoco.MjData(model)))
+    rng = np.random.default_rng(5)
+    M0 = d._impl.M
+    dM = jnp.asarray(rng.normal(size=M0.shape), jnp.float32) * 0.01 * jnp.max(jnp.abs(M0))
+    tang = (dM + dM.T, jnp.asarray(rng.normal(size=mx.nv), jnp.float32), jnp.asarray(rng.normal(size=mx.nv), jnp.float32))
+
+    def after(euler):
+        def f(M, qfrc, qvel):
+            e = euler(mx, d.tree_replace({"_impl.M": M}).replace(qfrc_smooth=qfrc, qvel=qvel))
+            return jnp.concatenate([e.qpos, e.qvel])
+        return jax.jit(lambda: jax.jvp(f, (M0, d.qfrc_smooth + 5.0, d.qvel + 0.1), tang))()
+
+    v1, t1 = after(blocks.damped_euler)
+    v2, t2 = after(mjx.euler)
+    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_allclose(t1, t2, rtol=1e-4, atol=1e-4 * float(jnp.max(jnp.abs(t2))))
