@@ -71,8 +71,8 @@ def damped_euler(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     """mjx.euler (semi-implicit Euler with implicit joint damping) with the damped solve by
     `spd_solve`: the same values, a cheaper derivative. d.qacc holds the damped acceleration."""
     M = d._impl.M
-    if M.shape[-2:] != (mx.nv, mx.nv):                   # a sparse mass matrix: MJX's own Euler step
-        return mjx.euler(mx, d)
+    if M.shape[-2:] != (mx.nv, mx.nv) or mx.opt.disableflags & mjx.DisableBit.EULERDAMP:
+        return mjx.euler(mx, d)            # a sparse mass matrix, or no implicit damping: MJX's own step
     # (M + dt·D) qacc = qfrc, solved as mjx.euler solves it, then the state advanced by mjx.euler
     # itself told that the acceleration is already damped
     qacc = spd_solve(M + jnp.diag(mx.opt.timestep * mx.dof_damping), d.qfrc_smooth + d.qfrc_constraint)
