@@ -334,13 +334,18 @@ def identify(rec: WalkRecord, *, seconds: float | None = 4.0, iters: int = 12, s
                 cand = np.clip(theta + step, LO, HI)
                 fc = loss(jnp.asarray(cand, jnp.float32))
                 if np.isfinite(fc) and fc < f0:
-                    theta, lam, improved = cand, max(lam / 3, 1e-6), True
+                    lam, improved = max(lam / 3, 1e-6), True
                     break
                 lam *= 4
             if not improved:
                 break
-            r, J = jac(jnp.asarray(theta, jnp.float32))
-            f1 = float(np.mean(r**2))
+            r1, J1 = jac(jnp.asarray(cand, jnp.float32))
+            f1 = float(np.mean(r1**2))
+            if not f1 < f0:
+                # the Jacobian's program replays the walk with other rounding than the loss's: near a
+                # contact event that can flip a touchdown and the walk; keep the point both agree on
+                break
+            theta, r, J = cand, r1, J1
             history.append(f1)
             if report:
                 report(f1)
