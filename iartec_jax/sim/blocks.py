@@ -7,6 +7,7 @@ Units: m, s, N, rad.
 """
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -14,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from iartec_jax.sim import treesolve
 from iartec_jax.sim.crex import foot_wrench
 from iartec_jax.soil.bekker import BekkerSoil
 from iartec_jax.soil.penalty import PenaltyState, penalty_step
@@ -49,12 +51,13 @@ def step_from_kinematics(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     """mjx.step on data `d` whose kinematics (xpos, xmat, xipos …) are already those of its qpos
     (`mjx.kinematics` computed them to place the soil forces): the step without computing them
     again, and without the undamped mass-matrix factorisation and solve whose acceleration the
-    Euler integrator's implicit damping replaces. qpos, qvel and every field the walks read are
-    bitwise those of mjx.step (d.qacc holds the damped acceleration, the camera frames, unused by
-    the walks, keep their previous values), and its derivatives go through the damped solve by
-    `spd_solve`'s rule; a model with constraints, tendons, sensors, another integrator or Euler
-    without implicit damping takes mjx.step itself. Saves ~30 % of a step's time and of its
-    compilation (checked against MuJoCo C in tests/sim/test_crex.py)."""
+    Euler integrator's implicit damping replaces, and with the applied body wrenches summed by
+    `xfrc_accumulate` (a static tree mask instead of MJX's per-body Jacobians). qpos, qvel and
+    every field the walks read are those of mjx.step to float rounding (d.qacc holds the damped
+    acceleration, the camera frames, unused by the walks, keep their previous values), and its
+    derivatives go through the damped solve by `spd_solve`'s rule; a model with constraints,
+    tendons, sensors, another integrator or Euler without implicit damping takes mjx.step itself.
+    Checked against MuJoCo C in tests/sim/test_crex.py."""
     if not split_step_exact(mx):
         return mjx.step(mx, d)
     d = mjx.com_pos(mx, d)
@@ -63,40 +66,86 @@ def step_from_kinematics(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
     d = mjx.fwd_velocity(mx, d)
     d = mjx.fwd_actuation(mx, d)
     d = d.replace(qfrc_smooth=d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied
-                  + mjx.xfrc_accumulate(mx, d))
+                  + xfrc_accumulate(mx, d))
     return damped_euler(mx, d)
 
 
-def damped_euler(mx: mjx.Model, d: mjx.Data) -> mjx.Data:
+def ancestor_dofs(mx: mjx.Model) -> np.ndarray:
+    """(nbody, nv) 0/1 matrix, static: whether dof i moves body b (its body is b or an ancestor)."""
+    parent, dof_body = np.asarray(mx.body_parentid), np.asarray(mx.dof_bodyid)
+    anc = np.eye(mx.nbody, dtype=bool)
+    for b in range(1, mx.nbody):                     # parents precede children in MuJoCo's body order
+        anc[b] |= anc[parent[b]]
+    return anc[:, dof_body].astype(np.float32)
+
+
+def xfrc_accumulate(mx: mjx.Model, d: mjx.Data) -> jax.Array:
+    """Generalised force (nv,) of d.xfrc_applied (force [N] and torque [N·m] at each body's centre
+    of mass): Σ_b J_bᵀ w_b, as mjx.xfrc_accumulate. MJX builds each body's Jacobian (nv, 3) from a
+    traced one-hot mask pushed down the tree, for every body; here the mask is the static
+    `ancestor_dofs` and the sum is taken per dof first, J_bᵀ f = Σ (cdof_lin · f + cdof_ang ·
+    (o × f)), o the point's offset from its tree's centre of mass: two small matrix products
+    instead of nbody Jacobians (a quarter of a batched walk step's time on CPU, benchmarks/sim.py)."""
+    anc = jnp.asarray(ancestor_dofs(mx), d.qpos.dtype)
+    f, tq = d.xfrc_applied[:, :3], d.xfrc_applied[:, 3:]
+    off = d.xipos - d.subtree_com[np.asarray(mx.body_rootid)]
+    F = anc.T @ f                                    # (nv, 3) force on the bodies each dof moves
+    T = anc.T @ (jnp.cross(off, f) + tq)             # (nv, 3) their moment about the tree's COM
+    return jnp.sum(d.cdof[:, 3:] * F, axis=1) + jnp.sum(d.cdof[:, :3] * T, axis=1)
+
+
+def damped_euler(mx: mjx.Model, d: mjx.Data, tree: bool = True) -> mjx.Data:
     """mjx.euler (semi-implicit Euler with implicit joint damping) with the damped solve by
-    `spd_solve`: the same values, a cheaper derivative. d.qacc holds the damped acceleration."""
+    `spd_solve`: the same values (bitwise with `tree` False, the dense solve; to float rounding
+    with the tree's block elimination where the model has one), a cheaper derivative. d.qacc
+    holds the damped acceleration."""
     M = d._impl.M
     if M.shape[-2:] != (mx.nv, mx.nv) or mx.opt.disableflags & mjx.DisableBit.EULERDAMP:
         return mjx.euler(mx, d)            # a sparse mass matrix, or no implicit damping: MJX's own step
     # (M + dt·D) qacc = qfrc, solved as mjx.euler solves it, then the state advanced by mjx.euler
     # itself told that the acceleration is already damped
-    qacc = spd_solve(M + jnp.diag(mx.opt.timestep * mx.dof_damping), d.qfrc_smooth + d.qfrc_constraint)
+    qacc = spd_solve(M + jnp.diag(mx.opt.timestep * mx.dof_damping), d.qfrc_smooth + d.qfrc_constraint,
+                     mass_layout(mx) if tree else None)
     undamped = mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | mjx.DisableBit.EULERDAMP))
     return mjx.euler(undamped, d.replace(qacc=qacc))
 
 
-@jax.custom_jvp
-def spd_solve(M, b):
-    """x = M⁻¹ b for a symmetric positive definite M (n, n), by Cholesky factorisation (the values
-    are those of MJX's Euler step). Its derivative is the solve's own, ẋ = M⁻¹(ḃ − Ṁ x), with the
-    factor reused: automatic differentiation would go through the factorisation instead, two
-    triangular solves with (n, n) right-hand sides per step and their transposes (this halved the
-    reverse-mode cost of a walk's physics step on a 2-core CPU, `benchmarks/tune.py`)."""
-    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(M), b)
+def mass_layout(mx: mjx.Model):
+    """The trunk/branch split of the model's dof tree for `spd_solve` (`sim.treesolve`), or None
+    (a dense solve) where it has none or the model is traced."""
+    try:
+        return treesolve.tree_layout(np.asarray(mx.dof_parentid))
+    except jax.errors.TracerArrayConversionError:
+        return None
+
+
+def _factor(M, layout):
+    return jax.scipy.linalg.cho_factor(M, lower=True) if layout is None else treesolve.tree_factor(M, layout)
+
+
+def _solve(c, b, layout):
+    return jax.scipy.linalg.cho_solve(c, b) if layout is None else treesolve.tree_solve(c, b, layout)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2,))
+def spd_solve(M, b, layout=None):
+    """x = M⁻¹ b for a symmetric positive definite M (n, n): with `layout` (`mass_layout`: a mass
+    matrix of a branched tree) by the tree's block elimination (`sim.treesolve`), else by dense
+    Cholesky factorisation (the values of MJX's Euler step). Its derivative is the solve's own,
+    ẋ = M⁻¹(ḃ − Ṁ x), with the factor reused: automatic differentiation would go through the
+    factorisation instead (for the dense one, two triangular solves with (n, n) right-hand sides
+    per step and their transposes: the rule halved the reverse-mode cost of a walk's physics
+    step on a 2-core CPU, `benchmarks/tune.py`)."""
+    return _solve(_factor(M, layout), b, layout)
 
 
 @spd_solve.defjvp
-def _spd_solve_jvp(primals, tangents):
+def _spd_solve_jvp(layout, primals, tangents):
     M, b = primals
     dM, db = tangents
-    c = jax.scipy.linalg.cho_factor(M)
-    x = jax.scipy.linalg.cho_solve(c, b)
-    return x, jax.scipy.linalg.cho_solve(c, db - dM @ x)
+    c = _factor(M, layout)
+    x = _solve(c, b, layout)
+    return x, _solve(c, db - dM @ x, layout)
 
 
 def penalty_rollout(mx: mjx.Model, dx: mjx.Data, soil: BekkerSoil, ctrl, n_steps: int, *, feet,

@@ -69,6 +69,40 @@ def test_mjx_matches_mujoco_c_with_applied_foot_forces(model, x64):
     assert np.max(np.abs(np.asarray(dx.qvel) - d.qvel)) <= 1e-4
 
 
+def test_applied_body_wrenches_map_to_joint_forces_as_in_mujoco_c(model):
+    """blocks.xfrc_accumulate (the walks' static-mask sum of J_bᵀ w_b) equals MuJoCo C's
+    mj_applyFT summed over the bodies, at a random pose with random wrenches on every body, and
+    mjx.xfrc_accumulate, in float64."""
+    rng = np.random.default_rng(5)
+    d = mujoco.MjData(model)
+    d.qpos[:3] = [0.3, -0.2, 0.4]
+    q = rng.normal(size=4)
+    d.qpos[3:7] = q / np.linalg.norm(q)
+    d.qpos[7:] = rng.uniform(-1.0, 1.0, model.nq - 7)
+    d.xfrc_applied[1:] = rng.normal(size=(model.nbody - 1, 6)) * 10.0
+    mujoco.mj_forward(model, d)
+    ref = np.zeros(model.nv)
+    for b in range(1, model.nbody):
+        mujoco.mj_applyFT(model, d, d.xfrc_applied[b, :3], d.xfrc_applied[b, 3:], d.xipos[b], b, ref)
+    with enable_x64():
+        mx = mjx.put_model(model)
+        dx = mjx.com_pos(mx, mjx.kinematics(mx, mjx.put_data(model, d)))
+        ours = np.asarray(blocks.xfrc_accumulate(mx, dx))
+        theirs = np.asarray(mjx.xfrc_accumulate(mx, dx))
+    assert np.abs(ref).max() > 10.0
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-10)
+    # a wrench on one foot moves only the dofs of its own chain and the base
+    foot = int(crex.foot_body_ids(model)[0])
+    anc = blocks.ancestor_dofs(mx)
+    chain = {i for i in range(model.nv) if model.dof_bodyid[i] == 1}
+    b = foot
+    while b > 1:
+        chain |= {i for i in range(model.nv) if model.dof_bodyid[i] == b}
+        b = int(model.body_parentid[b])
+    assert set(np.flatnonzero(anc[foot])) == chain
+
+
 def test_split_step_only_where_it_equals_mjx_step(model):
     """The walks' split step is taken for the CREX model; a joint limit (a constraint), the implicit
     integrator, contacts on, or Euler without implicit damping take mjx.step itself."""
@@ -113,7 +147,8 @@ def test_the_damped_solve_differentiates_like_a_plain_solve():
 
 
 def test_the_damped_euler_step_equals_mjx_euler_with_its_derivative(model):
-    """blocks.damped_euler (the walks' step tail) gives mjx.euler's state bitwise, and its
+    """blocks.damped_euler (the walks' step tail) gives mjx.euler's state (bitwise with the dense
+    solve, to float rounding with the tree's), and its
     derivative (forward mode: the mode spd_solve's rule defines; reverse mode is its transpose,
     checked above) w.r.t. the mass matrix, the forces and the velocity equals mjx.euler's, whose
     derivative goes through MJX's own factorisation."""
@@ -132,5 +167,8 @@ def test_the_damped_euler_step_equals_mjx_euler_with_its_derivative(model):
 
     v1, t1 = after(blocks.damped_euler)
     v2, t2 = after(mjx.euler)
-    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_allclose(v1, v2, rtol=1e-6, atol=1e-6)     # the tree's solve: float32 rounding
+    assert blocks.mass_layout(mx) is not None
+    vd, _ = after(lambda m, d: blocks.damped_euler(m, d, tree=False))  # the dense solve: mjx.euler's bitwise
+    np.testing.assert_array_equal(vd, v2)
     np.testing.assert_allclose(t1, t2, rtol=1e-4, atol=1e-4 * float(jnp.max(jnp.abs(t2))))
