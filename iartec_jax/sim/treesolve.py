@@ -143,10 +143,21 @@ def _take(x, idx, axis):
     return jnp.take(x, idx, axis=axis)
 
 
+def _rows(x, n, starts, axis):
+    """The rows s … s + n − 1 of each branch of a group along `axis` (a negative axis), stacked
+    before it: one slice and a reshape where the branches follow each other (the legs), else a
+    slice per branch."""
+    g = len(starts)
+    if starts == tuple(range(starts[0], starts[0] + g * n, n)):
+        y = jax.lax.slice_in_dim(x, starts[0], starts[0] + g * n, axis=axis)
+        return y.reshape(y.shape[:y.ndim + axis] + (g, n) + y.shape[y.ndim + axis + 1:])
+    return jnp.stack([jax.lax.slice_in_dim(x, s, s + n, axis=axis) for s in starts], axis - 1)
+
+
 def _blocks(M, lay: TreeLayout, n, starts):
     """A group's diagonal blocks D (…, g, n, n) and trunk couplings B (…, g, n, nt) of M (…, nv, nv)."""
     D = jnp.stack([M[..., s:s + n, s:s + n] for s in starts], -3)
-    B = jnp.stack([_take(M[..., s:s + n, :], lay.trunk, -1) for s in starts], -3)
+    B = _rows(_take(M, lay.trunk, -1), n, starts, -2)
     return D, B
 
 
@@ -169,7 +180,7 @@ def tree_solve(fac: TreeFactor, b, lay: TreeLayout):
     z = _take(b, lay.trunk, -1)
     ys = []
     for (n, starts), L, W in zip(lay.groups, fac.L, fac.W):
-        r = jnp.stack([b[..., s:s + n] for s in starts], -2)           # (…, g, n)
+        r = _rows(b, n, starts, -1)                                    # (…, g, n)
         y = _forward(L, r[..., None])[..., 0]
         z = z - jnp.sum(W * y[..., None], axis=(-3, -2))
         ys.append(y)
@@ -177,7 +188,7 @@ def tree_solve(fac: TreeFactor, b, lay: TreeLayout):
     pieces, order = [xt], list(lay.trunk)
     for (n, starts), L, W, y in zip(lay.groups, fac.L, fac.W, ys):
         xb = _backward(L, (y - jnp.sum(W * xt[..., None, None, :], -1))[..., None])[..., 0]
-        pieces += [xb[..., k, :] for k in range(len(starts))]
+        pieces.append(xb.reshape(xb.shape[:-2] + (-1,)))
         order += [i for s in starts for i in range(s, s + n)]
     # back to dof order (the trunk first, then the branches by size: already dof order for a
     # floating base whose branches are listed by size)

@@ -86,9 +86,9 @@ def test_applied_body_wrenches_map_to_joint_forces_as_in_mujoco_c(model):
         mujoco.mj_applyFT(model, d, d.xfrc_applied[b, :3], d.xfrc_applied[b, 3:], d.xipos[b], b, ref)
     with enable_x64():
         mx = mjx.put_model(model)
-        dx = mjx.com_pos(mx, mjx.kinematics(mx, mjx.put_data(model, d)))
-        ours = np.asarray(blocks.xfrc_accumulate(mx, dx))
-        theirs = np.asarray(mjx.xfrc_accumulate(mx, dx))
+        both = jax.jit(lambda dx: (lambda dx: (blocks.xfrc_accumulate(mx, dx), mjx.xfrc_accumulate(mx, dx)))(
+            mjx.com_pos(mx, mjx.kinematics(mx, dx))))
+        ours, theirs = (np.asarray(v) for v in both(mjx.put_data(model, d)))
     assert np.abs(ref).max() > 10.0
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-10)
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-10)

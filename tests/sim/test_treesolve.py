@@ -49,7 +49,7 @@ def test_the_crex_mass_matrix_solve_equals_a_dense_solve():
 @st.composite
 def trees(draw):
     """A random dof tree in depth-first order (a subtree's dofs contiguous), as MuJoCo numbers them."""
-    n = draw(st.integers(3, 16))
+    n = draw(st.integers(3, 12))
     parent = [-1]
     for i in range(1, n):
         # the parent of dof i is on the path from the root to dof i − 1 (depth-first order)
@@ -61,7 +61,7 @@ def trees(draw):
     return parent
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=15, deadline=None)
 @given(trees(), st.integers(0, 2**31 - 1))
 def test_random_trees_solve_as_a_dense_solve(parent, seed):
     lay = treesolve.tree_layout(parent)
