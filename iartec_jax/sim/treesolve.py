@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# the largest block (trunk or branch) written out entry by entry: beyond it a dense solve is cheaper
-# to compile and about as fast
+# the largest block (trunk or branch) written out entry by entry (its code grows as n² operations,
+# and so does its compilation); trees with larger blocks are solved densely
 MAX_BLOCK = 8
 
 
@@ -65,15 +65,11 @@ def tree_layout(dof_parentid) -> TreeLayout | None:
         return None
     heads = [i for i in range(nv) if not trunk[i] and (parent[i] < 0 or trunk[parent[i]])]
     branches = []
-    for h in heads:
-        size, stack = 0, [h]
-        while stack:
-            i = stack.pop()
-            size += 1
-            stack += children[i]
-        if list(range(h, h + size)) != sorted(_subtree(children, h)):
+    for h in heads:                                  # each a chain (no fork below a non-trunk dof)
+        sub = sorted(_subtree(children, h))
+        if sub != list(range(h, h + len(sub))):      # not in depth-first order
             return None
-        branches.append((h, size))
+        branches.append((h, len(sub)))
     nt = int(trunk.sum())
     if nt > MAX_BLOCK or any(n > MAX_BLOCK for _, n in branches) or not branches:
         return None
