@@ -38,8 +38,9 @@ class TreeLayout(NamedTuple):
 
 
 class TreeFactor(NamedTuple):
-    """The factor of M for `tree_solve`: per branch group L (g, n, n) and W (g, n, nt) (leading
-    batch axes allowed), and the trunk's Schur-complement factor L_S (nt, nt)."""
+    """The factor of M for `tree_solve`, as entries: per branch group L[i][j] (j ≤ i; each (…, g),
+    one value per branch, leading batch axes allowed) and the rows of W (n rows (…, g, nt)), and
+    the trunk's Schur-complement factor L_S[i][j] (each (…))."""
 
     L: tuple
     W: tuple
@@ -87,48 +88,49 @@ def _subtree(children, h):
     return out
 
 
-def _chol(A):
-    """Lower Cholesky factor of A (…, n, n), entry by entry (n small)."""
-    n = A.shape[-1]
-    L = [[None] * n for _ in range(n)]
+def _chol(A, n):
+    """Lower Cholesky factor, entry by entry, of the n × n matrices whose entry (i, j), j ≤ i, is
+    A(i, j) (arrays of one shape: any batch and branch axes). Returns L[i][j], j ≤ i."""
+    L = [[None] * (i + 1) for i in range(n)]
     for j in range(n):
-        d = A[..., j, j]
+        d = A(j, j)
         for k in range(j):
             d = d - L[j][k] * L[j][k]
-        ljj = jnp.sqrt(d)
-        inv = 1.0 / ljj
-        L[j][j] = ljj
+        L[j][j] = jnp.sqrt(d)
+        inv = 1.0 / L[j][j]
         for i in range(j + 1, n):
-            v = A[..., i, j]
+            v = A(i, j)
             for k in range(j):
                 v = v - L[i][k] * L[j][k]
             L[i][j] = v * inv
-    zero = jnp.zeros_like(L[0][0])
-    return jnp.stack([jnp.stack([L[i][j] if j <= i else zero for j in range(n)], -1) for i in range(n)], -2)
+    return tuple(tuple(row) for row in L)
 
 
-def _forward(L, B):
-    """Y with L Y = B for lower L (…, n, n) and B (…, n, m)."""
-    n = L.shape[-1]
-    rows = []
-    for i in range(n):
-        v = B[..., i, :]
+def _forward(L, rows, tail=0):
+    """Rows of Y with L Y = B, B given by its rows (arrays with `tail` trailing axes beyond the
+    entries' shape)."""
+    out = []
+    for i, v in enumerate(rows):
         for k in range(i):
-            v = v - L[..., i, k, None] * rows[k]
-        rows.append(v / L[..., i, i, None])
-    return jnp.stack(rows, -2)
+            v = v - _bc(L[i][k], tail) * out[k]
+        out.append(v / _bc(L[i][i], tail))
+    return out
 
 
-def _backward(L, Y):
-    """X with Lᵀ X = Y for lower L (…, n, n) and Y (…, n, m)."""
-    n = L.shape[-1]
-    rows = [None] * n
+def _backward(L, rows, tail=0):
+    """Rows of X with Lᵀ X = Y, Y given by its rows."""
+    n = len(rows)
+    out = [None] * n
     for i in range(n - 1, -1, -1):
-        v = Y[..., i, :]
+        v = rows[i]
         for k in range(i + 1, n):
-            v = v - L[..., k, i, None] * rows[k]
-        rows[i] = v / L[..., i, i, None]
-    return jnp.stack(rows, -2)
+            v = v - _bc(L[k][i], tail) * out[k]
+        out[i] = v / _bc(L[i][i], tail)
+    return out
+
+
+def _bc(x, tail):
+    return x.reshape(x.shape + (1,) * tail)
 
 
 def _take(x, idx, axis):
@@ -139,36 +141,39 @@ def _take(x, idx, axis):
     return jnp.take(x, idx, axis=axis)
 
 
-def _rows(x, n, starts, axis):
-    """The rows s … s + n − 1 of each branch of a group along `axis` (a negative axis), stacked
-    before it: one slice and a reshape where the branches follow each other (the legs), else a
-    slice per branch."""
+def _row(x, i, n, starts, axis):
+    """Row i of each branch of a group along `axis` (negative), the branches on that axis: a
+    strided slice where the branches follow each other (the legs), else a gather."""
     g = len(starts)
     if starts == tuple(range(starts[0], starts[0] + g * n, n)):
-        y = jax.lax.slice_in_dim(x, starts[0], starts[0] + g * n, axis=axis)
-        return y.reshape(y.shape[:y.ndim + axis] + (g, n) + y.shape[y.ndim + axis + 1:])
-    return jnp.stack([jax.lax.slice_in_dim(x, s, s + n, axis=axis) for s in starts], axis - 1)
+        return jax.lax.slice_in_dim(x, starts[0] + i, starts[0] + (g - 1) * n + i + 1, stride=n, axis=axis)
+    return _take(x, [s + i for s in starts], axis)
 
 
-def _blocks(M, lay: TreeLayout, n, starts):
-    """A group's diagonal blocks D (…, g, n, n) and trunk couplings B (…, g, n, nt) of M (…, nv, nv)."""
-    D = jnp.stack([M[..., s:s + n, s:s + n] for s in starts], -3)
-    B = _rows(_take(M, lay.trunk, -1), n, starts, -2)
-    return D, B
+def _entry(M, i, j, n, starts):
+    """Entry (i, j) of each diagonal block of a group, (…, g): for branches that follow each other
+    one strided slice of the flattened matrix (the diagonal blocks sit n(nv + 1) apart)."""
+    nv, g = M.shape[-1], len(starts)
+    if starts == tuple(range(starts[0], starts[0] + g * n, n)):
+        flat = M.reshape(M.shape[:-2] + (nv * nv,))
+        a = (starts[0] + i) * nv + starts[0] + j
+        return jax.lax.slice_in_dim(flat, a, a + (g - 1) * n * (nv + 1) + 1, stride=n * (nv + 1), axis=-1)
+    return jnp.stack([M[..., s + i, s + j] for s in starts], -1)
 
 
 def tree_factor(M, lay: TreeLayout) -> TreeFactor:
     """Factor M (…, nv, nv) (SPD with the sparsity of `lay`'s tree; entries outside it are not read)."""
-    S = _take(_take(M, lay.trunk, -2), lay.trunk, -1)
+    Mt = _take(M, lay.trunk, -1)                                       # (…, nv, nt)
+    S = _take(Mt, lay.trunk, -2)
     Ls, Ws = [], []
     for n, starts in lay.groups:
-        D, B = _blocks(M, lay, n, starts)
-        L = _chol(D)
-        W = _forward(L, B)
-        S = S - jnp.sum(jnp.swapaxes(W, -1, -2)[..., :, :, None] * W[..., None, :, :], axis=(-4, -2))
+        L = _chol(lambda i, j, n=n, starts=starts: _entry(M, i, j, n, starts), n)
+        W = _forward(L, [_row(Mt, i, n, starts, -2) for i in range(n)], tail=1)    # rows (…, g, nt)
+        for w in W:
+            S = S - jnp.sum(w[..., :, :, None] * w[..., :, None, :], axis=-3)
         Ls.append(L)
-        Ws.append(W)
-    return TreeFactor(tuple(Ls), tuple(Ws), _chol(S))
+        Ws.append(tuple(W))
+    return TreeFactor(tuple(Ls), tuple(Ws), _chol(lambda i, j: S[..., i, j], len(lay.trunk)))
 
 
 def tree_solve(fac: TreeFactor, b, lay: TreeLayout):
@@ -176,16 +181,17 @@ def tree_solve(fac: TreeFactor, b, lay: TreeLayout):
     z = _take(b, lay.trunk, -1)
     ys = []
     for (n, starts), L, W in zip(lay.groups, fac.L, fac.W):
-        r = _rows(b, n, starts, -1)                                    # (…, g, n)
-        y = _forward(L, r[..., None])[..., 0]
-        z = z - jnp.sum(W * y[..., None], axis=(-3, -2))
+        y = _forward(L, [_row(b, i, n, starts, -1) for i in range(n)])             # rows (…, g)
+        for w, yi in zip(W, y):
+            z = z - jnp.sum(w * yi[..., None], axis=-2)
         ys.append(y)
-    xt = _backward(fac.LS, _forward(fac.LS, z[..., None]))[..., 0]
+    nt = len(lay.trunk)
+    xt = jnp.stack(_backward(fac.LS, _forward(fac.LS, [z[..., i] for i in range(nt)])), -1)
     pieces, order = [xt], list(lay.trunk)
     for (n, starts), L, W, y in zip(lay.groups, fac.L, fac.W, ys):
-        xb = _backward(L, (y - jnp.sum(W * xt[..., None, None, :], -1))[..., None])[..., 0]
-        pieces.append(xb.reshape(xb.shape[:-2] + (-1,)))
-        order += [i for s in starts for i in range(s, s + n)]
+        xb = _backward(L, [yi - jnp.sum(w * xt[..., None, :], -1) for w, yi in zip(W, y)])
+        pieces.append(jnp.stack(xb, -1).reshape(xb[0].shape[:-1] + (-1,)))    # (…, g, n) → (…, g·n)
+        order += [s + i for s in starts for i in range(n)]
     # back to dof order (the trunk first, then the branches by size: already dof order for a
     # floating base whose branches are listed by size)
     return _take(jnp.concatenate(pieces, -1), np.argsort(order), -1)
