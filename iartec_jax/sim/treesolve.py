@@ -8,9 +8,10 @@ to each other: M = [[A, Bᵀ], [B, D]] with D block-diagonal. The solve eliminat
 first (Schur complement, no fill-in): per branch D_k = L_k L_kᵀ and W_k = L_k⁻¹ B_k, then
 S = A − Σ W_kᵀ W_k = L_S L_Sᵀ; M x = r is then two substitutions per block. The blocks are small,
 so the factorisations and substitutions are written out entry by entry (elementwise array
-operations, vectorised over branches of one size and any batch) instead of a dense LAPACK call
-on the whole matrix: on a batch of CREX walks (nv = 38: a 6-dof base, a 2-dof head, six 5-dof
-legs) the dense factorisation and its layout copies were a third of the step on a 2-core CPU.
+operations, vectorised over branches of one size and any batch; a group of branches that
+follow each other is read by strided slices) instead of a dense LAPACK call on the whole
+matrix: on a batch of CREX walks (nv = 38: a 6-dof base, a 2-dof head, six 5-dof legs) the
+dense factorisation and its layout copies were a third of the step on a 2-core CPU.
 
 `tree_layout` returns None where the tree gives no such split (a chain, blocks over
 `MAX_BLOCK` dofs); callers then solve densely. Pure functions; no units of their own.
