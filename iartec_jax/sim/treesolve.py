@@ -45,7 +45,7 @@ class TreeFactor(NamedTuple):
 
     L: tuple
     W: tuple
-    LS: jax.Array
+    LS: tuple
 
 
 def tree_layout(dof_parentid) -> TreeLayout | None:
@@ -142,12 +142,16 @@ def _take(x, idx, axis):
     return jnp.take(x, idx, axis=axis)
 
 
+def _consecutive(n, starts) -> bool:
+    """Whether a group's branches of n dofs follow each other (the legs): then strided slices read them."""
+    return starts == tuple(range(starts[0], starts[0] + len(starts) * n, n))
+
+
 def _row(x, i, n, starts, axis):
     """Row i of each branch of a group along `axis` (negative), the branches on that axis: a
-    strided slice where the branches follow each other (the legs), else a gather."""
-    g = len(starts)
-    if starts == tuple(range(starts[0], starts[0] + g * n, n)):
-        return jax.lax.slice_in_dim(x, starts[0] + i, starts[0] + (g - 1) * n + i + 1, stride=n, axis=axis)
+    strided slice where the branches follow each other, else a gather."""
+    if _consecutive(n, starts):
+        return jax.lax.slice_in_dim(x, starts[0] + i, starts[-1] + i + 1, stride=n, axis=axis)
     return _take(x, [s + i for s in starts], axis)
 
 
@@ -155,7 +159,7 @@ def _entry(M, i, j, n, starts):
     """Entry (i, j) of each diagonal block of a group, (…, g): for branches that follow each other
     one strided slice of the flattened matrix (the diagonal blocks sit n(nv + 1) apart)."""
     nv, g = M.shape[-1], len(starts)
-    if starts == tuple(range(starts[0], starts[0] + g * n, n)):
+    if _consecutive(n, starts):
         flat = M.reshape(M.shape[:-2] + (nv * nv,))
         a = (starts[0] + i) * nv + starts[0] + j
         return jax.lax.slice_in_dim(flat, a, a + (g - 1) * n * (nv + 1) + 1, stride=n * (nv + 1), axis=-1)
