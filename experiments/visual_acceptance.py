@@ -3,7 +3,8 @@
 (a) the thesis protocol: 3 random sets, 1/3 of the views to train, 2/3 to test;
 (b) leave-one-photo-out: every photograph's views tested by a model that never saw it.
 Pipelines: "thesis" (U-SURF words + linear SVM), "colour" (colour statistics only, the Fig 8.33
-baseline), "fused" (default pipeline). Prints a table, writes a CSV.
+baseline), "fused" (default pipeline), "texture" (fused with the spectral texture instead of the
+descriptor statistics). Prints a table, writes a CSV.
 Usage: python experiments/visual_acceptance.py [DATA] [--views 40] [--size 192] [--out visual.csv]
 """
 from __future__ import annotations
@@ -25,15 +26,16 @@ def main(argv=None):
     ap.add_argument("--out", default="visual_acceptance.csv")
     ap.add_argument("--no-lopo", action="store_true")
     ap.add_argument("--boundary", type=int, default=0, help="boundary views per photograph added to every training set")
-    ap.add_argument("--pipelines", default="thesis,colour,fused")
+    ap.add_argument("--pipelines", default="thesis,colour,fused,texture")
     a = ap.parse_args(argv)
     photos, classes = views.load_folder(a.data)
     V, lab, src = views.make_views(photos, a.views, a.size, seed=0)
     y = np.array([classes.index(v) for v in lab])
     print(f"{len(photos)} photographs, {len(classes)} classes, {len(V)} views of {a.size} px")
     specs = {"thesis": terrain.VisualSpec.thesis(size=a.size, C=(0.1,)),
-             "colour": terrain.VisualSpec(size=a.size, scales=(), n_features=(), words=(), stats=False, C=(0.1,)),
-             "fused": terrain.VisualSpec(size=a.size, C=(0.1,))}
+             "colour": terrain.VisualSpec(size=a.size, scales=(), n_features=(), words=(), stats=False, texture=False, C=(0.1,)),
+             "fused": terrain.VisualSpec(size=a.size, C=(0.1,)),
+             "texture": terrain.VisualSpec.textured(size=a.size, C=(0.1,))}
     specs = {k: v for k, v in specs.items() if k in a.pipelines.split(",")}
     Vb, lb, sb = views.boundary_views(photos, a.boundary, a.size, seed=1)
     yb = np.array([classes.index(v) for v in lb], int)

@@ -33,7 +33,7 @@ def spec_for(pipeline, p):
         return terrain.VisualSpec.thesis(size=p["size"], n_features=(p["features"],), words=(p["words"],),
                                          kmeans_iter=p["kmeans_iter"], C=(0.1,))
     if pipeline == "colour":
-        return terrain.VisualSpec(size=p["size"], scales=(), n_features=(), words=(), stats=False, C=(0.1,))
+        return terrain.VisualSpec(size=p["size"], scales=(), n_features=(), words=(), stats=False, texture=False, C=(0.1,))
     return terrain.VisualSpec(size=p["size"], n_features=(p["features"], max(20, 3 * p["features"] // 5)),
                               words=(p["words"], max(10, 2 * p["words"] // 3)), kmeans_iter=p["kmeans_iter"], C=(0.1,))
 

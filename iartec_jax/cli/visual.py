@@ -16,8 +16,10 @@ def add_classify_parser(s) -> None:
     tr = c.add_parser("train", help="train on augmented views of the photographs → MODEL.npz + MODEL.json")
     tr.add_argument("data", metavar="DATA", help="folder of <class>/<image files>")
     tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json)")
-    tr.add_argument("--pipeline", choices=("fused", "thesis"), default="fused",
-                    help="fused (words at two scales + colour + descriptor statistics; default) or thesis (U-SURF words)")
+    tr.add_argument("--pipeline", choices=("fused", "thesis", "texture"), default="fused",
+                    help="fused (words at two scales + colour + descriptor statistics; default), thesis (U-SURF "
+                         "words) or texture (fused with spectral texture instead of descriptor statistics: better "
+                         "on materials not trained on, worse across terrain boundaries)")
     tr.add_argument("--views", type=int, default=40, help="augmented views per photograph (default 40)")
     tr.add_argument("--size", type=int, default=448, help="view size [px] (default 448, as the thesis)")
     tr.add_argument("--boundary", type=int, default=None,
@@ -106,7 +108,8 @@ def cmd_train(args) -> dict:
     out = Path(args.out)
     if not out.parent.exists():
         raise CLIError(f"{out.parent}: output folder does not exist")
-    spec = terrain.VisualSpec.thesis(size=args.size) if args.pipeline == "thesis" else terrain.VisualSpec(size=args.size)
+    spec = dict(thesis=terrain.VisualSpec.thesis, texture=terrain.VisualSpec.textured,
+                fused=terrain.VisualSpec)[args.pipeline](size=args.size)
     print(f"{plural(len(photos), 'photograph')}, {len(classes)} classes → {plural(args.views, 'view')} each of "
           f"{args.size} px…", file=sys.stderr)
     t0 = time.perf_counter()

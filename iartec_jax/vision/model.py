@@ -33,8 +33,11 @@ def load(path) -> terrain.VisualModel:
     """Read a model written by `save` (either file's path or their stem)."""
     meta, arr = read(path, FORMAT, "visual", ("spec", "classes", "params", "n_vocabs", "multi_class"), ModelError)
     js = paths(path)[1]
+    if not isinstance(meta["spec"], dict):
+        raise ModelError(f"{js}: spec: not a mapping")
+    fields = {"texture": False} | meta["spec"]               # files before the texture block have none
     try:
-        spec = terrain.VisualSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["spec"].items()})
+        spec = terrain.VisualSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
     except TypeError as e:
         raise ModelError(f"{js}: spec: {e}") from None
     require(arr, [f"vocab_{i}" for i in range(meta["n_vocabs"])] + ["norm_mean", "norm_scale", "w", "b"], path,

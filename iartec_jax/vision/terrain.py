@@ -1,12 +1,16 @@
 """Homogeneous visual terrain classification (thesis §6.5–6.6, §8.4): U-SURF words on a grid, a
 k-means++ vocabulary, word histograms, the linear SVM shared with the proprioceptive classifier.
 
-Two pipelines, both selectable:
+Three pipelines, all selectable:
 - "thesis": one grid scale (250 features), 150 words, L1 word histograms, linear SVM;
 - "fused" (default): words at two grid scales with the Hellinger map (√h, for which a linear SVM
   acts as a Hellinger kernel), plus colour statistics (CIE Lab means and spreads, a 4 × 4 a–b
   chroma histogram) and the mean and spread of the descriptors — where the thesis pipeline falls
-  short on real ground photographs.
+  short on real ground photographs;
+- "texture": "fused" with the spectral texture of `vision.texture` (log-Gabor energy shares per
+  scale and their orientation harmonics) in place of the descriptor statistics. It carries better
+  to photographs of materials the model has not seen, and worse to windows that straddle two
+  terrains (measured in the README, visual classifier), so it is an option, not the default.
 Views are RGB float32 (N, H, W, 3) in [0, 1]; everything numeric is JAX except the colour
 conversion (OpenCV).
 """
@@ -21,7 +25,7 @@ import numpy as np
 
 from iartec_jax.classify import nodes, svm
 from iartec_jax.batching import in_chunks
-from iartec_jax.vision import bow, surf
+from iartec_jax.vision import bow, surf, texture
 
 LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 
@@ -30,7 +34,8 @@ LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 class VisualSpec:
     """Pipeline settings: view size [px], per grid scale s [px] the number of features and words,
     k-means iterations, descriptors sampled for the vocabulary, SVM C values (grid-searched when
-    several), and whether colour and descriptor statistics are fused in."""
+    several), and whether colour, descriptor statistics and spectral texture are fused in (a model
+    file without `texture` predates it: read as False)."""
 
     pipeline: str = "fused"
     size: int = 448
@@ -43,13 +48,20 @@ class VisualSpec:
     colour: bool = True
     stats: bool = True
     hellinger: bool = True
+    texture: bool = False
 
     @staticmethod
     def thesis(**kw) -> "VisualSpec":
         """The thesis pipeline: 250 U-SURF features at one scale, 150 words, L1 histograms."""
         base = dict(pipeline="thesis", scales=(2.0,), n_features=(250,), words=(150,), colour=False, stats=False,
-                    hellinger=False)
+                    hellinger=False, texture=False)
         return VisualSpec(**(base | kw))
+
+    @staticmethod
+    def textured(**kw) -> "VisualSpec":
+        """The "texture" pipeline: "fused" with the spectral texture instead of the descriptor
+        statistics."""
+        return VisualSpec(**(dict(pipeline="texture", stats=False, texture=True) | kw))
 
 
 def colour_features(views) -> np.ndarray:
@@ -109,8 +121,8 @@ def vocabularies_of_samples(spec: VisualSpec, samples, seed: int = 0) -> list[np
 
 
 def features(spec: VisualSpec, vocabs, views, descs=None) -> np.ndarray:
-    """Feature matrix (N, F) of views: word histograms per scale (√ when hellinger), then colour and
-    descriptor statistics as the spec asks."""
+    """Feature matrix (N, F) of views: word histograms per scale (√ when hellinger), then colour,
+    descriptor statistics and spectral texture as the spec asks."""
     descs = descriptors_of(spec, views) if descs is None else descs
     parts = []
     for D, C in zip(descs, vocabs):
@@ -121,6 +133,8 @@ def features(spec: VisualSpec, vocabs, views, descs=None) -> np.ndarray:
         parts.append(colour_features(views))
     if spec.stats:
         parts += [np.c_[D.mean(1), D.std(1)] for D in descs]
+    if spec.texture:
+        parts.append(texture.texture_features(views))
     return np.concatenate(parts, 1).astype(np.float32)
 
 

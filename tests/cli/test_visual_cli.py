@@ -25,12 +25,15 @@ def texture_folder(root, seed=0):
     return root
 
 
-def test_visual_train_and_eval(tmp_path, capsys):
+@pytest.mark.parametrize("pipeline", ["fused", "texture"])
+def test_visual_train_and_eval(tmp_path, capsys, pipeline):
     data = texture_folder(tmp_path / "data")
     assert main(["classify", "visual", "train", str(data), "--out", str(tmp_path / "vm"), "--views", "6",
-                 "--size", "96", "--json"]) == 0
+                 "--size", "96", "--pipeline", pipeline, "--json"]) == 0
     s = last_json(capsys)
     assert s["classes"] == ["grass", "sand"] and (tmp_path / "vm.npz").exists()
+    spec = json.loads((tmp_path / "vm.json").read_text())["spec"]
+    assert spec["pipeline"] == pipeline and spec["texture"] == (pipeline == "texture") and spec["stats"] != spec["texture"]
     new = texture_folder(tmp_path / "new", seed=3)
     assert main(["classify", "visual", "eval", str(tmp_path / "vm.json"), str(new), "--confusion",
                  str(tmp_path / "c.png"), "--json"]) == 0

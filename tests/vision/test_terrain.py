@@ -1,10 +1,12 @@
-"""Visual terrain classification on synthetic textures: both pipelines learn to tell them apart
+"""Visual terrain classification on synthetic textures: the pipelines learn to tell them apart
 from augmented views; features have the documented layout."""
+import json
+
 import cv2
 import numpy as np
 import pytest
 
-from iartec_jax.vision import terrain, views
+from iartec_jax.vision import terrain, texture, views
 
 
 def photos():
@@ -28,6 +30,7 @@ def data():
 
 
 @pytest.mark.parametrize("spec", [terrain.VisualSpec(scales=(1.5,), n_features=(64,), words=(20,), C=(0.1,)),
+                                  terrain.VisualSpec.textured(scales=(1.5,), n_features=(64,), words=(20,), C=(0.1,)),
                                   terrain.VisualSpec.thesis(n_features=(64,), words=(20,), scales=(1.5,), C=(0.1, 1.0))])
 def test_pipelines_separate_synthetic_textures(data, spec):
     V, y, src = data
@@ -36,7 +39,8 @@ def test_pipelines_separate_synthetic_textures(data, spec):
     acc = np.mean(terrain.predict(m, V[~tr]) == y[~tr])
     assert acc >= 0.8
     F = terrain.features(spec, m.vocabs, V[:3])
-    n = sum(spec.words) + (22 if spec.colour else 0) + (128 * len(spec.scales) if spec.stats else 0)
+    n = (sum(spec.words) + (22 if spec.colour else 0) + (128 * len(spec.scales) if spec.stats else 0)
+         + (texture.n_features() if spec.texture else 0))
     assert F.shape == (3, n) and np.all(np.isfinite(F))
     if not spec.hellinger:
         np.testing.assert_allclose(F[:, :20].sum(1), 1.0, atol=1e-5)     # L1 word histograms
@@ -54,12 +58,22 @@ def test_model_files_round_trip(data, tmp_path):
     from iartec_jax.vision import model
 
     V, y, src = data
-    spec = terrain.VisualSpec(scales=(1.5,), n_features=(64,), words=(16,), C=(0.1,))
+    spec = terrain.VisualSpec.textured(scales=(1.5,), n_features=(64,), words=(16,), C=(0.1,))
     m = terrain.fit(spec, V, y, ["grass", "sand", "tile"])
     npz, js = model.save(m, tmp_path / "vm")
     m2 = model.load(npz)
     assert m2.spec == spec and m2.classes == m.classes
     np.testing.assert_array_equal(terrain.predict(m2, V[:10]), terrain.predict(m, V[:10]))
+    # a file written before the texture block (its spec has no `texture`) reads as a model without it
+    old = terrain.VisualSpec(scales=(1.5,), n_features=(64,), words=(16,), C=(0.1,), stats=True, texture=False)
+    m_old = terrain.fit(old, V, y, ["grass", "sand", "tile"])
+    npz_o, js_o = model.save(m_old, tmp_path / "old")
+    meta = json.loads(js_o.read_text())
+    del meta["spec"]["texture"]
+    js_o.write_text(json.dumps(meta))
+    m3 = model.load(npz_o)
+    assert m3.spec == old
+    np.testing.assert_array_equal(terrain.predict(m3, V[:10]), terrain.predict(m_old, V[:10]))
     js.write_text('{"format": "iartec-proprio-model/1"}')
     with pytest.raises(model.ModelError, match="not a visual model"):
         model.load(js)
