@@ -3,7 +3,10 @@ keypoints of 448 × 448 grey images, one core and all cores, in this run.
 
 Reports descriptors/s for both, the speed-up, and ms per image for our descriptors alone and for
 descriptors + word assignment (150 words) + histogram + a linear decision (the per-image cost of
-classification once a model exists). Usage: python benchmarks/vision.py [--json] [--quick]
+classification once a model exists). Then the spectral texture (`vision.texture`, 36 log-Gabor
+energies from the power spectrum) against the same 36 filters applied with OpenCV (`cv2.dft`,
+`mulSpectrums`, `idft` per filter, mean squared response), with the largest relative difference of
+the energies. Usage: python benchmarks/vision.py [--json] [--quick]
 """
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from iartec_jax.vision import bow, surf
+from iartec_jax.vision import bow, surf, texture
 
 SIZE, N_KP, SCALE, WORDS = 448, 250, 2.0, 150
 
@@ -73,19 +76,59 @@ def main(argv=None):
         return jnp.argmax(W @ h)
 
     t_cls = bench(lambda: classify(imgs[0]).block_until_ready(), reps * 3)
+    tex = texture_rows(imgs, reps)
     sift1 = res["sift_ms_per_image_1t"] / 1e3
     out = dict(info=info, n_keypoints=n_kp, ms_per_image=1e3 * t_cls, descriptor_ms_per_image=1e3 * t_one,
                descriptor_ms_per_image_batched=1e3 * t_batch, descriptors_per_s=n_kp / t_batch,
                sift_descriptors_per_s=n_kp / sift1, descriptor_speedup_vs_sift=sift1 / t_one,
-               descriptor_speedup_vs_sift_batched=sift1 / t_batch, **res)
+               descriptor_speedup_vs_sift_batched=sift1 / t_batch, **res, **tex)
     print(f"SIFT compute: {res['sift_ms_per_image_1t']:.1f} ms/image (1 thread), "
           f"{res[f'sift_ms_per_image_{os.cpu_count() or 1}t']:.1f} ms ({os.cpu_count()} threads)")
     print(f"U-SURF (ours): {1e3 * t_one:.2f} ms/image one at a time, {1e3 * t_batch:.2f} ms/image in batches of {B} "
           f"→ speed-up vs SIFT (1 thread) {sift1 / t_one:.1f}× / {sift1 / t_batch:.1f}×")
     print(f"classification (descriptors + {WORDS} words + histogram + linear SVM): {1e3 * t_cls:.2f} ms/image")
+    print(f"spectral texture (ours, {len(imgs)} images a batch): {tex['texture_ms_per_image']:.2f} ms/image; the same "
+          f"36 filters by OpenCV dft/mulSpectrums/idft: {tex['texture_opencv_ms_per_image']:.1f} ms/image → "
+          f"{tex['texture_speedup_vs_opencv']:.1f}×; energies agree to {tex['texture_max_rel_diff']:.1e} (relative)")
     if a.json:
         print(json.dumps(out, separators=(",", ":")))
     return out
+
+
+def texture_rows(imgs, reps) -> dict:
+    """Our texture energies (batched, jitted) vs OpenCV filtering with the same 36 transfer
+    functions in the full frequency plane (the Nyquist row and column left out, as ours)."""
+    H, W = imgs.shape[1:]
+    views = np.repeat(imgs[..., None], 3, -1)
+    t_ours = bench(lambda: texture.texture_features(views, batch=len(views)), reps) / len(imgs)
+    g = np.asarray(texture.normalised_grey(views))
+    fy, fx = np.fft.fftfreq(H)[:, None], np.fft.fftfreq(W)[None, :]
+    f, th = np.hypot(fx, fy), np.arctan2(fy, fx)
+    filters = []
+    for lam in texture.WAVELENGTHS:
+        rad = np.exp(-np.log(np.maximum(f, 1e-12) * lam) ** 2 / (2 * texture.RADIAL_SIGMA ** 2))
+        rad[0, 0] = 0.0
+        rad[np.abs(fy[:, 0]) == 0.5, :] = 0.0
+        rad[:, np.abs(fx[0]) == 0.5] = 0.0
+        for o in range(texture.N_ORIENTATIONS):
+            d = np.angle(np.exp(2j * (th - o * np.pi / texture.N_ORIENTATIONS))) / 2
+            G = (rad * np.exp(-d * d / (2 * texture.ANGULAR_SIGMA ** 2))).astype(np.float32)
+            filters.append(np.dstack([G, np.zeros_like(G)]))       # real transfer function, as OpenCV's 2 channels
+
+    def opencv():
+        out = []
+        for im in g:
+            X = cv2.dft(im, flags=cv2.DFT_COMPLEX_OUTPUT)
+            out.append([np.mean(cv2.magnitude(*cv2.split(cv2.idft(cv2.mulSpectrums(X, G, 0), flags=cv2.DFT_SCALE)))
+                                ** 2) for G in filters])
+        return np.array(out)
+
+    t_cv = bench(opencv, max(1, reps // 3)) / len(imgs)
+    ref = opencv().reshape(len(imgs), len(texture.WAVELENGTHS), -1)
+    E = np.asarray(texture.energies(views))
+    rel = float(np.max(np.abs(E - ref) / np.maximum(ref, 1e-12 + 1e-6 * ref.max())))
+    return dict(texture_ms_per_image=1e3 * t_ours, texture_opencv_ms_per_image=1e3 * t_cv,
+                texture_speedup_vs_opencv=t_cv / t_ours, texture_max_rel_diff=rel)
 
 
 if __name__ == "__main__":
