@@ -99,21 +99,10 @@ def texture_rows(imgs, reps) -> dict:
     """Our texture energies (batched, jitted) vs OpenCV filtering with the same 36 transfer
     functions in the full frequency plane (the Nyquist row and column left out, as ours)."""
     H, W = imgs.shape[1:]
-    views = np.repeat(imgs[..., None], 3, -1)
-    t_ours = bench(lambda: texture.texture_features(views, batch=len(views)), reps) / len(imgs)
-    g = np.asarray(texture.normalised_grey(views))
-    fy, fx = np.fft.fftfreq(H)[:, None], np.fft.fftfreq(W)[None, :]
-    f, th = np.hypot(fx, fy), np.arctan2(fy, fx)
-    filters = []
-    for lam in texture.WAVELENGTHS:
-        rad = np.exp(-np.log(np.maximum(f, 1e-12) * lam) ** 2 / (2 * texture.RADIAL_SIGMA ** 2))
-        rad[0, 0] = 0.0
-        rad[np.abs(fy[:, 0]) == 0.5, :] = 0.0
-        rad[:, np.abs(fx[0]) == 0.5] = 0.0
-        for o in range(texture.N_ORIENTATIONS):
-            d = np.angle(np.exp(2j * (th - o * np.pi / texture.N_ORIENTATIONS))) / 2
-            G = (rad * np.exp(-d * d / (2 * texture.ANGULAR_SIGMA ** 2))).astype(np.float32)
-            filters.append(np.dstack([G, np.zeros_like(G)]))       # real transfer function, as OpenCV's 2 channels
+    t_ours = bench(lambda: texture.texture_features(imgs, batch=len(imgs)), reps) / len(imgs)
+    g = np.asarray(texture.normalised_grey(imgs))
+    G = texture.log_gabor(np.fft.fftfreq(H)[:, None], np.fft.fftfreq(W)[None, :]).astype(np.float32)
+    filters = [np.dstack([G[..., k], np.zeros((H, W), np.float32)]) for k in range(G.shape[-1])]   # OpenCV's 2 channels
 
     def opencv():
         out = []
@@ -125,7 +114,7 @@ def texture_rows(imgs, reps) -> dict:
 
     t_cv = bench(opencv, max(1, reps // 3)) / len(imgs)
     ref = opencv().reshape(len(imgs), len(texture.WAVELENGTHS), -1)
-    E = np.asarray(texture.energies(views))
+    E = np.asarray(texture.energies(imgs))
     rel = float(np.max(np.abs(E - ref) / np.maximum(ref, 1e-12 + 1e-6 * ref.max())))
     return dict(texture_ms_per_image=1e3 * t_ours, texture_opencv_ms_per_image=1e3 * t_cv,
                 texture_speedup_vs_opencv=t_cv / t_ours, texture_max_rel_diff=rel)

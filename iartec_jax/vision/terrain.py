@@ -134,7 +134,7 @@ def features(spec: VisualSpec, vocabs, views, descs=None) -> np.ndarray:
     if spec.stats:
         parts += [np.c_[D.mean(1), D.std(1)] for D in descs]
     if spec.texture:
-        parts.append(texture.texture_features(views))
+        parts.append(texture.texture_features(grey(views)))
     return np.concatenate(parts, 1).astype(np.float32)
 
 

@@ -10,8 +10,8 @@ so the energies of every filter of the bank are one matrix product of the power 
 the bank's squared transfer functions, with no inverse transform and no convolution.
 
 Per scale (wavelength λ [px of the view]) the features are
-- log of the scale's share of the total energy (mean over orientations ÷ total): the texture's
-  spectrum, independent of its contrast;
+- log of the scale's share of the total energy (its orientations' energies summed, ÷ total): the
+  texture's spectrum, independent of its contrast;
 - |c_1|, |c_2|, |c_3| ÷ |c_0| of the DFT c of the energies over the orientations: how directional
   the texture is at that scale, unchanged by rotating the view (a rotation shifts the energies
   over the orientations, which changes only the phases of c);
@@ -26,6 +26,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax.batching import in_chunks
+
 #: filter wavelengths [px of the view], one octave apart
 WAVELENGTHS = (3.0, 6.0, 12.0, 24.0, 48.0, 96.0)
 N_ORIENTATIONS = 6
@@ -34,7 +36,6 @@ N_ORIENTATIONS = 6
 RADIAL_SIGMA = 0.55
 #: angular σ [rad] of each orientation's Gaussian (neighbouring orientations π/6 apart overlap)
 ANGULAR_SIGMA = np.pi / N_ORIENTATIONS / 1.2
-LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 
 
 def n_features(wavelengths=WAVELENGTHS) -> int:
@@ -48,37 +49,41 @@ def feature_names(wavelengths=WAVELENGTHS) -> list[str]:
     return out + ["texture:log_energy"]
 
 
-@functools.lru_cache(maxsize=8)
-def bank(H: int, W: int, wavelengths=WAVELENGTHS, n_orient: int = N_ORIENTATIONS) -> np.ndarray:
-    """Squared log-Gabor transfer functions on the rfft2 grid of an (H, W) image, as a matrix
-    (H · (W//2 + 1), S · O) (scale-major), with the interior rfft columns counted twice (each
-    stands for itself and its mirror), so that P.ravel() @ bank = Σ over the full spectrum. The
-    Nyquist row and column of an even size are left out (±f fall in one bin there, so an oblique
-    filter's response to it depends on which sign one takes)."""
-    fy = np.fft.fftfreq(H)[:, None]
-    fx = np.fft.rfftfreq(W)[None, :]
+def log_gabor(fy, fx, wavelengths=WAVELENGTHS, n_orient: int = N_ORIENTATIONS) -> np.ndarray:
+    """Log-Gabor transfer functions (Hy, Wx, S · O) (scale-major) at the frequencies fy (Hy, 1),
+    fx (1, Wx) [cycles/px] (a DFT grid, full or rfft). DC is left out, and so are the Nyquist row
+    and column of an even size (±f fall in one bin there, so an oblique filter's response to it
+    depends on which sign one takes)."""
     f = np.sqrt(fx * fx + fy * fy)
     th = np.arctan2(fy, fx)
     out = []
     for lam in wavelengths:
         rad = np.exp(-np.log(np.maximum(f, 1e-12) * lam) ** 2 / (2 * RADIAL_SIGMA ** 2))
-        rad[0, 0] = 0.0                                          # no DC
-        rad[np.abs(fy[:, 0]) == 0.5, :] = 0.0                    # nor the Nyquist row and column of an even size:
-        rad[:, np.abs(fx[0]) == 0.5] = 0.0                       # there ±f are one bin, whose orientation is ambiguous
+        rad[0, 0] = 0.0
+        rad[np.abs(fy[:, 0]) == 0.5, :] = 0.0
+        rad[:, np.abs(fx[0]) == 0.5] = 0.0
         for o in range(n_orient):
             d = np.angle(np.exp(2j * (th - o * np.pi / n_orient))) / 2   # orientation difference mod π
-            out.append((rad * np.exp(-d * d / (2 * ANGULAR_SIGMA ** 2))) ** 2)
-    B = np.stack(out, -1)
+            out.append(rad * np.exp(-d * d / (2 * ANGULAR_SIGMA ** 2)))
+    return np.stack(out, -1)
+
+
+@functools.lru_cache(maxsize=8)
+def bank(H: int, W: int, wavelengths=WAVELENGTHS, n_orient: int = N_ORIENTATIONS) -> np.ndarray:
+    """Squared `log_gabor` transfer functions on the rfft2 grid of an (H, W) image, as a matrix
+    (H · (W//2 + 1), S · O), with the interior rfft columns counted twice (each stands for itself
+    and its mirror), so that P.ravel() @ bank = Σ over the full spectrum."""
+    fx = np.fft.rfftfreq(W)[None, :]
+    B = log_gabor(np.fft.fftfreq(H)[:, None], fx, wavelengths, n_orient) ** 2
     mult = np.full(fx.shape[1], 2.0)
     mult[0] = 1.0                                                # (the Nyquist column is zero)
     return (B * mult[None, :, None]).reshape(H * fx.shape[1], -1).astype(np.float32)
 
 
 def normalised_grey(views):
-    """Grey views (N, H, W) of RGB views (N, H, W, 3) [0, 1] (or grey ones), divided by their
-    mean and with it removed: zero mean, unchanged by a scaling of the brightness."""
-    v = jnp.asarray(views, jnp.float32)
-    g = v @ jnp.asarray(LUMA) if v.ndim == 4 else v
+    """Grey views (N, H, W) [0, 1] divided by their mean and with it removed: zero mean,
+    unchanged by a scaling of the brightness."""
+    g = jnp.asarray(views, jnp.float32)
     m = jnp.mean(g, axis=(1, 2), keepdims=True)
     return g / jnp.maximum(m, 1e-6) - jnp.where(m > 1e-6, 1.0, 0.0)
 
@@ -99,7 +104,7 @@ def _features(E):
 
 
 def energies(views, wavelengths=WAVELENGTHS, n_orient: int = N_ORIENTATIONS):
-    """Mean squared filter responses (N, S, O) of the normalised grey views (N, H, W[, 3]) for
+    """Mean squared filter responses (N, S, O) of the normalised grey views (N, H, W) for
     each scale and orientation of the bank (Parseval: from the power spectrum)."""
     g = normalised_grey(views)
     B = jnp.asarray(bank(g.shape[1], g.shape[2], tuple(wavelengths), n_orient))
@@ -107,7 +112,7 @@ def energies(views, wavelengths=WAVELENGTHS, n_orient: int = N_ORIENTATIONS):
 
 
 def spectral_texture(views, wavelengths=WAVELENGTHS, n_orient: int = N_ORIENTATIONS):
-    """Texture features (N, 4·S + 1) of views (N, H, W, 3) RGB in [0, 1] (module docstring):
+    """Texture features (N, 4·S + 1) of grey views (N, H, W) in [0, 1] (module docstring):
     per scale the log energy share, then per scale the three orientation harmonics, then the log
     total energy. A flat view (no variance) gives finite values (energies floored at 1e-12)."""
     if n_orient < 4:
@@ -123,11 +128,9 @@ def _compiled(H: int, W: int):
 
 
 def texture_features(views, batch: int = 16) -> np.ndarray:
-    """`spectral_texture` of views (N, H, W, 3) with the default bank, jitted, in chunks of
+    """`spectral_texture` of grey views (N, H, W) with the default bank, jitted, in chunks of
     `batch` views (the last one padded: one compilation per view size, whatever the number of
     views)."""
-    from iartec_jax.batching import in_chunks
-
     v = np.asarray(views, np.float32)
     if not len(v):
         return np.zeros((0, n_features()), np.float32)
