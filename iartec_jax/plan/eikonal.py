@@ -26,12 +26,13 @@ upwind neighbour switches; T is lowered by at most μ log 2 per step. μ = 0 (de
 """
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from iartec_jax.plan.layout import ORIENTATIONS, diagonal, oriented_shear, oriented_unshear_min
 
 INF = jnp.inf
 
@@ -50,13 +51,30 @@ def plain_factor(shape) -> Factor:
     return Factor(jnp.ones(shape, jnp.float32), z, z)
 
 
+def point_values(r, c, s0, h: float):
+    """T0 = s0·h·√(r² + c²) and its gradient (gy, gx) [cost/m] at offsets (r, c) [cells] from a
+    point goal of slowness s0 [cost/m] (gradient 0 at the goal itself)."""
+    d = jnp.sqrt(r * r + c * c)
+    safe = jnp.where(d > 0, d, 1.0)
+    return s0 * h * d, jnp.where(d > 0, s0 * r / safe, 0.0), jnp.where(d > 0, s0 * c / safe, 0.0)
+
+
 def point_factor(shape, goal_rc, s0, h: float) -> Factor:
     """T0 = s0·|x − goal| for a goal at fractional (row, col) `goal_rc`, slowness s0 [cost/m]."""
     r = jnp.arange(shape[0], dtype=jnp.float32)[:, None] - goal_rc[0]
     c = jnp.arange(shape[1], dtype=jnp.float32)[None, :] - goal_rc[1]
-    d = jnp.sqrt(r * r + c * c)
-    safe = jnp.where(d > 0, d, 1.0)
-    return Factor(s0 * h * d, jnp.where(d > 0, s0 * r / safe, 0.0), jnp.where(d > 0, s0 * c / safe, 0.0))
+    return Factor(*point_values(r, c, s0, h))
+
+
+class Source(NamedTuple):
+    """A factor in closed form, for the sweeps to evaluate on each diagonal as they go
+    (`point_values`, the expression `point_factor` uses) instead of reading sheared copies of the
+    Factor's arrays (on a 1024² grid those copies cost a fifth of a solve): a point goal at
+    fractional (row, col) `rc` (2,) with slowness `s0` [cost/m], or `Source()` for the plain scheme
+    (T0 ≡ 1, g ≡ 0, as `plain_factor`)."""
+
+    rc: jax.Array | None = None
+    s0: jax.Array | None = None
 
 
 class Scheme(NamedTuple):
@@ -143,121 +161,112 @@ def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, 
     return jnp.where(good, jnp.where(good, tau, 0.0) * T0c, INF)      # no inf·0 in gradients
 
 
-# ---- sheared (anti-diagonal) layout ---------------------------------------------------------
+# ---- the sweeps, in the sheared layout of `plan.layout` ---------------------------------------
 
-def shear(A, fill):
-    """(H+W−1, H) array S[d, i] = A[i, d−i] (fill outside the grid). Done by copies, not a gather
-    (1.6× faster solves): each row padded by H fill values, the flat array re-read with rows one
-    shorter, so row i of that (H, W+H−1) view is A[i, k−i], then transposed."""
-    H, W = A.shape
-    B = jnp.concatenate([A, jnp.full((H, H), fill, A.dtype)], axis=1).reshape(-1)[:H * (W + H - 1)]
-    return B.reshape(H, W + H - 1).T
+class Prepared(NamedTuple):
+    """The static arrays of a solve's sweeps, per diagonal and orientation (K of them), (D, K, H):
+    cost, fixed mask, and the factor T0, gy, gx in each orientation's axes (None when the sweeps
+    evaluate a point goal's `Source` instead)."""
 
-
-def unshear(S, H, W):
-    """Inverse of `shear`: A[i, j] = S[i + j, i]."""
-    B = S.T.reshape(-1)
-    B = jnp.concatenate([B, jnp.zeros((H,), S.dtype)]).reshape(H, W + H)
-    return B[:, :W]
+    cost: jax.Array
+    fixed: jax.Array
+    T0: jax.Array | None = None
+    gy: jax.Array | None = None
+    gx: jax.Array | None = None
 
 
-ORIENTATIONS = ((False, False), (True, False), (True, True), (False, True))   # (+,+) (−,+) (−,−) (+,−)
+def prepare(J, fac: Factor, fixed, orientations=ORIENTATIONS, source: Source | None = None) -> Prepared:
+    """The sheared static arrays of the sweeps in `orientations`, computed once per solve (the
+    factor's only without a `source`)."""
+    cost, fix = oriented_shear(J, INF, orientations), oriented_shear(fixed, True, orientations)
+    if source is not None:
+        return Prepared(cost, fix)
+    sy = jnp.asarray([-1.0 if fr else 1.0 for fr, _ in orientations], fac.gy.dtype)[:, None]
+    sx = jnp.asarray([-1.0 if fc else 1.0 for _, fc in orientations], fac.gx.dtype)[:, None]
+    return Prepared(cost, fix, oriented_shear(fac.T0, 1.0, orientations), sy * oriented_shear(fac.gy, 0.0, orientations),
+                    sx * oriented_shear(fac.gx, 0.0, orientations))
 
 
-def flip(a, fr, fc):
-    """a (H, W) with its rows reversed when fr, its columns when fc (a sweep orientation)."""
-    rows = slice(None, None, -1) if fr else slice(None)
-    cols = slice(None, None, -1) if fc else slice(None)
-    return a[rows, cols]
-
-
-def prepare(J, fac: Factor, fixed, orientations=ORIENTATIONS):
-    """Per sweep orientation, the sheared static arrays (cost, fixed mask, T0 and its neighbours
-    along the diagonal, gradient), computed once per solve."""
-    out = []
-    for fr, fc in orientations:
-        gy = flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
-        gx = flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
-        S0 = shear(flip(fac.T0, fr, fc), 1.0)
-        H = S0.shape[1]
-        one = jnp.ones((1, H))
-        out.append((shear(flip(J, fr, fc), INF), shear(flip(fixed, fr, fc), True), S0,
-                    jnp.concatenate([one, S0[:-1]]), jnp.concatenate([S0[1:], one]),
-                    shear(gy, 0.0), shear(gx, 0.0)))
-    return tuple(out)
-
-
-def _sweep(T, static, h, scheme: Scheme = Scheme()):
-    """One Gauss–Seidel sweep in the (+row, +col) order of T, diagonal by diagonal."""
-    H, W = T.shape
-    Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx = static
-    St = shear(T, INF)
-    nxt_T = jnp.concatenate([St[1:], jnp.full((1, H), INF)])
-    infc = jnp.full((1,), INF)
-    onec = jnp.ones((1,))
-
-    def step(prev, x):
-        tc, tn, jc, fc, t0c, t0p, t0n, gyc, gxc = x
-        up = jnp.concatenate([infc, prev[:-1]])
-        down = jnp.concatenate([tn[1:], infc])
-        t0u = jnp.concatenate([onec, t0p[:-1]])
-        t0d = jnp.concatenate([t0n[1:], onec])
-        cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h, scheme)
-        new = jnp.where(fc, tc, jnp.minimum(tc, cand))
-        return new, new
-
-    _, out = jax.lax.scan(step, jnp.full((H,), INF), (St, nxt_T, Sj, Sf, S0, prv_0, nxt_0, Sgy, Sgx))
-    return unshear(out, H, W)
-
-
-def _sweeps_together(T, prepared, h, scheme, orientations):
-    """The sweeps of all orientations from the same T at once, in one scan over stacked (K, H)
-    diagonals, then the cell-wise min (a parallel fast-sweeping round): K times fewer scan steps,
-    each K times wider."""
-    H, W = T.shape
+def diagonal_factor(prep: Prepared, source: Source | None, d, orientations, H, W, h, dtype):
+    """T0, gy, gx (K, H) on diagonal d of each orientation's sheared layout (fill beyond the
+    grid: T0 = 1, g = 0, as `shear` fills the arrays): from the closed form of `source`, else read
+    from `prep`."""
+    if source is None:
+        return diagonal(prep.T0, d, 1.0), diagonal(prep.gy, d, 0.0), diagonal(prep.gx, d, 0.0)
     K = len(orientations)
-    st = [jnp.stack(a, axis=1) for a in zip(*prepared)]                       # each (D, K, H)
-    St = jnp.stack([shear(flip(T, fr, fc), INF) for fr, fc in orientations], axis=1)
-    nxt_T = jnp.concatenate([St[1:], jnp.full((1, K, H), INF)])
-    infc = jnp.full((K, 1), INF)
-    onec = jnp.ones((K, 1))
+    if source.rc is None:                                 # plain: T0 ≡ 1 and g ≡ 0, fill included
+        return jnp.ones((K, H), dtype), jnp.zeros((K, H), dtype), jnp.zeros((K, H), dtype)
+    i = jnp.arange(H)
+    j = d - i
+    inside = (j >= 0) & (j < W)
+    fr = jnp.asarray([o[0] for o in orientations])[:, None]
+    fc = jnp.asarray([o[1] for o in orientations])[:, None]
+    row = jnp.where(fr, H - 1 - i, i).astype(jnp.float32)
+    col = jnp.where(fc, W - 1 - j, j).astype(jnp.float32)
+    t0, gy, gx = (jnp.asarray(v, dtype) for v in point_values(row - source.rc[0], col - source.rc[1], source.s0, h))
+    return (jnp.where(inside, t0, 1.0), jnp.where(inside, jnp.where(fr, -gy, gy), 0.0),
+            jnp.where(inside, jnp.where(fc, -gx, gx), 0.0))
 
-    def step(prev, x):
-        tc, tn, jc, fc, t0c, t0p, t0n, gyc, gxc = x
+
+def _sweeps(T, prep: Prepared, h, scheme: Scheme, orientations, source: Source | None = None):
+    """The Gauss–Seidel sweeps of all `orientations` from the same T at once, in one scan over
+    the anti-diagonals (each step a (K, H) vector update: a diagonal depends only on the previous
+    one), then the cell-wise min (a parallel fast-sweeping round). The diagonals d ± 1 are read by
+    index, not from shifted copies."""
+    H, W = T.shape
+    D = H + W - 1
+    K = len(orientations)
+    St = oriented_shear(T, INF, orientations)
+
+    def factor(d):
+        return diagonal_factor(prep, source, d, orientations, H, W, h, T.dtype)
+
+    infc = jnp.full((K, 1), INF, T.dtype)
+    onec = jnp.ones((K, 1), T.dtype)
+
+    def step(carry, x):
+        prev, t0p, t0c, gyc, gxc = carry
+        d, tc, jc, fc = x
+        tn = diagonal(St, d + 1, INF)
+        t0n, gyn, gxn = factor(d + 1)
         up = jnp.concatenate([infc, prev[:, :-1]], axis=1)
         down = jnp.concatenate([tn[:, 1:], infc], axis=1)
         t0u = jnp.concatenate([onec, t0p[:, :-1]], axis=1)
         t0d = jnp.concatenate([t0n[:, 1:], onec], axis=1)
         cand = local_update(tc, up, down, prev, tn, jc, t0c, t0u, t0d, t0p, t0n, gyc, gxc, h, scheme)
         new = jnp.where(fc, tc, jnp.minimum(tc, cand))
-        return new, new
+        return (new, t0c, t0n, gyn, gxn), new
 
-    _, out = jax.lax.scan(step, jnp.full((K, H), INF), (St, nxt_T, *st))
-    Ts = [flip(unshear(out[:, k], H, W), fr, fc) for k, (fr, fc) in enumerate(orientations)]
-    return functools.reduce(jnp.minimum, Ts)
+    init = (jnp.full((K, H), INF, T.dtype), factor(-1)[0], *factor(0))
+    xs = (jnp.arange(D), St, prep.cost, prep.fixed)
+    _, out = jax.lax.scan(step, init, xs)
+    return oriented_unshear_min(out, orientations, H, W)
 
 
-def sweep_round(T, prepared, h, scheme: Scheme = Scheme(), orientations=ORIENTATIONS, together: bool = True):
+def sweep_round(T, prepared: Prepared, h, scheme: Scheme = Scheme(), orientations=ORIENTATIONS, together: bool = True,
+                source: Source | None = None):
     """One sweep per orientation (default four: (+,+), (−,+), (−,−), (+,−)): with `together` all
-    from the same T at once, keeping the cell-wise min (see `_sweeps_together`), else in turn
+    from the same T at once, keeping the cell-wise min (see `_sweeps`), else in turn
     (Gauss–Seidel across sweeps). Both converge to the same field; they differ in speed."""
-    if together and len(orientations) > 1:
-        return _sweeps_together(T, prepared, h, scheme, orientations)
-    for (fr, fc), st in zip(orientations, prepared):
-        T = flip(_sweep(flip(T, fr, fc), st, h, scheme), fr, fc)
+    if together or len(orientations) == 1:
+        return _sweeps(T, prepared, h, scheme, orientations, source)
+    for k, o in enumerate(orientations):
+        one = Prepared(*(None if a is None else a[:, k:k + 1] for a in prepared))
+        T = _sweeps(T, one, h, scheme, (o,), source)
     return T
 
 
 def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
                 scheme: Scheme = Scheme(), orientations=ORIENTATIONS, with_status: bool = False,
-                together: bool = True):
+                together: bool = True, source: Source | None = None):
     """Rounds of four sweeps from T_init until no cell's local update would lower it by more than
     tol·(1+|T|) (checked by one Jacobi pass, cheaper than a verifying round of sweeps: if no cell
     can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds), and with
     `with_status` also whether it converged. `orientations`: the sweeps of a round (a subset
     suffices where all characteristics run one way, e.g. a region on one side of the goal);
-    `together`: see sweep_round."""
-    prepared = prepare(J, fac, fixed, orientations)
+    `together`: see sweep_round; `source`: the point goal `fac` was made from (`point_factor`),
+    for the sweeps to evaluate it in closed form (see `Source`)."""
+    prepared = prepare(J, fac, fixed, orientations, source)
 
     def cond(c):
         _, k, change, _ = c
@@ -265,7 +274,7 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
 
     def body(c):
         T, k, _, _ = c
-        Tn = sweep_round(T, prepared, h, scheme, orientations, together)
+        Tn = sweep_round(T, prepared, h, scheme, orientations, together, source)
         lower, higher = gaps(Tn, J, fac, fixed, h, tol, scheme)
         return Tn, k + 1, lower, higher
 

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.plan import eikonal as E
+from iartec_jax.plan import layout as L
 from iartec_jax.plan import second_order as S2
 
 
@@ -71,10 +72,17 @@ class Goal(NamedTuple):
     cell: jax.Array
 
 
-def _factor(J, goal: Goal, st: Statics):
+def _source(J, goal: Goal, st: Statics):
+    """The factor in closed form: the point goal of the factored scheme (one goal), else the
+    plain scheme's."""
     if st.factored and st.n_goals == 1:
-        return E.point_factor(st.shape, goal.rc, J[goal.cell[0], goal.cell[1]], st.h)
-    return E.plain_factor(st.shape)
+        return E.Source(goal.rc, J[goal.cell[0], goal.cell[1]])
+    return E.Source()
+
+
+def _factor(J, goal: Goal, st: Statics):
+    src = _source(J, goal, st)
+    return E.plain_factor(st.shape) if src.rc is None else E.point_factor(st.shape, src.rc, src.s0, st.h)
 
 
 def _init(J, fixed, dist, st: Statics):
@@ -95,7 +103,7 @@ def _primal(J, fixed, dist, goal: Goal, st: Statics, tol, max_rounds):
     fac = _factor(J, goal, st)
     if st.order == 2:
         return S2.solve2(T0, J, fac, fixed, st.h, tol, max_rounds)[0]
-    return E.sweep_solve(T0, J, fac, fixed, st.h, tol, max_rounds, st.scheme)[0]
+    return E.sweep_solve(T0, J, fac, fixed, st.h, tol, max_rounds, st.scheme, source=_source(J, goal, st))[0]
 
 
 # The derivative rule wraps the two compiled programs (not the other way round): `jax.grad` outside
@@ -206,42 +214,45 @@ def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, near_at, h, tol, max_rounds
     reuses the compilation), near_size its (rows, cols).
     Returns (T, rounds of sweeps over the box, the stage that converged)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
+    src = E.Source(goal_rc, s0) if factored else E.Source()
     fac = E.point_factor(J.shape, goal_rc, s0, h) if factored else E.plain_factor(J.shape)
-    T, k1 = E.sweep_solve(T_init, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)[:2]
+    T, k1 = E.sweep_solve(T_init, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True, source=src)[:2]
     stage = jnp.int32(2)
     if len(orientations) < 4:
         nh, nw = near_size
         cut = lambda x: jax.lax.dynamic_slice(x, (near_at[0], near_at[1]), (nh, nw))    # noqa: E731
         hold = jnp.zeros((nh, nw), bool).at[[0, -1], :].set(True).at[:, [0, -1]].set(True)
+        src_near = src if src.rc is None else E.Source(src.rc - near_at.astype(src.rc.dtype), src.s0)
         Tn = E.sweep_solve(cut(T), cut(J), E.Factor(*(cut(x) for x in fac)), cut(fixed) | hold, h, tol, max_rounds,
-                           with_status=True)[0]
+                           with_status=True, source=src_near)[0]
         T = jax.lax.dynamic_update_slice(T, Tn, (near_at[0], near_at[1]))
-        T, k3, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
+        T, k3, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True, source=src)
         stage = jnp.where(ok, 0, 1)
         T, ok = jax.lax.cond(ok, lambda T: (T, ok),
-                             lambda T: _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size), T)
+                             lambda T: _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size, src), T)
         stage = jnp.where(ok, stage, 2)
         k1 = k1 + k3 + (stage > 0)
     else:
         ok = jnp.bool_(False)
     T2, k2 = jax.lax.cond(ok, lambda T: (E.polish(T, J, fac, fixed, h, tol), jnp.int32(0)),
-                          lambda T: E.sweep_solve(T, J, fac, fixed, h, tol, max_rounds), T)
+                          lambda T: E.sweep_solve(T, J, fac, fixed, h, tol, max_rounds, source=src), T)
     return T2, k1 + k2, stage
 
 
-def _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size):
+def _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size, src):
     """Characteristics fanning out of the changed region (a lowered cost draws paths through it and
     out in every direction): one sweep of each orientation the one-way pass lacks, on the part of
     the box beyond the near box in that orientation's direction (plus one held cell upstream: the
     cells outside that part are held, and only the held ones border it, so the sweep there is the
     sweep of that part alone), then the one-way pass again for the cells where the two families
-    meet. Returns (T, whether a Jacobi check then passes)."""
+    meet. src: the factor in closed form (`eikonal.Source`). Returns (T, whether a Jacobi check then
+    passes)."""
     H, W = T.shape
     a, c = near_at[0], near_at[1]
     b, d = a + near_size[0], c + near_size[1]
     rows = jnp.arange(H)[:, None]
     cols = jnp.arange(W)[None, :]
-    for o in E.ORIENTATIONS:
+    for o in L.ORIENTATIONS:
         if o in orientations:
             continue
         r0, r1 = (jnp.maximum(a - 1, 0), H) if not o[0] else (0, jnp.minimum(b + 1, H))
@@ -250,8 +261,9 @@ def _fan(T, J, fac, fixed, h, tol, orientations, near_at, near_size):
         held = ~inside
         held |= inside & (((rows == r0) & (r0 > 0) & (not o[0])) | ((rows == r1 - 1) & (r1 < H) & o[0]))
         held |= inside & (((cols == c0) & (c0 > 0) & (not o[1])) | ((cols == c1 - 1) & (c1 < W) & o[1]))
-        T = E.sweep_round(T, E.prepare(J, fac, fixed | held, (o,)), h, E.Scheme(), (o,))
-    T, _, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True)
+        T = E.sweep_round(T, E.prepare(J, fac, fixed | held, (o,), src), h, E.Scheme(), (o,), source=src)
+    T, _, ok = E.sweep_solve(T, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True,
+                             source=src)
     return T, ok
 
 
@@ -273,7 +285,7 @@ def _orientations(box, goals, h):
     gc = [x / h for x, _ in goals]
     rows = [False] if r0 >= max(gr) else [True] if r1 - 1 <= min(gr) else [False, True]
     cols = [False] if c0 >= max(gc) else [True] if c1 - 1 <= min(gc) else [False, True]
-    return tuple(o for o in E.ORIENTATIONS if o[0] in rows and o[1] in cols)
+    return tuple(o for o in L.ORIENTATIONS if o[0] in rows and o[1] in cols)
 
 
 def _bucket(lo, hi, n, q=32):

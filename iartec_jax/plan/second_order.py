@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from iartec_jax.plan import eikonal as E
+from iartec_jax.plan import layout as L
 
 INF = jnp.inf
 # Passes of the interface fixed point. Its error alternates in sign and about halves per pass;
@@ -147,15 +148,15 @@ class Sheared2(NamedTuple):
     cost_p2: jax.Array
 
 
-def prepare2(J, fac: E.Factor, fixed, orientations=E.ORIENTATIONS) -> tuple:
+def prepare2(J, fac: E.Factor, fixed, orientations=L.ORIENTATIONS) -> tuple:
     """Per orientation, the Sheared2 arrays of a second-order sweep."""
     out = []
     for fr, fc in orientations:
-        gy = E.flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
-        gx = E.flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
-        S0 = E.shear(E.flip(fac.T0, fr, fc), 1.0)
-        Sj = E.shear(E.flip(J, fr, fc), INF)
-        out.append(Sheared2(Sj, E.shear(E.flip(fixed, fr, fc), True), S0, E.shear(gy, 0.0), E.shear(gx, 0.0),
+        gy = L.flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
+        gx = L.flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
+        S0 = L.shear(L.flip(fac.T0, fr, fc), 1.0)
+        Sj = L.shear(L.flip(J, fr, fc), INF)
+        out.append(Sheared2(Sj, L.shear(L.flip(fixed, fr, fc), True), S0, L.shear(gy, 0.0), L.shear(gx, 0.0),
                             *(_shift(S0, k, 1.0) for k in (-1, -2, 1, 2)), *(_shift(Sj, k, INF) for k in (-1, -2, 1, 2))))
     return tuple(out)
 
@@ -172,7 +173,7 @@ def _sweep2(T, static: Sheared2, h):
     """One second-order Gauss–Seidel sweep in the (+row, +col) order of T. Values are replaced by
     their update (not min'ed: the second-order update may raise a first-order value)."""
     H, W = T.shape
-    St = E.shear(T, INF)
+    St = L.shear(T, INF)
     xs = ((St, _shift(St, 1, INF), _shift(St, 2, INF)), static)
 
     def step(carry, x):
@@ -187,11 +188,11 @@ def _sweep2(T, static: Sheared2, h):
 
     init = (jnp.full((H,), INF), jnp.full((H,), INF))
     _, out = jax.lax.scan(step, init, xs)
-    return E.unshear(out, H, W)
+    return L.unshear(out, H, W)
 
 
 def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
-           orientations=E.ORIENTATIONS):
+           orientations=L.ORIENTATIONS):
     """Rounds of second-order sweeps (one per orientation) from T_init (the goal values, inf
     elsewhere; or a previous solution) until one Jacobi pass moves no value by more than
     tol·(1+|T|). Returns (T, rounds)."""
@@ -203,7 +204,7 @@ def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rou
     def body(c):
         T, k, _ = c
         for (fr, fc), st in zip(orientations, prepared):
-            T = E.flip(_sweep2(E.flip(T, fr, fc), st, h), fr, fc)
+            T = L.flip(_sweep2(L.flip(T, fr, fc), st, h), fr, fc)
         Tj = jacobi_update2(T, J, fac, fixed, h)
         both = jnp.isfinite(Tj) & jnp.isfinite(T)
         d = jnp.where(both, jnp.abs(Tj - jnp.where(both, T, 0.0)), 0.0)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings
 
-from iartec_jax.plan import analytic, eikonal, mtcn, navfn
+from iartec_jax.plan import analytic, eikonal, layout, mtcn, navfn
 
 
 def test_point_goal_in_uniform_cost_is_exact_and_beats_skfmm():
@@ -61,9 +61,10 @@ def test_plain_scheme_matches_a_direct_numpy_e_star():
     assert np.array_equal(np.isinf(ours), np.isinf(T))
 
 
-@pytest.mark.parametrize("together", [True, False])
-def test_sweeps_together_or_in_turn_reach_the_numpy_field(together):
-    """The sweep order of a round is an explicit option; both orders converge to E*'s field."""
+@pytest.mark.parametrize("together, closed_form", [(True, False), (False, False), (True, True)])
+def test_sweeps_together_or_in_turn_reach_the_numpy_field(together, closed_form):
+    """The sweep order of a round is an explicit option; both orders converge to E*'s field, with
+    the plain factor read from arrays or evaluated in closed form (`Source()`)."""
     J, h = _random_map(), 0.5
     T = _numpy_e_star(J, h, (2, 3))
     fixed = np.zeros(J.shape, bool)
@@ -71,7 +72,7 @@ def test_sweeps_together_or_in_turn_reach_the_numpy_field(together):
     one, zero = jnp.ones(J.shape), jnp.zeros(J.shape)
     T_init = jnp.where(jnp.asarray(fixed), 0.0, jnp.inf)
     ours, rounds = eikonal.sweep_solve(T_init, jnp.asarray(J), eikonal.Factor(one, zero, zero), jnp.asarray(fixed), h,
-                                       1e-7, 64, together=together)
+                                       1e-7, 64, together=together, source=eikonal.Source() if closed_form else None)
     ours = np.asarray(ours)
     np.testing.assert_allclose(ours[np.isfinite(T)], T[np.isfinite(T)], rtol=2e-5)
     assert np.array_equal(np.isinf(ours), np.isinf(T)) and 1 <= int(rounds) < 64
@@ -281,20 +282,57 @@ def test_goal_cells_against_brute_force(H, W, h, k, u, snap):
 def test_shear_layout_against_loops(H, W, seed):
     """S[d, i] = A[i, d − i] (the anti-diagonal layout of the sweeps), fill outside; unshear inverts."""
     A = np.random.default_rng(seed).random((H, W)).astype(np.float32)
-    S = np.asarray(eikonal.shear(jnp.asarray(A), np.inf))
+    S = np.asarray(layout.shear(jnp.asarray(A), np.inf))
     ref = np.full((H + W - 1, H), np.inf, np.float32)
     for i in range(H):
         for j in range(W):
             ref[i + j, i] = A[i, j]
     assert np.array_equal(S, ref)
-    assert np.array_equal(np.asarray(eikonal.unshear(jnp.asarray(S), H, W)), A)
+    assert np.array_equal(np.asarray(layout.unshear(jnp.asarray(S), H, W)), A)
     M = A > 0.5
-    Sb = np.asarray(eikonal.shear(jnp.asarray(M), True))
+    Sb = np.asarray(layout.shear(jnp.asarray(M), True))
     refb = np.ones((H + W - 1, H), bool)
     for i in range(H):
         for j in range(W):
             refb[i + j, i] = M[i, j]
     assert np.array_equal(Sb, refb)
+    # the four orientations (opposite ones from one shear reversed), back and min'ed
+    K = layout.oriented_shear(jnp.asarray(A), np.inf)
+    for k, (fr, fc) in enumerate(layout.ORIENTATIONS):
+        Af = A[::-1 if fr else 1, ::-1 if fc else 1]
+        assert np.array_equal(np.asarray(K[:, k]), np.asarray(layout.shear(jnp.asarray(Af), np.inf)))
+    B = np.random.default_rng(seed + 1).random((4, H, W)).astype(np.float32)
+    SB = jnp.stack([layout.shear(jnp.asarray(b[::-1 if fr else 1, ::-1 if fc else 1]), np.inf)
+                    for b, (fr, fc) in zip(B, layout.ORIENTATIONS)], axis=1)
+    assert np.array_equal(np.asarray(layout.oriented_unshear_min(SB, layout.ORIENTATIONS, H, W)), B.min(axis=0))
+    # diagonals read by index, fill beyond the ends
+    for d in (-2, -1, 0, H + W - 2, H + W - 1):
+        row = np.asarray(layout.diagonal(K, jnp.int32(d), -7.0))
+        assert np.array_equal(row, np.asarray(K[d]) if 0 <= d < H + W - 1 else np.full(row.shape, -7.0))
+
+
+def test_point_source_in_closed_form_equals_its_arrays():
+    """The sweeps' closed-form point factor (`Source`) gives the diagonals of `prepare`'s sheared
+    arrays of `point_factor`, and the same solve, obstacles and all."""
+    rng = np.random.default_rng(3)
+    H, W, h = 13, 19, 0.1
+    J = jnp.asarray(np.where(rng.random((H, W)) < 0.1, np.inf, 0.5 + rng.random((H, W))), jnp.float32)
+    rc = jnp.asarray([4.3, 11.6], jnp.float32)
+    J = J.at[4, 12].set(0.8)
+    fac = eikonal.point_factor((H, W), rc, J[4, 12], h)
+    src = eikonal.Source(rc, J[4, 12])
+    fixed = jnp.zeros((H, W), bool).at[4, 12].set(True)
+    prep = eikonal.prepare(J, fac, fixed)
+    for d in range(-1, H + W):
+        closed = eikonal.diagonal_factor(prep, src, jnp.int32(d), layout.ORIENTATIONS, H, W, h, jnp.float32)
+        arrays = eikonal.diagonal_factor(prep, None, jnp.int32(d), layout.ORIENTATIONS, H, W, h, jnp.float32)
+        for a, b in zip(closed, arrays):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
+    T_init = jnp.where(fixed, J * fac.T0, jnp.inf)
+    Ta = eikonal.sweep_solve(T_init, J, fac, fixed, h)[0]
+    Tc = eikonal.sweep_solve(T_init, J, fac, fixed, h, source=src)[0]
+    assert np.array_equal(np.isfinite(Ta), np.isfinite(Tc)) and np.isfinite(Ta).sum() > H * W // 2
+    np.testing.assert_allclose(np.asarray(Tc)[np.isfinite(Ta)], np.asarray(Ta)[np.isfinite(Ta)], rtol=1e-6)
 
 
 def test_replan_elsewhere_in_a_box_of_the_same_shape_reuses_the_compilation():
