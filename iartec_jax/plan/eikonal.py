@@ -69,7 +69,7 @@ def point_factor(shape, goal_rc, s0, h: float) -> Factor:
 class Source(NamedTuple):
     """A factor in closed form, for the sweeps to evaluate on each diagonal as they go
     (`point_values`, the expression `point_factor` uses) instead of reading sheared copies of the
-    Factor's arrays (on a 1024² grid those copies cost a fifth of a solve): a point goal at
+    Factor's arrays (on a 1024² grid, up to half of a solve's time): a point goal at
     fractional (row, col) `rc` (2,) with slowness `s0` [cost/m], or `Source()` for the plain scheme
     (T0 ≡ 1, g ≡ 0, as `plain_factor`)."""
 
@@ -264,8 +264,9 @@ def sweep_solve(T_init, J, fac: Factor, fixed, h: float, tol: float = 1e-6, max_
     can change in a Jacobi pass, none can in a Gauss–Seidel sweep). Returns (T, rounds), and with
     `with_status` also whether it converged. `orientations`: the sweeps of a round (a subset
     suffices where all characteristics run one way, e.g. a region on one side of the goal);
-    `together`: see sweep_round; `source`: the point goal `fac` was made from (`point_factor`),
-    for the sweeps to evaluate it in closed form (see `Source`)."""
+    `together`: see sweep_round; `source`: `fac` in closed form (the point goal it was made from
+    by `point_factor`, or `Source()` for `plain_factor`), for the sweeps to evaluate instead of
+    reading `fac`'s arrays (see `Source`); `fac` still serves the Jacobi check."""
     prepared = prepare(J, fac, fixed, orientations, source)
 
     def cond(c):
