@@ -77,6 +77,12 @@ class Source(NamedTuple):
     s0: jax.Array | None = None
 
 
+def factor_of(source: Source, shape, h: float) -> Factor:
+    """The Factor arrays (H, W) of a closed-form factor: `point_factor` of its goal, or
+    `plain_factor` for `Source()`."""
+    return plain_factor(shape) if source.rc is None else point_factor(shape, source.rc, source.s0, h)
+
+
 class Scheme(NamedTuple):
     """Options of the local update (static). mu > 0 [cost units]: soft-min relaxation (plain scheme
     only); 0 = E*'s update."""

@@ -81,8 +81,7 @@ def _source(J, goal: Goal, st: Statics):
 
 
 def _factor(J, goal: Goal, st: Statics):
-    src = _source(J, goal, st)
-    return E.plain_factor(st.shape) if src.rc is None else E.point_factor(st.shape, src.rc, src.s0, st.h)
+    return E.factor_of(_source(J, goal, st), st.shape, st.h)
 
 
 def _init(J, fixed, dist, st: Statics):
@@ -197,7 +196,7 @@ def check_goal(cost, goal, h: float):
 def _box_solve2(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, factored):
     """Second-order rounds over the box from the held values (reset cells at inf)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
-    fac = E.point_factor(J.shape, goal_rc, s0, h) if factored else E.plain_factor(J.shape)
+    fac = E.factor_of(E.Source(goal_rc, s0) if factored else E.Source(), J.shape, h)
     return S2.solve2(T_init, J, fac, fixed, h, tol, max_rounds)
 
 
@@ -215,7 +214,7 @@ def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, near_at, h, tol, max_rounds
     Returns (T, rounds of sweeps over the box, the stage that converged)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
     src = E.Source(goal_rc, s0) if factored else E.Source()
-    fac = E.point_factor(J.shape, goal_rc, s0, h) if factored else E.plain_factor(J.shape)
+    fac = E.factor_of(src, J.shape, h)
     T, k1 = E.sweep_solve(T_init, J, fac, fixed, h, tol, 1, orientations=orientations, with_status=True, source=src)[:2]
     stage = jnp.int32(2)
     if len(orientations) < 4:
