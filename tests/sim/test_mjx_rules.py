@@ -1,0 +1,103 @@
+"""sim.mjx_rules: MJX's quat_to_mat and matmul_unroll with derivative rules keep MJX's values bitwise
+and MJX's own derivatives (forward and reverse) to float rounding; the swap is scoped; and the
+walk's pose (MJX kinematics + com_pos, traced with the rules by rollout.mjx_blocks) has the
+values of plain MJX and its vector-Jacobian products (the walk's gradients themselves are checked
+against finite differences in test_walk.py and tests/tune)."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mujoco import mjx
+from mujoco.mjx._src import math as mjx_math
+
+from iartec_jax.sim import mjx_rules, rollout
+
+floats = st.floats(-2.0, 2.0, allow_nan=False, width=32)
+
+
+def _check_rule(name, args, tangents):
+    orig = getattr(mjx_math, name)
+    twin, fits = mjx_rules.TWINS[name]
+    assert fits(*args)
+    ruled = mjx_rules.with_rule(orig, twin, fits)
+    # values: bitwise MJX's; the twin computes the same function
+    np.testing.assert_array_equal(np.asarray(ruled(*args)), np.asarray(orig(*args)))
+    np.testing.assert_allclose(np.asarray(twin(*args)), np.asarray(orig(*args)), rtol=1e-5, atol=1e-5)
+    # forward mode
+    _, t_ref = jax.jvp(orig, args, tangents)
+    _, t = jax.jvp(ruled, args, tangents)
+    np.testing.assert_allclose(np.asarray(t), np.asarray(t_ref), rtol=1e-5, atol=1e-5)
+    # reverse mode (the transposes the rules are for)
+    ct = jnp.cos(jnp.arange(np.size(t_ref), dtype=jnp.float32)).reshape(np.shape(t_ref))
+    g_ref = jax.vjp(orig, *args)[1](ct)
+    g = jax.vjp(ruled, *args)[1](ct)
+    for a, b in zip(g, g_ref):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(floats, min_size=8, max_size=8))
+def test_quat_to_mat_rule_keeps_values_and_derivatives(v):
+    q, dq = jnp.asarray(v[:4], jnp.float32), jnp.asarray(v[4:], jnp.float32)
+    _check_rule("quat_to_mat", (q,), (dq,))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.sampled_from([(3, 3, 3), (4, 4, 4), (3, 1, 3), (2, 3, 4)]), st.integers(0, 2**31 - 1))
+def test_matmul_rule_keeps_values_and_derivatives(shape, seed):
+    n, k, m = shape
+    r = np.random.default_rng(seed)
+    a, b, da, db = (jnp.asarray(r.normal(size=s), jnp.float32) for s in ((n, k), (k, m), (n, k), (k, m)))
+    _check_rule("matmul_unroll", (a, b), (da, db))
+
+
+def test_rule_falls_back_to_mjx_where_the_twin_does_not_fit():
+    orig = mjx_math.quat_to_mat
+    ruled = mjx_rules.with_rule(orig, lambda q: jnp.full((3, 3), jnp.nan), lambda q: False)
+    q, dq = jnp.array([0.9, 0.1, -0.3, 0.2]), jnp.array([0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_allclose(np.asarray(jax.jvp(ruled, (q,), (dq,))[1]),
+                               np.asarray(jax.jvp(orig, (q,), (dq,))[1]), rtol=1e-6)
+
+
+def test_the_swap_is_scoped_and_undone_on_error():
+    before = {n: getattr(mjx_math, n) for n in mjx_rules.TWINS}
+    with mjx_rules.derivative_rules():
+        assert all(getattr(mjx_math, n) is not before[n] for n in before)
+    assert all(getattr(mjx_math, n) is before[n] for n in before)
+    try:
+        with mjx_rules.derivative_rules():
+            raise RuntimeError("inside")
+    except RuntimeError:
+        pass
+    assert all(getattr(mjx_math, n) is before[n] for n in before)
+
+
+def test_walk_pose_has_plain_mjx_values_and_reverse_derivatives():
+    sim = rollout.make_sim()
+    mb = rollout.mjx_blocks(sim)
+    mx, d0 = sim.mx, sim.dx0
+    r = np.random.default_rng(0)
+    dq = jnp.asarray(r.normal(size=d0.qpos.shape) * 0.1, d0.qpos.dtype)
+    qpos = d0.qpos + 0.05 * dq
+    fields = ("xpos", "xmat", "ximat", "xipos", "subtree_com", "geom_xmat")
+
+    def out(pose):
+        def f(q):
+            d = pose(d0.replace(qpos=q))
+            return jnp.concatenate([jnp.ravel(getattr(d, k)) for k in fields] + [jnp.ravel(d._impl.cinert)])
+        return f
+
+    def value_and_vjp(pose):
+        @jax.jit
+        def f(q, ct):
+            y, back = jax.vjp(out(pose), q)
+            return y, back(ct)[0]
+        return f
+
+    n_out = int(out(mb.pose)(qpos).size)
+    ct = jnp.asarray(r.normal(size=n_out), qpos.dtype)
+    y_ref, g_ref = value_and_vjp(lambda d: mjx.com_pos(mx, mjx.kinematics(mx, d)))(qpos, ct)
+    y, g = value_and_vjp(mb.pose)(qpos, ct)
+    np.testing.assert_array_equal(np.asarray(y), np.asarray(y_ref))
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-4, atol=1e-5 * float(jnp.abs(g_ref).max()))
