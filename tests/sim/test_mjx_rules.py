@@ -1,4 +1,4 @@
-"""sim.mjx_rules: MJX's quat_to_mat and matmul_unroll with derivative rules keep MJX's values bitwise
+"""sim.mjx_rules: MJX's quat_to_mat, matmul_unroll, quat_mul and rotate with derivative rules keep MJX's values bitwise
 and MJX's own derivatives (forward and reverse) to float rounding; the swap is scoped; and the
 walk's pose (MJX kinematics + com_pos, traced with the rules by rollout.mjx_blocks) has the
 values of plain MJX and its vector-Jacobian products (the walk's gradients themselves are checked
@@ -50,6 +50,15 @@ def test_matmul_rule_keeps_values_and_derivatives(shape, seed):
     r = np.random.default_rng(seed)
     a, b, da, db = (jnp.asarray(r.normal(size=s), jnp.float32) for s in ((n, k), (k, m), (n, k), (k, m)))
     _check_rule("matmul_unroll", (a, b), (da, db))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(floats, min_size=16, max_size=16))
+def test_quaternion_product_and_rotation_rules_keep_values_and_derivatives(v):
+    x = jnp.asarray(v, jnp.float32)
+    q = x[:4] / jnp.maximum(jnp.linalg.norm(x[:4]), 1e-3)
+    _check_rule("quat_mul", (x[:4], x[4:8]), (x[8:12], x[12:]))
+    _check_rule("rotate", (x[4:7], q), (x[8:11], x[12:]))
 
 
 def test_rule_falls_back_to_mjx_where_the_twin_does_not_fit():
