@@ -124,17 +124,21 @@ def with_rule(orig, twin, fits):
         lin = twin if fits(*primals) else orig
         return orig(*primals), jax.jvp(lin, primals, tangents)[1]
 
-    return functools.wraps(orig)(f)
+    f = functools.wraps(orig)(f)
+    f.mjx_rule = True
+    return f
 
 
 @contextlib.contextmanager
 def derivative_rules():
     """Within the block, MJX's math functions named in TWINS carry their twins' derivatives
-    (nothing is changed where MJX's math module or a function is not found)."""
+    (nothing is changed where MJX's math module or a function is not found; re-entrant: a block
+    inside another, as a nested jit traced from a ruled one, leaves the outer block's rules)."""
     if _mjx_math is None:                       # pragma: no cover
         yield
         return
-    saved = {name: getattr(_mjx_math, name) for name in TWINS if hasattr(_mjx_math, name)}
+    saved = {name: getattr(_mjx_math, name) for name in TWINS
+             if hasattr(_mjx_math, name) and not getattr(getattr(_mjx_math, name), "mjx_rule", False)}
     try:
         for name, orig in saved.items():
             twin, fits = TWINS[name]

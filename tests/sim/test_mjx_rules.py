@@ -72,7 +72,11 @@ def test_rule_falls_back_to_mjx_where_the_twin_does_not_fit():
 def test_the_swap_is_scoped_and_undone_on_error():
     before = {n: getattr(mjx_math, n) for n in mjx_rules.TWINS}
     with mjx_rules.derivative_rules():
-        assert all(getattr(mjx_math, n) is not before[n] for n in before)
+        inside = {n: getattr(mjx_math, n) for n in before}
+        assert all(inside[n] is not before[n] for n in before)
+        with mjx_rules.derivative_rules():          # re-entrant: the rules are not wrapped twice
+            assert all(getattr(mjx_math, n) is inside[n] for n in before)
+        assert all(getattr(mjx_math, n) is inside[n] for n in before)
     assert all(getattr(mjx_math, n) is before[n] for n in before)
     try:
         with mjx_rules.derivative_rules():
