@@ -4,7 +4,8 @@ walk; reverse mode), a walk's cost of transport w.r.t. gait and soil (reverse mo
 mode with 1 and 4 tangents: the soil identification's Jacobian is forward mode), and the route
 cost of the Λ tuning (navfn adjoint); and bare mjx.step calls, forward and reverse, for the
 physics engine's own ratio, beside the walks' own physics step (its damped solve differentiated
-by its own rule, sim.blocks.spd_solve). Batch 1 and a vmapped batch.
+by its own rule, sim.blocks.spd_solve). Batch 1 and a vmapped batch. Each row's forward and gradient
+run in turn, 10 rounds, the best of each kept (`_pair`).
 Usage: python benchmarks/tune.py [--seconds 2] [--batch 4] [--json]
 """
 from __future__ import annotations
@@ -24,16 +25,25 @@ from iartec_jax.sim import blocks, rollout, world
 from iartec_jax.tune import lambda_tune as LT
 
 
-def _time(fn, *args, reps: int = 7):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    compile_s = time.perf_counter() - t0
-    ts = []
-    for _ in range(reps):
+def _pair(fwd, grad, *args, reps: int = 10):
+    """((compile, best) of fwd, (compile, best) of grad), their runs taken in turn: a shared
+    machine's slow spells (this one's forward time doubles in them, for seconds at a time) then
+    hit both sides of the ratio, not one. A compiled fwd reports its first compile time again."""
+    out = []
+    for fn in (fwd, grad):
         t0 = time.perf_counter()
         jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return compile_s, min(ts)
+        out.append(_COMPILED.setdefault(id(fn), time.perf_counter() - t0))
+    ts = ([], [])
+    for _ in range(reps):
+        for k, fn in enumerate((fwd, grad)):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            ts[k].append(time.perf_counter() - t0)
+    return (out[0], min(ts[0])), (out[1], min(ts[1]))
+
+
+_COMPILED = {}
 
 
 def main(argv=None):
@@ -45,8 +55,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     rows = []
 
-    def add(name, fwd, grad, batch=1):
-        (cf, tf), (cg, tg) = fwd, grad
+    def add(name, timed, batch=1):
+        (cf, tf), (cg, tg) = timed
         rows.append(dict(case=name, batch=batch, fwd_compile_s=cf, fwd_s=tf / batch, grad_compile_s=cg,
                          grad_s=tg / batch, ratio=tg / tf))
         print(f"{name:44s} batch {batch:3d}  forward {tf / batch * 1e3:8.1f} ms/rollout (compile {cf:5.1f} s)  "
@@ -81,28 +91,25 @@ def main(argv=None):
 
     q0 = jnp.array([0.1])
     jw = rollout.jit_walk
-    add(f"bare mjx.step scan, reverse ({n_steps} steps)", _time(jw(bare), q0), _time(jw(jax.grad(bare)), q0))
-    add("bare walk step scan, reverse (checkpointed)", _time(jw(bare_walk_step), q0),
-        _time(jw(jax.grad(bare_walk_step)), q0))
-    fwd = _time(jw(cot), th)
-    add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", fwd, _time(jw(jax.grad(cot)), th))
-    add("walk CoT, forward mode 1 tangent", fwd, _time(jw(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
-    add("walk CoT, forward mode 4 tangents (jacfwd)", fwd, _time(jw(jax.jacfwd(cot)), th))
+    add(f"bare mjx.step scan, reverse ({n_steps} steps)", _pair(jw(bare), jw(jax.grad(bare)), q0))
+    add("bare walk step scan, reverse (checkpointed)", _pair(jw(bare_walk_step), jw(jax.grad(bare_walk_step)), q0))
+    fwd = jw(cot)
+    add(f"walk CoT, reverse (4 params, {a.seconds:g} s)", _pair(fwd, jw(jax.grad(cot)), th))
+    add("walk CoT, forward mode 1 tangent", _pair(fwd, jw(lambda t: jax.jvp(cot, (t,), (jnp.eye(4)[0],))), th))
+    add("walk CoT, forward mode 4 tangents (jacfwd)", _pair(fwd, jw(jax.jacfwd(cot)), th))
     B = a.batch
     thb = jnp.stack([th * (1 + 0.01 * i) for i in range(B)])
-    add("walk CoT, reverse, vmapped", _time(jw(jax.vmap(cot)), thb),
-        _time(jw(jax.vmap(jax.grad(cot))), thb), batch=B)
+    add("walk CoT, reverse, vmapped", _pair(jw(jax.vmap(cot)), jw(jax.vmap(jax.grad(cot))), thb), batch=B)
 
     m = tune.tune_world(0)
     pb = dataclasses.replace(tune.problem_of(m, sim), n_samples=int(round(a.seconds * sim.rate)))
     p = tune.default_params(pb, [1.0, 1.0, 1.0])
     temps = tune.Temps(path=0.3, cls=0.3, edges=0.3, arrive=0.05)
-    add("mission cost, reverse (all TuneParams)", _time(tune.cost_fn(pb, temps), p),
-        _time(tune.cost_fn(pb, temps, grad=True), p))
+    add("mission cost, reverse (all TuneParams)", _pair(tune.cost_fn(pb, temps), tune.cost_fn(pb, temps, grad=True), p))
 
     pbs = [tune.problem_of(tune.tune_world(s), sim) for s in range(4)]
     f, vg = LT.mean_route_cost_fn(pbs, np.array([6.3, 4.4, 7.5]))
-    add("route cost (4 worlds), navfn adjoint", _time(f, jnp.zeros(3)), _time(vg, jnp.zeros(3)), batch=4)
+    add("route cost (4 worlds), navfn adjoint", _pair(f, vg, jnp.zeros(3)), batch=4)
 
     summary = dict(machine=platform.processor() or platform.machine(), devices=str(jax.devices()), rows=rows)
     if a.json:

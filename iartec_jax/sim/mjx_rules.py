@@ -1,5 +1,5 @@
-"""Derivative rules for four of MJX's small-vector helpers: the same values, a reverse-mode
-gradient of the walk about 1.8× faster on CPU.
+"""Derivative rules for four of MJX's small-vector helpers and for one of its tree stages: the
+same values, a reverse-mode gradient of the walk about 1.9× faster on CPU.
 
 MJX writes `quat_to_mat`, `matmul_unroll`, `quat_mul` and `rotate` (`mujoco.mjx._src.math`)
 entry by entry on unbatched arrays that `vmap` then batches: `quat_to_mat` reads the 16 entries
@@ -11,20 +11,30 @@ Profiled on a 2-core x86_64 CPU (each kernel's time mapped to its source line), 
 the largest part of the backward pass; with the rules the walk's gradient at batch 64 went from
 60 to 33 µs per env-step, the forward unchanged (`benchmarks/sim.py`, `grad_over_forward`).
 
+`smooth.com_vel` (body velocities cvel and the dof derivatives cdof_dot) scans the kinematic tree
+level by level, gathering each parent's velocity; its transpose scatters them back. Its rule
+(`com_vel_rule`, `stage_rule`) takes the tangent from the same function written as two products
+with static 0/1 matrices of the tree (`com_vel_masks`): on the mission cost's gradient (one
+walk, `benchmarks/tune.py`) 147–166 → 136–139 ms, about 7 %. A like rule for `smooth.rne`
+made that gradient slower (its twin's own forward, the body forces, is computed again), so it is
+left out.
+
 `derivative_rules()` swaps the functions, while MJX's Python is traced, for `jax.custom_jvp`
 wrappers: the primal is MJX's own function (so every value, and every walk, is bitwise that of
 plain MJX), the tangent the linearisation of a twin that computes the same thing with
-transposes that are not pads: contractions (`einsum` with a constant tensor, `@`) for the
-rotation matrix and the products, one `split` per vector (transposed: one concatenate) for the
-quaternion product and rotation. Forward mode (`jax.jvp`, `jax.jacfwd`) goes through the same
-rules and pays a little for them: about 15 % slower on the walk with 2 tangents. Derivatives
-agree with MJX's own to float rounding (tests/sim/test_mjx_rules.py).
+transposes that are not pads or scatters: contractions (`einsum` with a constant tensor, `@`)
+for the rotation matrix, the products and the tree's velocities, one `split` per vector
+(transposed: one concatenate) for the quaternion product and rotation. Forward mode
+(`jax.jvp`, `jax.jacfwd`) goes through the same rules and pays a little for them: about 15 %
+slower on the walk with 2 tangents. Derivatives agree with MJX's own to float rounding
+(tests/sim/test_mjx_rules.py).
 
-The swap is scoped: `with derivative_rules():` sets the attributes of MJX's math module and
-restores them on exit, so only code traced inside the block sees it (`rollout.mjx_blocks` traces
-MJX's kinematics, pose and step inside it). Arguments of other shapes than the twins are
-written for keep MJX's own derivative; where MJX's math module or a function is not found (another
-mujoco-mjx layout), nothing is swapped and derivatives are MJX's own.
+The swap is scoped: `with derivative_rules():` sets the attributes of MJX's math and smooth
+modules and restores them on exit, so only code traced inside the block sees it
+(`rollout.mjx_blocks` traces MJX's kinematics, pose and step inside it). Arguments of other
+shapes than the twins are written for keep MJX's own derivative; where MJX's modules or a
+function are not found (another mujoco-mjx layout), nothing is swapped and derivatives are
+MJX's own.
 """
 from __future__ import annotations
 
@@ -35,10 +45,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-try:                                            # MJX's private math module (mujoco-mjx 3.17)
+try:                                            # MJX's private math and smooth modules (mujoco-mjx 3.17)
     from mujoco.mjx._src import math as _mjx_math
+    from mujoco.mjx._src import smooth as _mjx_smooth
+    from mujoco.mjx._src.types import JointType as _JointType
 except ImportError:                             # pragma: no cover - another MJX layout: no rules
-    _mjx_math = None
+    _mjx_math = _mjx_smooth = _JointType = None
 
 
 def _rotation_tensor() -> np.ndarray:
@@ -129,24 +141,133 @@ def with_rule(orig, twin, fits):
     return f
 
 
+def com_vel_masks(m):
+    """Static 0/1 matrices (A (nbody, nv), P (nv, nv)) of MJX's `smooth.com_vel` on model m: body
+    b's velocity is cvel_b = Σ_i A_bi cdof_i qvel_i (the dofs of b and its ancestors), and dof j's
+    cdof_dot_j = cdof_j crossed (motion) by Σ_i P_ji cdof_i qvel_i (its parent's velocity and the
+    dofs of the joints before its own in its body; none for a free joint's translations), in
+    MJX's order of accumulation. Raises NotImplementedError for a free joint that shares its body
+    (MJX's own loop assumes it does not) and TracerArrayConversionError for a traced model."""
+    parent, jadr, jnum = (np.asarray(m.body_parentid), np.asarray(m.body_jntadr), np.asarray(m.body_jntnum))
+    jtype, dofadr = np.asarray(m.jnt_type), np.asarray(m.jnt_dofadr)
+    A = np.zeros((m.nbody, m.nv), bool)
+    P = np.zeros((m.nv, m.nv), bool)
+    for b in range(1, m.nbody):                    # parents precede children in MuJoCo's body order
+        acc = A[parent[b]].copy()
+        for j in range(jadr[b], jadr[b] + jnum[b]):
+            a, w = dofadr[j], _JointType(jtype[j]).dof_width()
+            if jtype[j] == _JointType.FREE:
+                if jnum[b] != 1:
+                    raise NotImplementedError("a free joint sharing its body")
+                acc[a:a + 3] = True                # translations first; their cdof_dot rows are zero
+                P[a + 3:a + 6] = acc
+                acc[a + 3:a + 6] = True
+            else:
+                P[a:a + w] = acc
+                acc[a:a + w] = True
+        A[b] = acc
+    return A.astype(np.float64), P.astype(np.float64)
+
+
+def _cross_rows(a, b):
+    a0, a1, a2 = jnp.split(a, 3, axis=-1)
+    b0, b1, b2 = jnp.split(b, 3, axis=-1)
+    return jnp.concatenate([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def com_vel_twin(A, P, cdof, qvel):
+    """(cvel (nbody, 6), cdof_dot (nv, 6)) of MJX's com_vel from cdof (nv, 6) and qvel (nv,) as
+    products with `com_vel_masks`' A and P and one motion cross product per dof (MJX scans the
+    tree level by level, gathering each parent's velocity; the transposes of those gathers are
+    scatter-adds)."""
+    X = cdof * qvel[:, None]
+    cvel = jnp.asarray(A, X.dtype) @ X
+    pre = jnp.asarray(P, X.dtype) @ X
+    ang = _cross_rows(pre[:, :3], cdof[:, :3])
+    lin = _cross_rows(pre[:, 3:], cdof[:, :3]) + _cross_rows(pre[:, :3], cdof[:, 3:])
+    return cvel, jnp.concatenate([ang, lin], axis=1)
+
+
+def _field(d, key):
+    for k in key.split("."):
+        d = getattr(d, k)
+    return d
+
+
+def stage_rule(orig, reads, writes, twin_of):
+    """MJX's stage `orig(m, d)` (a function of the Data fields `reads`, writing the fields
+    `writes`; keys as Data.tree_replace takes them) with the derivative of the twin
+    `twin_of(m)(*reads) -> writes`: values MJX's own (orig on a Data whose other fields are zeros,
+    so no value of the caller's trace is closed over), tangents the twin's linearisation. Extra
+    arguments, a traced model or one the twin does not cover (twin_of raises NotImplementedError
+    or TracerArrayConversionError) keep MJX's own derivative."""
+    def ruled(m, d, *args, **kw):
+        if args or kw:
+            return orig(m, d, *args, **kw)
+        try:
+            twin = twin_of(m)
+        except (NotImplementedError, jax.errors.TracerArrayConversionError):
+            return orig(m, d)
+        leaves, treedef = jax.tree_util.tree_flatten(d)
+        proto = [jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)) for x in leaves]
+
+        def primal(*ins):
+            blank = jax.tree_util.tree_unflatten(treedef, [jnp.zeros(p.shape, p.dtype) for p in proto])
+            out = orig(m, blank.tree_replace(dict(zip(reads, ins))))
+            return tuple(_field(out, k) for k in writes)
+
+        f = jax.custom_jvp(primal)
+
+        @f.defjvp
+        def f_jvp(primals, tangents):
+            return primal(*primals), jax.jvp(twin, primals, tangents)[1]
+
+        return d.tree_replace(dict(zip(writes, f(*(_field(d, k) for k in reads)))))
+
+    ruled = functools.wraps(orig)(ruled)
+    ruled.mjx_rule = True
+    return ruled
+
+
+def com_vel_rule(orig):
+    """MJX's `smooth.com_vel` with the derivative of `com_vel_twin`."""
+    return stage_rule(orig, ("cdof", "qvel"), ("cvel", "cdof_dot"),
+                      lambda m: functools.partial(com_vel_twin, *com_vel_masks(m)))
+
+
+#: name in MJX's smooth module → the wrapper that gives that stage its rule
+STAGE_RULES = {"com_vel": com_vel_rule}
+
+
+def _swaps():
+    """(module, name, ruled function) of every rule whose MJX function is found and not yet ruled."""
+    out = []
+    for module, rules in ((_mjx_math, {n: (lambda o, n=n: with_rule(o, *TWINS[n])) for n in TWINS}),
+                          (_mjx_smooth, STAGE_RULES)):
+        for name, make in rules.items():
+            orig = getattr(module, name, None)
+            if orig is not None and not getattr(orig, "mjx_rule", False):
+                out.append((module, name, orig, make))
+    return out
+
+
 @contextlib.contextmanager
 def derivative_rules():
-    """Within the block, MJX's math functions named in TWINS carry their twins' derivatives
-    (nothing is changed where MJX's math module or a function is not found; re-entrant: a block
-    inside another, as a nested jit traced from a ruled one, leaves the outer block's rules)."""
+    """Within the block, MJX's math functions named in TWINS and its stages named in STAGE_RULES
+    carry their rules (nothing is changed where MJX's modules or a function are not found;
+    re-entrant: a block inside another, as a nested jit traced from a ruled one, leaves the outer
+    block's rules)."""
     if _mjx_math is None:                       # pragma: no cover
         yield
         return
-    saved = {name: getattr(_mjx_math, name) for name in TWINS
-             if hasattr(_mjx_math, name) and not getattr(getattr(_mjx_math, name), "mjx_rule", False)}
+    saved = _swaps()
     try:
-        for name, orig in saved.items():
-            twin, fits = TWINS[name]
-            setattr(_mjx_math, name, with_rule(orig, twin, fits))
+        for module, name, orig, make in saved:
+            setattr(module, name, make(orig))
         yield
     finally:
-        for name, orig in saved.items():
-            setattr(_mjx_math, name, orig)
+        for module, name, orig, _ in saved:
+            setattr(module, name, orig)
 
 
 def traced_with_rules(fn):

@@ -212,9 +212,9 @@ class MjxBlocks(NamedTuple):
     traces MJX's Python once per Sim, dtype and batch layout and reuses the trace in every later
     program (other lengths, batches, contact models, gradients: ~20 s of tracing per program on a
     2-core CPU otherwise). The compiled program and its results are those of the plain calls;
-    MJX's Python is traced inside `mjx_rules.derivative_rules()`, so its small-vector math carries
-    derivative rules whose transposes are cheap (the same values; the walk's reverse-mode
-    gradient about 1.8× faster on CPU)."""
+    MJX's Python is traced inside `mjx_rules.derivative_rules()`, so its small-vector math and its
+    com_vel stage carry derivative rules whose transposes are cheap (the same values; the walk's
+    reverse-mode gradient about 1.9× faster on CPU)."""
 
     kinematics: object
     pose: object

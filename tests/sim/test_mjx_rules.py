@@ -114,3 +114,88 @@ def test_walk_pose_has_plain_mjx_values_and_reverse_derivatives():
     y, g = value_and_vjp(mb.pose)(qpos, ct)
     np.testing.assert_array_equal(np.asarray(y), np.asarray(y_ref))
     np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-4, atol=1e-5 * float(jnp.abs(g_ref).max()))
+
+
+# a model with every joint type: a free body, a hinge + ball body, a body with two joints (slide
+# then hinge), a welded (jointless) body and a hinge below it
+_ALL_JOINTS = """
+<mujoco>
+  <worldbody>
+    <body pos="0 0 1"><freejoint/><geom size="0.1" mass="1"/>
+      <body pos="0.2 0 0"><joint type="hinge" axis="0 1 0"/><joint type="ball"/><geom size="0.05" mass="0.5"/>
+        <body pos="0.1 0.1 0"><joint type="slide" axis="1 0 0"/><joint type="hinge" axis="0 0 1"/>
+          <geom size="0.04" mass="0.3"/>
+          <body pos="0 0.1 0"><geom size="0.03" mass="0.2"/>
+            <body pos="0 0 -0.1"><joint type="hinge" axis="1 0 0"/><geom size="0.02" mass="0.1"/></body>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body pos="1 0 0.5"><joint type="hinge" axis="0 1 0"/><geom size="0.05" mass="0.4"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _com_vel_case(mx):
+    """jitted (qpos, qvel, tangents, cotangents) → MJX's com_vel and the ruled one: values, jvp, vjp."""
+    from mujoco.mjx._src import smooth
+
+    ruled = mjx_rules.com_vel_rule(smooth.com_vel)
+    d0 = mjx.make_data(mx)
+
+    def outs(fn):
+        def f(cdof, qvel):
+            d = fn(mx, d0.replace(cdof=cdof, qvel=qvel))
+            return d.cvel, d.cdof_dot
+        return f
+
+    @jax.jit
+    def run(qpos, qvel, t_cdof, t_qvel, ct_cvel, ct_dot):
+        cdof = mjx.com_pos(mx, mjx.kinematics(mx, d0.replace(qpos=qpos))).cdof
+        res = {}
+        for key, fn in (("mjx", smooth.com_vel), ("ruled", ruled)):
+            y, t = jax.jvp(outs(fn), (cdof, qvel), (t_cdof, t_qvel))
+            g = jax.vjp(outs(fn), cdof, qvel)[1]((ct_cvel, ct_dot))
+            res[key] = (y, t, g)
+        A, P = mjx_rules.com_vel_masks(mx)
+        res["twin"] = mjx_rules.com_vel_twin(A, P, cdof, qvel)
+        return res
+    return run
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_com_vel_rule_keeps_values_and_derivatives(seed):
+    import mujoco
+
+    r = np.random.default_rng(seed)
+    if not _CASES:
+        for mx in (rollout.make_sim().mx, mjx.put_model(mujoco.MjModel.from_xml_string(_ALL_JOINTS))):
+            _CASES.append((mx, _com_vel_case(mx)))
+    for mx, case in _CASES:
+        qpos = np.asarray(mjx.make_data(mx).qpos) + 0.3 * r.normal(size=mx.nq)
+        for j in np.flatnonzero(np.asarray(mx.jnt_type) <= 1):        # free and ball: unit quaternions
+            a = int(mx.jnt_qposadr[j]) + (3 if int(mx.jnt_type[j]) == 0 else 0)
+            qpos[a:a + 4] /= np.linalg.norm(qpos[a:a + 4])
+        f = lambda *s: jnp.asarray(r.normal(size=s), jnp.float32)   # noqa: E731
+        res = case(jnp.asarray(qpos, jnp.float32), f(mx.nv), f(mx.nv, 6), f(mx.nv), f(mx.nbody, 6), f(mx.nv, 6))
+        (y_ref, t_ref, g_ref), (y, t, g) = res["mjx"], res["ruled"]
+        for a, b in zip(y, y_ref):                                   # values: bitwise MJX's
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(res["twin"], y_ref):                         # the twin: the same function
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
+        for a, b in zip(list(t) + list(g), list(t_ref) + list(g_ref)):   # forward and reverse mode
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5 * max(1.0, float(jnp.abs(b).max())))
+
+
+_CASES = []                     # (model, its jitted case), built once
+
+
+def test_stage_rules_are_scoped():
+    from mujoco.mjx._src import smooth
+
+    before = smooth.com_vel
+    with mjx_rules.derivative_rules():
+        assert smooth.com_vel is not before and smooth.com_vel.mjx_rule
+    assert smooth.com_vel is before
