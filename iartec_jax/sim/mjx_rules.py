@@ -1,5 +1,5 @@
-"""Derivative rules for four of MJX's small-vector helpers and for one of its tree stages: the
-same values, a reverse-mode gradient of the walk about 1.9× faster on CPU.
+"""Derivative rules for four of MJX's small-vector helpers and one of its tree stages: the same
+values, a reverse-mode gradient of the walk about 1.8–1.9× faster on CPU.
 
 MJX writes `quat_to_mat`, `matmul_unroll`, `quat_mul` and `rotate` (`mujoco.mjx._src.math`)
 entry by entry on unbatched arrays that `vmap` then batches: `quat_to_mat` reads the 16 entries
@@ -14,10 +14,11 @@ the largest part of the backward pass; with the rules the walk's gradient at bat
 `smooth.com_vel` (body velocities cvel and the dof derivatives cdof_dot) scans the kinematic tree
 level by level, gathering each parent's velocity; its transpose scatters them back. Its rule
 (`com_vel_rule`, `stage_rule`) takes the tangent from the same function written as two products
-with static 0/1 matrices of the tree (`com_vel_masks`): on the mission cost's gradient (one
-walk, `benchmarks/tune.py`) 147–166 → 136–139 ms, about 7 %. A like rule for `smooth.rne`
-made that gradient slower (its twin's own forward, the body forces, is computed again), so it is
-left out.
+with static 0/1 matrices of the tree (`com_vel_masks`). On the mission cost's gradient (one
+walk; programs traced with and without it in one process, timed in turn): −2.4 %, −4.9 % and
+−5.3 % in three such A/Bs (two programs without it agreed to 0.5 %), +2.4 % in a fourth. Like
+rules for `smooth.rne` (its twin computes the body forces again: +5 %) and
+`forward.fwd_actuation` (+8 %) made it slower, so they are left out.
 
 `derivative_rules()` swaps the functions, while MJX's Python is traced, for `jax.custom_jvp`
 wrappers: the primal is MJX's own function (so every value, and every walk, is bitwise that of
@@ -235,19 +236,20 @@ def com_vel_rule(orig):
                       lambda m: functools.partial(com_vel_twin, *com_vel_masks(m)))
 
 
-#: name in MJX's smooth module → the wrapper that gives that stage its rule
-STAGE_RULES = {"com_vel": com_vel_rule}
+#: (module, name) of an MJX stage → the wrapper that gives it its rule
+STAGE_RULES = {("smooth", "com_vel"): com_vel_rule}
+_MODULES = {"smooth": _mjx_smooth}
 
 
 def _swaps():
     """(module, name, ruled function) of every rule whose MJX function is found and not yet ruled."""
     out = []
-    for module, rules in ((_mjx_math, {n: (lambda o, n=n: with_rule(o, *TWINS[n])) for n in TWINS}),
-                          (_mjx_smooth, STAGE_RULES)):
-        for name, make in rules.items():
-            orig = getattr(module, name, None)
-            if orig is not None and not getattr(orig, "mjx_rule", False):
-                out.append((module, name, orig, make))
+    rules = [(_mjx_math, n, lambda o, n=n: with_rule(o, *TWINS[n])) for n in TWINS]
+    rules += [(_MODULES[mod], name, make) for (mod, name), make in STAGE_RULES.items()]
+    for module, name, make in rules:
+        orig = getattr(module, name, None)
+        if orig is not None and not getattr(orig, "mjx_rule", False):
+            out.append((module, name, orig, make))
     return out
 
 

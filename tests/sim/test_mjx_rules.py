@@ -1,8 +1,8 @@
-"""sim.mjx_rules: MJX's quat_to_mat, matmul_unroll, quat_mul and rotate with derivative rules keep MJX's values bitwise
-and MJX's own derivatives (forward and reverse) to float rounding; the swap is scoped; and the
-walk's pose (MJX kinematics + com_pos, traced with the rules by rollout.mjx_blocks) has the
-values of plain MJX and its vector-Jacobian products (the walk's gradients themselves are checked
-against finite differences in test_walk.py and tests/tune)."""
+"""sim.mjx_rules: MJX's quat_to_mat, matmul_unroll, quat_mul, rotate and its com_vel stage with
+derivative rules keep MJX's values bitwise and MJX's own derivatives (forward and reverse) to
+float rounding; the swap is scoped; and the walk's pose (MJX kinematics + com_pos, traced with
+the rules by rollout.mjx_blocks) has the values of plain MJX and its vector-Jacobian products (the
+walk's gradients themselves are checked against finite differences in test_walk.py and tests/tune)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -192,10 +192,16 @@ def test_com_vel_rule_keeps_values_and_derivatives(seed):
 _CASES = []                     # (model, its jitted case), built once
 
 
-def test_stage_rules_are_scoped():
+def test_stage_rules_are_scoped_and_apply_under_jit():
     from mujoco.mjx._src import smooth
 
     before = smooth.com_vel
     with mjx_rules.derivative_rules():
         assert smooth.com_vel is not before and smooth.com_vel.mjx_rule
     assert smooth.com_vel is before
+    # inside a jit the model is a constant: the rule's masks are built and its custom_jvp is used
+    # (not the fallback to MJX's own derivative, which would pass the value checks above too)
+    sim = rollout.make_sim()
+    ruled = mjx_rules.com_vel_rule(smooth.com_vel)
+    text = str(jax.make_jaxpr(jax.jit(lambda d: ruled(sim.mx, d).cvel))(sim.dx0))
+    assert "custom_jvp_call" in text
