@@ -1,5 +1,5 @@
 """Derivative rules for four of MJX's small-vector helpers and one of its tree stages: the same
-values, a reverse-mode gradient of the walk about 1.8–1.9× faster on CPU.
+values, a reverse-mode gradient of the walk about 1.8× faster on CPU.
 
 MJX writes `quat_to_mat`, `matmul_unroll`, `quat_mul` and `rotate` (`mujoco.mjx._src.math`)
 entry by entry on unbatched arrays that `vmap` then batches: `quat_to_mat` reads the 16 entries

@@ -214,7 +214,7 @@ class MjxBlocks(NamedTuple):
     2-core CPU otherwise). The compiled program and its results are those of the plain calls;
     MJX's Python is traced inside `mjx_rules.derivative_rules()`, so its small-vector math and its
     com_vel stage carry derivative rules whose transposes are cheap (the same values; the walk's
-    reverse-mode gradient about 1.9× faster on CPU)."""
+    reverse-mode gradient about 1.8× faster on CPU)."""
 
     kinematics: object
     pose: object

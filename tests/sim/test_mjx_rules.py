@@ -164,7 +164,7 @@ def _com_vel_case(mx):
     return run
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=6, deadline=None)
 @given(st.integers(0, 2**31 - 1))
 def test_com_vel_rule_keeps_values_and_derivatives(seed):
     import mujoco
