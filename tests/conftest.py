@@ -18,6 +18,14 @@ if not os.environ.get("IARTEC_TEST_XLA_FULL_OPT") and "xla_backend_optimization_
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + FAST_COMPILE_FLAGS).strip()
 
 import jax  # noqa: E402  (after XLA_FLAGS: the backend reads them when it starts)
+import logging  # noqa: E402
+
+import mujoco  # noqa: E402
+
+# MuJoCo C's warnings (e.g. "inertia matrix too close to singular" from a test's deliberately odd
+# model) go to Python's log, which pytest shows beside a failing test, instead of MUJOCO_LOG.TXT in
+# the working directory.
+mujoco.set_mju_user_warning(lambda msg: logging.getLogger("mujoco").warning("MuJoCo: %s", msg))
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 

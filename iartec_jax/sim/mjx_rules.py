@@ -46,6 +46,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from iartec_jax.sim.blocks import ancestor_dofs
+
 try:                                            # MJX's private math and smooth modules (mujoco-mjx 3.17)
     from mujoco.mjx._src import math as _mjx_math
     from mujoco.mjx._src import smooth as _mjx_smooth
@@ -151,10 +153,10 @@ def com_vel_masks(m):
     (MJX's own loop assumes it does not) and TracerArrayConversionError for a traced model."""
     parent, jadr, jnum = (np.asarray(m.body_parentid), np.asarray(m.body_jntadr), np.asarray(m.body_jntnum))
     jtype, dofadr = np.asarray(m.jnt_type), np.asarray(m.jnt_dofadr)
-    A = np.zeros((m.nbody, m.nv), bool)
+    A = ancestor_dofs(m).astype(bool)              # cvel_b: the dofs of b and of its ancestors
     P = np.zeros((m.nv, m.nv), bool)
-    for b in range(1, m.nbody):                    # parents precede children in MuJoCo's body order
-        acc = A[parent[b]].copy()
+    for b in range(1, m.nbody):
+        acc = A[parent[b]].copy()                  # within a body, each joint sees the ones before it
         for j in range(jadr[b], jadr[b] + jnum[b]):
             a, w = dofadr[j], _JointType(jtype[j]).dof_width()
             if jtype[j] == _JointType.FREE:
@@ -166,7 +168,6 @@ def com_vel_masks(m):
             else:
                 P[a:a + w] = acc
                 acc[a:a + w] = True
-        A[b] = acc
     return A.astype(np.float64), P.astype(np.float64)
 
 

@@ -200,6 +200,33 @@ def _make_sim(rate, geometry, ramp_time, clearance, contact, ptp_grid, ptp_level
 WALK_XLA_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
+def small_products_saveable(prim, *avals, **params) -> bool:
+    """jax.checkpoint policy: keep the results of matrix products without batch dimensions of at
+    most SMALL_PRODUCT elements (a single walk's tree-mask, rotation and actuator products; under
+    vmap the same products are a batch larger and are recomputed instead)."""
+    if prim is not jax.lax.dot_general_p:
+        return False
+    (lc, rc), (lb, rb) = params["dimension_numbers"]
+    if lb or rb:
+        return False
+    lhs, rhs = avals[:2]
+    size = (np.prod(lhs.shape, dtype=np.int64) // max(np.prod([lhs.shape[i] for i in lc], dtype=np.int64), 1)
+            * np.prod(rhs.shape, dtype=np.int64) // max(np.prod([rhs.shape[i] for i in rc], dtype=np.int64), 1))
+    return bool(size <= SMALL_PRODUCT)
+
+
+#: What reverse mode keeps of each physics step beside its start state (the rest is recomputed,
+#: step by step, in the backward pass): `small_products_saveable`. Measured on the 2-core x86_64
+#: (programs with and without a policy traced in one process and timed in turn): the mission
+#: cost's gradient (one walk) 4–8 % faster in five runs with every unbatched product kept, but a
+#: batch of 64 walks' gradient 3–8 % slower (their residuals 64× larger), hence the size bound
+#: (a single walk's products have ≤ 300 elements; the batch of 64 then runs as without a policy).
+#: Keeping every residual (no recomputation) was 8 % slower, reductions and gathers kept as well
+#: 2 % faster, the kinematics' outputs kept no faster.
+SMALL_PRODUCT = 1024
+STEP_REMAT_POLICY = small_products_saveable
+
+
 def jit_walk(fn, **kw):
     """jax.jit for a program that walks the robot (compiled with WALK_XLA_OPTIONS)."""
     return jax.jit(fn, compiler_options=WALK_XLA_OPTIONS, **kw)
@@ -336,8 +363,11 @@ def walker(sim: Sim, params: SimParams, world: World, dtype=jnp.float32, soft_ed
         d, contact, temp, clk = state
         c = jnp.asarray(c, dtype)
         v_feet, v_body = foot_velocity(d), d.qvel[:3]
+        # reverse mode recomputes each physics step from its saved start (memory: one state per
+        # step) but keeps the results of its small matrix products (STEP_REMAT_POLICY)
         (d, contact, e, clk), (f, low, sink) = jax.lax.scan(
-            jax.checkpoint(lambda cr, x: physics(cr, x, c, gait)), (d, contact, jnp.zeros((), dtype), clk), None, length=K)
+            jax.checkpoint(lambda cr, x: physics(cr, x, c, gait), policy=STEP_REMAT_POLICY),
+            (d, contact, jnp.zeros((), dtype), clk), None, length=K)
         f, low, sink = f[-1], low[-1], sink[-1]
         # accelerometers read the mean acceleration over the sample period (anti-aliased)
         acc = (foot_velocity(d) - v_feet) / (K * dt)

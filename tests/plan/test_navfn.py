@@ -258,8 +258,7 @@ def test_replan_lowering_fans_out_and_equals_a_full_solve(val):
     rep, info = navfn.replan(T, J, J2, goal, h, factored=False)
     assert 1 in info["stages"] and 2 not in info["stages"] and info["cells"] <= n * n // 2
     np.testing.assert_allclose(np.asarray(rep), full, rtol=1e-5, atol=1e-6)
-    rep_f = np.asarray(navfn.replan(navfn.navigation(J, goal, h), J, J2, goal, h)[0])
-    np.testing.assert_allclose(rep_f, np.asarray(navfn.navigation(J2, goal, h)), rtol=2e-4)
+    # (the factored scheme's replan against its full solve: test_replan_on_random_obstacle_fields)
 
 
 @settings(max_examples=40, deadline=None)
@@ -277,7 +276,7 @@ def test_goal_cells_against_brute_force(H, W, h, k, u, snap):
     np.testing.assert_allclose(dist[ref], D[ref], rtol=1e-12, atol=1e-12)
 
 
-@settings(max_examples=10, deadline=None)          # each shape compiles the layout's ops afresh
+@settings(max_examples=6, deadline=None)           # each shape compiles the layout's ops afresh
 @given(H=st.integers(1, 12), W=st.integers(1, 12), seed=st.integers(0, 100))
 def test_shear_layout_against_loops(H, W, seed):
     """S[d, i] = A[i, d − i] (the anti-diagonal layout of the sweeps), fill outside; unshear inverts."""

@@ -36,14 +36,14 @@ def _check_rule(name, args, tangents):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)   # eager: each example runs op by op
 @given(st.lists(floats, min_size=8, max_size=8))
 def test_quat_to_mat_rule_keeps_values_and_derivatives(v):
     q, dq = jnp.asarray(v[:4], jnp.float32), jnp.asarray(v[4:], jnp.float32)
     _check_rule("quat_to_mat", (q,), (dq,))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)   # eager: each example runs op by op
 @given(st.sampled_from([(3, 3, 3), (4, 4, 4), (3, 1, 3), (2, 3, 4)]), st.integers(0, 2**31 - 1))
 def test_matmul_rule_keeps_values_and_derivatives(shape, seed):
     n, k, m = shape
@@ -52,7 +52,7 @@ def test_matmul_rule_keeps_values_and_derivatives(shape, seed):
     _check_rule("matmul_unroll", (a, b), (da, db))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)   # eager: each example runs op by op
 @given(st.lists(floats, min_size=16, max_size=16))
 def test_quaternion_product_and_rotation_rules_keep_values_and_derivatives(v):
     x = jnp.asarray(v, jnp.float32)
