@@ -120,7 +120,7 @@ def tune_gaits(sim: rollout.Sim, names, task: GaitTask = GaitTask(), base: G.Gai
     """A gait per class: a forward screen of `screen` gaits (screen_points: the cost of a short
     walk is discontinuous in the gait at contact events and has several basins, so one start is
     not enough), then Adam (optax) per class from the best of them on the mean cost over worlds of
-    roughness `seeds`, every class and seed in one vmapped forward-mode gradient call per
+    roughness `seeds`, every class and seed in one vmapped reverse-mode gradient call per
     iteration. Rollouts per class: len(seeds) per screened gait and per iteration. Returns the
     best x seen per class (by its training cost)."""
     import optax
@@ -143,14 +143,11 @@ def tune_gaits(sim: rollout.Sim, names, task: GaitTask = GaitTask(), base: G.Gai
         x = jnp.asarray(best_x)
         done = S * screen
         hist.append((done, best_c.copy()))
-    # forward mode: 4 tangents through the walk cost ~8× a forward rollout against ~23× for reverse
-    # mode (benchmarks/tune.py), so the value and the gradient come from one jacfwd
-    def twice(x, w):
-        c = f(x, w)[0]
-        return c, c
-
-    value_and_grad = jax.jacfwd(twice, has_aux=True)
-    per = jax.vmap(jax.vmap(lambda x, w: value_and_grad(x, w)[::-1]), in_axes=(None, 0))
+    # reverse mode: at this batch (3 classes × 2 seeds, 3 s walks) the value and gradient cost 4.3×
+    # the forward walks against 5.9× for jacfwd's 4 tangents (programs of both timed in turn in one
+    # process, 2-core x86_64, 2026-12-24; forward mode was the cheaper before sim.rollout's rules)
+    value_and_grad = jax.value_and_grad(lambda x, w: f(x, w)[0])
+    per = jax.vmap(jax.vmap(value_and_grad), in_axes=(None, 0))
     vg = rollout.jit_walk(lambda x, w: jax.tree_util.tree_map(lambda v: jnp.mean(v, 0), per(x, w)))
     opt = optax.adam(lr)
     st = opt.init(x)
