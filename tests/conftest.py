@@ -80,13 +80,15 @@ def x64():
         yield
 
 
-#: the longest files (measured with --durations), longest first: scheduling only
-LONGEST_FIRST = ("tune/test_mission_cost.py", "tune/test_soil_id.py", "plan/test_navfn.py", "mission/test_loop.py",
-                 "plan/test_second_order.py", "cli/test_sim_cli.py", "sim/test_walk.py",
-                 "sim/test_ptp_world.py", "soil/test_ptp.py", "sim/test_random_walks.py", "sim/test_ptp_rollout.py",
-                 "tune/test_lambda_gait.py", "cli/test_visual_cli.py",
-                 # after test_sim_cli.py: its one-process reference walks are that file's, compiled by then
-                 "test_cluster.py")
+#: the longest files (measured with --durations, 2026-12-24: 190 s down to 25 s), longest first:
+#: scheduling only
+LONGEST_FIRST = ("plan/test_navfn.py", "tune/test_mission_cost.py", "sim/test_mjx_rules.py", "plan/test_second_order.py",
+                 # test_cluster.py after test_sim_cli.py: its one-process reference walks are that file's
+                 "cli/test_sim_cli.py", "test_cluster.py", "soil/test_ptp.py", "soil/test_transport.py",
+                 "tune/test_soil_id.py", "mission/test_loop.py", "soil/test_fit.py", "tune/test_lambda_gait.py",
+                 "sim/test_crex.py", "cli/test_visual_cli.py", "sim/test_ptp_rollout.py", "sim/test_random_walks.py",
+                 "sim/test_ptp_world.py", "classify/test_cnn.py", "vision/test_terrain.py", "vision/test_refine.py",
+                 "cli/test_soil_cli.py", "sim/test_treesolve.py", "sim/test_walk.py")
 
 
 def pytest_collection_modifyitems(session, config, items):
