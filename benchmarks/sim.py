@@ -7,7 +7,9 @@ floor (an upper bound without soil), all on this machine in this run.
 Ours also computes the 215 sensor channels at 100 Hz; the peers do not. Also: the memory per
 environment of batched PTP walks (`sim batch --contact ptp`: 10 s walks, a world of 6 m × 6 m)
 with the PTP bed covering the world and with the moving bed, from XLA's memory analysis of the
-compiled batched walk (arguments + outputs + temporaries, divided by the batch).
+compiled batched walk (arguments + outputs + temporaries, divided by the batch). `grad_over_forward`
+is the gradient's throughput over the forward's at the gradient's batch, the two timed in turn (3
+rounds, best of each); `grad_over_forward_rows` the same from the rows, measured minutes apart.
 Usage: python benchmarks/sim.py [--json] [--quick]
 """
 from __future__ import annotations
@@ -124,27 +126,30 @@ def peer_rollout_rigid(batch: int, n_steps: int, nthread: int) -> float:
         return batch * n_steps / (time.perf_counter() - t0)
 
 
-def ours(sim, batch: int, n_steps: int, grad: bool = False):
-    """Env-steps/s of rollout_batch (forward, or value-and-grad of the mean forward distance with
-    respect to soil k_phi and gait lift); returns (steps/s, first-call seconds)."""
+def program(sim, batch: int, n_steps: int, grad: bool = False):
+    """A no-argument callable running rollout_batch (forward), or the value-and-grad of the mean
+    forward distance with respect to soil k_phi and gait lift, on `batch` walks of `n_steps`."""
     w, _ = world.uniform_world(TERRAIN)
     worlds = rollout.stack([w] * batch)
     params = rollout.stack([rollout.sim_params()] * batch)
     cmds = jnp.tile(jnp.array([[0.1, 0.0, 0.0]]), (batch, 1))
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     if not grad:
-        def run():
-            return rollout.rollout_batch(sim, params, worlds, cmds, keys, n_steps)[1].body_pos
-    else:
-        def objective(th):
-            p = params.replace(gait=params.gait.replace(lift=params.gait.lift * th[1]))
-            ws = worlds.replace(soil=worlds.soil.replace(k_phi=worlds.soil.k_phi * th[0]))
-            log = jax.vmap(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps)[1])(p, ws, cmds, keys)
-            return jnp.mean(log.body_pos[:, -1, 0])
-        vg = rollout.jit_walk(jax.value_and_grad(objective))
+        return lambda: rollout.rollout_batch(sim, params, worlds, cmds, keys, n_steps)[1].body_pos
 
-        def run():
-            return vg(jnp.ones(2))
+    def objective(th):
+        p = params.replace(gait=params.gait.replace(lift=params.gait.lift * th[1]))
+        ws = worlds.replace(soil=worlds.soil.replace(k_phi=worlds.soil.k_phi * th[0]))
+        log = jax.vmap(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps)[1])(p, ws, cmds, keys)
+        return jnp.mean(log.body_pos[:, -1, 0])
+    vg = rollout.jit_walk(jax.value_and_grad(objective))
+    return lambda: vg(jnp.ones(2))
+
+
+def ours(sim, batch: int, n_steps: int, grad: bool = False):
+    """Env-steps/s of `program` (forward or gradient); returns (steps/s, first-call seconds, the
+    compiled callable)."""
+    run = program(sim, batch, n_steps, grad)
     t0 = time.perf_counter()
     jax.block_until_ready(run())
     first = time.perf_counter() - t0
@@ -153,7 +158,19 @@ def ours(sim, batch: int, n_steps: int, grad: bool = False):
     for _ in range(reps):
         jax.block_until_ready(run())
     per = (time.perf_counter() - t0) / reps
-    return batch * n_steps / per, first - per
+    return batch * n_steps / per, first - per, run
+
+
+def in_turn(runs, rounds: int = 3) -> list:
+    """Best seconds of each compiled no-argument callable, the callables run in turn `rounds`
+    times: a slow spell of a shared machine then hits every side of a ratio, not one."""
+    ts = [[] for _ in runs]
+    for _ in range(rounds):
+        for t, run in zip(ts, runs):
+            t0 = time.perf_counter()
+            jax.block_until_ready(run())
+            t.append(time.perf_counter() - t0)
+    return [min(t) for t in ts]
 
 
 def ptp_bytes_per_env(bed: str, batch: int, seconds: float = 10.0) -> float:
@@ -189,16 +206,22 @@ def main():
                 devices=str(jax.devices()), xla_flags=os.environ.get("XLA_FLAGS", ""), terrain=TERRAIN,
                 n_steps=n_steps, dt_s=sim.dt)
     print(f"machine: {info['machine']}, {cores} cores, jax {info['jax']} on {info['devices']}, mujoco {info['mujoco']}")
-    fwd, compile_s = {}, None
+    fwd, compile_s, fwd_runs = {}, None, {}
     for b in batches:
-        sps, c = ours(sim, b, n_steps)
+        sps, c, run = ours(sim, b, n_steps)
+        fwd_runs[b] = run
         fwd[b] = sps
         if b == batches[1]:
             compile_s = c
         print(f"ours forward   batch {b:5d}: {sps:10,.0f} env-steps/s  (first call +{c:.1f} s)")
     gb = batches[1]
-    gsps, gc = ours(sim, gb, n_steps, grad=True)
+    gsps, gc, grad_run = ours(sim, gb, n_steps, grad=True)
     print(f"ours gradient  batch {gb:5d}: {gsps:10,.0f} env-steps/s  (first call +{gc:.1f} s)")
+    # grad_over_forward from the forward and the gradient at that batch timed in turn (both compiled
+    # by now): the rows above ran minutes apart, and this machine's speed drifts over minutes
+    t_fwd, t_grad = in_turn([fwd_runs[gb], grad_run])
+    print(f"  in turn at batch {gb}: forward {gb * n_steps / t_fwd:10,.0f}, gradient {gb * n_steps / t_grad:10,.0f} "
+          f"env-steps/s = {t_fwd / t_grad:.2f}x")
     n_peer = 500 if a.quick else 2000
     one = peer_numpy_loop(n_peer)
     with mp.get_context("spawn").Pool(cores) as pool:
@@ -221,12 +244,14 @@ def main():
     best_b = max(fwd, key=fwd.get)
     r = dict(best_env_steps_per_s=fwd[best_b], best_batch=best_b, speedup_vs_c_numpy=fwd[best_b] / peer_a,
              ratio_vs_rollout_rigid=fwd[best_b] / peer_b, grad_env_steps_per_s=gsps, grad_batch=gb, compile_s=compile_s,
-             grad_compile_s=gc, grad_over_forward=gsps / fwd[gb], ptp_batch_bytes_per_env=ptp_mem["moving"],
+             grad_compile_s=gc, grad_over_forward=t_fwd / t_grad, grad_over_forward_rows=gsps / fwd[gb],
+             ptp_batch_bytes_per_env=ptp_mem["moving"],
              ptp_batch_bytes_per_env_world_bed=ptp_mem["world"], forward_env_steps_per_s={str(k): v for k, v in fwd.items()},
              c_numpy_steps_per_s_one_core=one, c_numpy_steps_per_s_all_cores=peer_a, rollout_rigid_env_steps_per_s=peer_b,
              **info)
     print(f"best: {r['best_env_steps_per_s']:,.0f} env-steps/s at batch {best_b} = {r['speedup_vs_c_numpy']:.2f}x peer (a) "
-          f"on {cores} cores, {r['ratio_vs_rollout_rigid']:.2f}x peer (b); gradient {gsps:,.0f} env-steps/s; "
+          f"on {cores} cores, {r['ratio_vs_rollout_rigid']:.2f}x peer (b); gradient {gsps:,.0f} env-steps/s "
+          f"({r['grad_over_forward']:.2f}x the forward, in turn); "
           f"compile {compile_s:.1f} s")
     if a.json:
         print(json.dumps(r, separators=(",", ":")))
