@@ -19,30 +19,16 @@ import argparse
 import json
 import os
 import platform
-import time
 
 import jax
 import numpy as np
 
 from iartec_jax.plan import analytic, navfn
+from timing import best_of_each
 
 
 def best_of(fn, reps):
     return best_of_each([fn], reps)[0]
-
-
-def best_of_each(fns, reps):
-    """Best time of each function over `reps` rounds, the functions run in turn within a round (a
-    slow spell of a shared machine then hits all of them, not one)."""
-    for fn in fns:
-        fn()
-    ts = [[] for _ in fns]
-    for _ in range(reps):
-        for k, fn in enumerate(fns):
-            t = time.perf_counter()
-            fn()
-            ts[k].append(time.perf_counter() - t)
-    return [min(t) for t in ts]
 
 
 def cases(n):

@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from iartec_jax.sim import crex, gait, rollout, runs, world
+from timing import best_of_each
 
 TERRAIN = "grass"
 
@@ -128,14 +129,15 @@ def peer_rollout_rigid(batch: int, n_steps: int, nthread: int) -> float:
 
 def program(sim, batch: int, n_steps: int, grad: bool = False):
     """A no-argument callable running rollout_batch (forward), or the value-and-grad of the mean
-    forward distance with respect to soil k_phi and gait lift, on `batch` walks of `n_steps`."""
+    forward distance with respect to soil k_phi and gait lift, on `batch` walks of `n_steps`, and
+    waiting for its result."""
     w, _ = world.uniform_world(TERRAIN)
     worlds = rollout.stack([w] * batch)
     params = rollout.stack([rollout.sim_params()] * batch)
     cmds = jnp.tile(jnp.array([[0.1, 0.0, 0.0]]), (batch, 1))
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     if not grad:
-        return lambda: rollout.rollout_batch(sim, params, worlds, cmds, keys, n_steps)[1].body_pos
+        return lambda: jax.block_until_ready(rollout.rollout_batch(sim, params, worlds, cmds, keys, n_steps)[1].body_pos)
 
     def objective(th):
         p = params.replace(gait=params.gait.replace(lift=params.gait.lift * th[1]))
@@ -143,7 +145,7 @@ def program(sim, batch: int, n_steps: int, grad: bool = False):
         log = jax.vmap(lambda p, w, c, k: rollout.rollout(sim, p, w, c, k, n_steps)[1])(p, ws, cmds, keys)
         return jnp.mean(log.body_pos[:, -1, 0])
     vg = rollout.jit_walk(jax.value_and_grad(objective))
-    return lambda: vg(jnp.ones(2))
+    return lambda: jax.block_until_ready(vg(jnp.ones(2)))
 
 
 def ours(sim, batch: int, n_steps: int, grad: bool = False):
@@ -151,26 +153,14 @@ def ours(sim, batch: int, n_steps: int, grad: bool = False):
     compiled callable)."""
     run = program(sim, batch, n_steps, grad)
     t0 = time.perf_counter()
-    jax.block_until_ready(run())
+    run()
     first = time.perf_counter() - t0
     reps = 2 if batch * n_steps < 100_000 else 1
     t0 = time.perf_counter()
     for _ in range(reps):
-        jax.block_until_ready(run())
+        run()
     per = (time.perf_counter() - t0) / reps
     return batch * n_steps / per, first - per, run
-
-
-def in_turn(runs, rounds: int = 3) -> list:
-    """Best seconds of each compiled no-argument callable, the callables run in turn `rounds`
-    times: a slow spell of a shared machine then hits every side of a ratio, not one."""
-    ts = [[] for _ in runs]
-    for _ in range(rounds):
-        for t, run in zip(ts, runs):
-            t0 = time.perf_counter()
-            jax.block_until_ready(run())
-            t.append(time.perf_counter() - t0)
-    return [min(t) for t in ts]
 
 
 def ptp_bytes_per_env(bed: str, batch: int, seconds: float = 10.0) -> float:
@@ -219,7 +209,7 @@ def main():
     print(f"ours gradient  batch {gb:5d}: {gsps:10,.0f} env-steps/s  (first call +{gc:.1f} s)")
     # grad_over_forward from the forward and the gradient at that batch timed in turn (both compiled
     # by now): the rows above ran minutes apart, and this machine's speed drifts over minutes
-    t_fwd, t_grad = in_turn([fwd_runs[gb], grad_run])
+    t_fwd, t_grad = best_of_each([fwd_runs[gb], grad_run], 3, warm=False)
     print(f"  in turn at batch {gb}: forward {gb * n_steps / t_fwd:10,.0f}, gradient {gb * n_steps / t_grad:10,.0f} "
           f"env-steps/s = {t_fwd / t_grad:.2f}x")
     n_peer = 500 if a.quick else 2000

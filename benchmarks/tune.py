@@ -14,7 +14,6 @@ import argparse
 import dataclasses
 import json
 import platform
-import time
 
 import jax
 import jax.numpy as jnp
@@ -23,24 +22,16 @@ import numpy as np
 from iartec_jax import tune
 from iartec_jax.sim import blocks, rollout, world
 from iartec_jax.tune import lambda_tune as LT
+from timing import best_of_each
 
 
 def _pair(fwd, grad, *args, reps: int = 10):
-    """((compile, best) of fwd, (compile, best) of grad), their runs taken in turn: a shared
-    machine's slow spells (this one's forward time doubles in them, for seconds at a time) then
-    hit both sides of the ratio, not one. A compiled fwd reports its first compile time again."""
-    out = []
-    for fn in (fwd, grad):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        out.append(_COMPILED.setdefault(id(fn), time.perf_counter() - t0))
-    ts = ([], [])
-    for _ in range(reps):
-        for k, fn in enumerate((fwd, grad)):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*args))
-            ts[k].append(time.perf_counter() - t0)
-    return (out[0], min(ts[0])), (out[1], min(ts[1]))
+    """((compile, best) of fwd, (compile, best) of grad), their runs taken in turn
+    (`timing.best_of_each`). A compiled fwd reports its first compile time again."""
+    first = []
+    best = best_of_each([lambda fn=fn: jax.block_until_ready(fn(*args)) for fn in (fwd, grad)], reps, first=first)
+    comp = [_COMPILED.setdefault(id(fn), t) for fn, t in zip((fwd, grad), first)]
+    return (comp[0], best[0]), (comp[1], best[1])
 
 
 _COMPILED = {}

@@ -9,6 +9,7 @@ a fixed control live in sim.blocks. Units: m, s, N, rad.
 from __future__ import annotations
 
 import functools
+import math
 
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -210,9 +211,8 @@ def small_products_saveable(prim, *avals, **params) -> bool:
     if lb or rb:
         return False
     lhs, rhs = avals[:2]
-    size = (np.prod(lhs.shape, dtype=np.int64) // max(np.prod([lhs.shape[i] for i in lc], dtype=np.int64), 1)
-            * np.prod(rhs.shape, dtype=np.int64) // max(np.prod([rhs.shape[i] for i in rc], dtype=np.int64), 1))
-    return bool(size <= SMALL_PRODUCT)
+    free = [n for i, n in enumerate(lhs.shape) if i not in lc] + [n for i, n in enumerate(rhs.shape) if i not in rc]
+    return math.prod(free) <= SMALL_PRODUCT             # the product's size
 
 
 #: What reverse mode keeps of each physics step beside its start state (the rest is recomputed,
