@@ -160,7 +160,9 @@ def navigation(cost, goal, h: float = 1.0, factored: bool = True, tol: float = 1
     order: 1 = E*'s first-order update (default; fastest); 2 = the second-order update of
     `plan.second_order` (two-cell stencils where the cost is smooth, half-cell charging across
     cost jumps; in benchmarks/plan.py its mean error is 0.08–0.09× scikit-fmm order 2's at a
-    straight interface and 0.004–0.015× in a smooth medium, at 2–5× scikit-fmm's time).
+    straight interface and 0.004–0.015× in a smooth medium, at 1.3–1.8× scikit-fmm's time, 3–4×
+    in a smooth medium; on small high-contrast cost patches its rounds may end at a cycle, see
+    `second_order.solve2`).
     jit-able (goal, h, factored, softness, order concrete; the goal's position enters the solve as
     a traced value, so one compilation serves every goal on a grid shape) and differentiable in
     `cost`."""
@@ -197,7 +199,7 @@ def _box_solve2(T_prev, J, fixed, reset, goal_rc, s0, h, tol, max_rounds, factor
     """Second-order rounds over the box from the held values (reset cells at inf)."""
     T_init = jnp.where(reset & ~fixed, jnp.inf, T_prev)
     fac = E.factor_of(E.Source(goal_rc, s0) if factored else E.Source(), J.shape, h)
-    return S2.solve2(T_init, J, fac, fixed, h, tol, max_rounds)
+    return S2.solve2(T_init, J, fac, fixed, h, tol, max_rounds)[:2]
 
 
 @functools.partial(jax.jit, static_argnames=("h", "tol", "max_rounds", "orientations", "near_size", "factored"))

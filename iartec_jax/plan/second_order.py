@@ -18,13 +18,17 @@ Two changes to the factored upwind update, both local:
   INTERFACE_ITERATIONS times.
 
 Sweeps replace values by their update (no min: the update is not monotone) and start from the
-goal values alone; rounds end when one Jacobi pass moves no value by more than tol. Measured in
-benchmarks/plan.py against scikit-fmm order 2 and exact solutions.
+goal values alone; rounds end when one Jacobi pass moves no value by more than tol, or when the
+sweeps cycle instead (small cost patches with large contrasts; see `solve2`). On a diagonal where
+no cell has a neighbour of another cost the interface correction is zero and is skipped (the
+whole update of a uniform region is the two-cell solve once). Measured in benchmarks/plan.py
+against scikit-fmm order 2 and exact solutions.
 
 Grid convention and units as in `plan.eikonal`: T [cost units], J [cost/m], h [m].
 """
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -82,17 +86,19 @@ def _half_step(s_n, s, g_t, g_n, h):
     return jnp.where(use, c, 0.0)
 
 
-def local_update2(Tc, nb, T0nb, Jnb, J, T0c, gy, gx, h):
+def local_update2(Tc, nb, T0nb, Jnb, J, T0c, gy, gx, h, jumps: bool = True):
     """Second-order candidate T of every cell (vectors of one shape; inf where unreachable or an
     obstacle). nb, T0nb, Jnb: T, T0 and cost of the neighbours, each a tuple (up1, up2, down1,
-    down2, left1, left2, right1, right2), up2 being two cells up."""
+    down2, left1, left2, right1, right2), up2 being two cells up. jumps=False: no cell's neighbour
+    has another cost, so the interface correction (zero then) is not computed; the result is
+    the same."""
     sy, fy, ty, ky, ay, Jy = _side(*nb[0:2], *T0nb[0:2], *Jnb[0:2], *nb[2:4], *T0nb[2:4], *Jnb[2:4], J)
     sx, fx, tx, kx, ax, Jx = _side(*nb[4:6], *T0nb[4:6], *Jnb[4:6], *nb[6:8], *T0nb[6:8], *Jnb[6:8], J)
     ok = jnp.isfinite(J)
     s = jnp.where(ok, J, 0.0)
     inv = jnp.where(T0c > 0, 1.0 / jnp.where(T0c > 0, T0c, 1.0), 0.0)           # T0c·Δτ = correction
     tau, Dy, Dx = _solve(sy, ty, fy, ky, sx, tx, fx, kx, s, T0c, gy, gx, h)
-    for _ in range(INTERFACE_ITERATIONS):
+    for _ in range(INTERFACE_ITERATIONS if jumps else 0):
         cy = jnp.where(fy, ay * _half_step(Jy, s, Dx, Dy, h), 0.0)
         cx = jnp.where(fx, ax * _half_step(Jx, s, Dy, Dx, h), 0.0)
         tau, Dy, Dx = _solve(sy, ty + cy * inv, fy, ky, sx, tx + cx * inv, fx, kx, s, T0c, gy, gx, h)
@@ -122,42 +128,38 @@ def jacobi_update2(T, J, fac: E.Factor, fixed, h):
 
 # ---- sheared sweeps (layout of `eikonal`: S[d, i] = A[i, d − i]) -----------------------------
 
-def _shift(S, k, fill):
-    """S[d + k] along the diagonal axis (fill beyond the ends)."""
-    pad = jnp.full((abs(k), S.shape[1]), fill, S.dtype)
-    return jnp.concatenate([S[k:], pad]) if k > 0 else jnp.concatenate([pad, S[:k]])
-
-
 class Sheared2(NamedTuple):
     """The static arrays of one second-order sweep orientation, sheared so that each row is one
-    anti-diagonal: cost, fixed mask, T0 and its gradient (gy, gx), and T0 and cost on the
-    diagonals d−1, d−2 (m1, m2) and d+1, d+2 (p1, p2)."""
+    anti-diagonal (D, H): cost, fixed mask, T0 and its gradient (gy, gx); and per diagonal (D,)
+    whether a cell on it has a neighbour of another cost (`jump`: the interface correction is
+    computed only there)."""
 
     cost: jax.Array
     fixed: jax.Array
     T0: jax.Array
     gy: jax.Array
     gx: jax.Array
-    T0_m1: jax.Array
-    T0_m2: jax.Array
-    T0_p1: jax.Array
-    T0_p2: jax.Array
-    cost_m1: jax.Array
-    cost_m2: jax.Array
-    cost_p1: jax.Array
-    cost_p2: jax.Array
+    jump: jax.Array
+
+
+def _jumps(J, fixed):
+    """(H, W) bool: cells (not fixed, finite cost) with a 4-neighbour of another finite cost."""
+    p = jnp.pad(J, 1, constant_values=INF)
+    ok = jnp.isfinite(J) & ~fixed
+    nb = (p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:])
+    return ok & functools.reduce(jnp.logical_or, [jnp.isfinite(n) & (n != J) for n in nb])
 
 
 def prepare2(J, fac: E.Factor, fixed, orientations=L.ORIENTATIONS) -> tuple:
     """Per orientation, the Sheared2 arrays of a second-order sweep."""
+    jumps = _jumps(J, fixed)
     out = []
     for fr, fc in orientations:
         gy = L.flip(fac.gy, fr, fc) * (-1.0 if fr else 1.0)
         gx = L.flip(fac.gx, fr, fc) * (-1.0 if fc else 1.0)
-        S0 = L.shear(L.flip(fac.T0, fr, fc), 1.0)
-        Sj = L.shear(L.flip(J, fr, fc), INF)
-        out.append(Sheared2(Sj, L.shear(L.flip(fixed, fr, fc), True), S0, L.shear(gy, 0.0), L.shear(gx, 0.0),
-                            *(_shift(S0, k, 1.0) for k in (-1, -2, 1, 2)), *(_shift(Sj, k, INF) for k in (-1, -2, 1, 2))))
+        out.append(Sheared2(L.shear(L.flip(J, fr, fc), INF), L.shear(L.flip(fixed, fr, fc), True),
+                            L.shear(L.flip(fac.T0, fr, fc), 1.0), L.shear(gy, 0.0), L.shear(gx, 0.0),
+                            jnp.any(L.shear(L.flip(jumps, fr, fc), False), axis=1)))
     return tuple(out)
 
 
@@ -171,45 +173,63 @@ def _nbrs(m1, m2, p1, p2, fill):
 
 def _sweep2(T, static: Sheared2, h):
     """One second-order Gauss–Seidel sweep in the (+row, +col) order of T. Values are replaced by
-    their update (not min'ed: the second-order update may raise a first-order value)."""
+    their update (not min'ed: the second-order update may raise a first-order value). The
+    neighbouring diagonals d ± 1, d ± 2 are read by index, not from shifted copies."""
     H, W = T.shape
+    D = H + W - 1
     St = L.shear(T, INF)
-    xs = ((St, _shift(St, 1, INF), _shift(St, 2, INF)), static)
+    at = lambda S, d, fill: L.diagonal(S, d, fill)                                # noqa: E731
 
     def step(carry, x):
         m1, m2 = carry
-        (tc, p1, p2), s = x
-        nb = _nbrs(m1, m2, p1, p2, INF)
-        T0nb = _nbrs(s.T0_m1, s.T0_m2, s.T0_p1, s.T0_p2, 1.0)
-        Jnb = _nbrs(s.cost_m1, s.cost_m2, s.cost_p1, s.cost_p2, INF)
-        cand = local_update2(tc, nb, T0nb, Jnb, s.cost, s.T0, s.gy, s.gx, h)
-        new = jnp.where(s.fixed | ~jnp.isfinite(cand), tc, cand)
+        d, tc, cost, fixed, T0, gy, gx, jump = x
+        nb = _nbrs(m1, m2, at(St, d + 1, INF), at(St, d + 2, INF), INF)
+        T0nb = _nbrs(*(at(static.T0, d + k, 1.0) for k in (-1, -2, 1, 2)), 1.0)
+        Jnb = _nbrs(*(at(static.cost, d + k, INF) for k in (-1, -2, 1, 2)), INF)
+        args = (tc, nb, T0nb, Jnb, cost, T0, gy, gx, h)
+        cand = jax.lax.cond(jump, lambda a: local_update2(*a), lambda a: local_update2(*a, jumps=False), args)
+        new = jnp.where(fixed | ~jnp.isfinite(cand), tc, cand)
         return (new, m1), new
 
-    init = (jnp.full((H,), INF), jnp.full((H,), INF))
-    _, out = jax.lax.scan(step, init, xs)
+    init = (jnp.full((H,), INF, T.dtype), jnp.full((H,), INF, T.dtype))
+    _, out = jax.lax.scan(step, init, (jnp.arange(D), St, *static))
     return L.unshear(out, H, W)
+
+
+# Rounds without a new smallest residual after which `solve2` ends (see there).
+STALL_ROUNDS = 4
 
 
 def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rounds: int = 64,
            orientations=L.ORIENTATIONS):
     """Rounds of second-order sweeps (one per orientation) from T_init (the goal values, inf
     elsewhere; or a previous solution) until one Jacobi pass moves no value by more than
-    tol·(1+|T|). Returns (T, rounds)."""
+    tol·(1+|T|). The second-order update is not monotone: on maps of small cost patches with
+    large contrasts its sweeps can end in a cycle among the update's discrete choices (which side
+    is upwind, whether the two-cell stencil applies) at a few cells, with a residual of
+    1e-5–1e-3 relative, instead of converging. So the rounds also end when STALL_ROUNDS rounds in a
+    row have not lowered the largest relative residual, and the field of the smallest residual is
+    returned. Returns (T, rounds, residual: that largest relative residual)."""
     prepared = prepare2(J, fac, fixed, orientations)
 
     def cond(c):
-        return (c[1] < max_rounds) & c[2]
+        return (c[1] < max_rounds) & c[2] & (c[5] < STALL_ROUNDS)
 
     def body(c):
-        T, k, _ = c
+        T, k, _, best, best_res, stale = c
         for (fr, fc), st in zip(orientations, prepared):
             T = L.flip(_sweep2(L.flip(T, fr, fc), st, h), fr, fc)
         Tj = jacobi_update2(T, J, fac, fixed, h)
         both = jnp.isfinite(Tj) & jnp.isfinite(T)
-        d = jnp.where(both, jnp.abs(Tj - jnp.where(both, T, 0.0)), 0.0)
-        moved = jnp.any(d > tol * (1.0 + jnp.where(both, jnp.abs(T), 0.0))) | jnp.any(jnp.isfinite(Tj) & ~jnp.isfinite(T))
-        return T, k + 1, moved
+        d = jnp.where(both, jnp.abs(Tj - jnp.where(both, T, 0.0)), 0.0) / (1.0 + jnp.where(both, jnp.abs(T), 0.0))
+        newly = jnp.any(jnp.isfinite(Tj) & ~jnp.isfinite(T))
+        res = jnp.where(newly, jnp.inf, jnp.max(d))
+        moved = res > tol
+        better = res < best_res
+        return (T, k + 1, moved, jnp.where(better, T, best), jnp.where(better, res, best_res),
+                jnp.where(better, 0, stale + 1))
 
-    T, k, _ = jax.lax.while_loop(cond, body, (T_init, jnp.int32(0), jnp.bool_(True)))
-    return T, k
+    inf = jnp.asarray(jnp.inf, T_init.dtype)
+    init = (T_init, jnp.int32(0), jnp.bool_(True), T_init, inf, jnp.int32(0))
+    T, k, moved, best, best_res, _ = jax.lax.while_loop(cond, body, init)
+    return jnp.where(moved, best, T), k, jnp.where(moved, best_res, 0.0)

@@ -118,6 +118,52 @@ def test_converged_field_is_the_fixed_point_of_jacobi_iteration(seed):
     np.testing.assert_allclose(res[fin], T2[fin], rtol=2e-5, atol=1e-5)
 
 
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10 ** 6), n=st.integers(3, 12))
+def test_update_without_a_cost_jump_skips_the_interface_correction_exactly(seed, n):
+    """Where no neighbour has another finite cost, the update computed without the interface
+    correction (what the sweeps do on such diagonals) is bitwise the full update."""
+    rng = np.random.default_rng(seed)
+    J = np.full(n, rng.uniform(0.5, 3.0), np.float32)
+    nb = tuple(np.where(rng.random(n) < 0.2, np.inf, rng.uniform(0, 5, n)).astype(np.float32) for _ in range(8))
+    T0nb = tuple(rng.uniform(0.1, 5, n).astype(np.float32) for _ in range(8))
+    Jnb = tuple(np.where(rng.random(n) < 0.2, np.inf, J).astype(np.float32) for _ in range(8))
+    args = (np.float32(rng.uniform(0, 5, n)), nb, T0nb, Jnb, J, rng.uniform(0.1, 5, n).astype(np.float32),
+            rng.normal(size=n).astype(np.float32), rng.normal(size=n).astype(np.float32), 0.7)
+    full = np.asarray(second_order.local_update2(*args))
+    np.testing.assert_array_equal(np.asarray(second_order.local_update2(*args, jumps=False)), full)
+    # with neighbours of twice the cost the correction is there, and skipping it would be wrong
+    a2 = args[:3] + (tuple(np.where(np.isfinite(x), 2 * J, np.inf).astype(np.float32) for x in Jnb),) + args[4:]
+    assert np.any(np.asarray(second_order.local_update2(*a2, jumps=False)) != np.asarray(second_order.local_update2(*a2)))
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_sweeps_that_cycle_on_cost_patches_end_with_their_best_field(seed):
+    """Small patches of strongly different cost: the non-monotone update's sweeps cycle instead of
+    converging (found on these seeds). The rounds end after STALL_ROUNDS without a new smallest
+    residual, the field returned is the one of that residual (checked with an independent Jacobi
+    pass), and it is still nearer scikit-fmm's second-order field than the first-order one is."""
+    n = 48
+    J = np.exp(1.5 * np.random.default_rng(seed).normal(size=(n // 4, n // 4))).repeat(4, 0).repeat(4, 1)
+    J = J.astype(np.float32)
+    goal = (14.0, 19.0)
+    fixed, dist = navfn.goal_cells(J.shape, (goal,), 1.0)
+    fac = eikonal.point_factor(J.shape, jnp.array([19.0, 14.0], jnp.float32), float(J[19, 14]), 1.0)
+    init = jnp.asarray(np.where(fixed, J * dist, np.inf).astype(np.float32))
+    T, k, res = second_order.solve2(init, jnp.asarray(J), fac, jnp.asarray(fixed), 1.0, 1e-6, 64)
+    T, k, res = np.asarray(T), int(k), float(res)
+    assert second_order.STALL_ROUNDS < k < 24 and 1e-6 < res < 1e-2
+    Tj = np.asarray(second_order.jacobi_update2(jnp.asarray(T), jnp.asarray(J), fac, jnp.asarray(fixed), 1.0))
+    np.testing.assert_allclose(np.max(np.abs(Tj - T) / (1 + np.abs(T))), res, rtol=1e-3)
+    np.testing.assert_array_equal(T, np.asarray(navfn.navigation(J, goal, 1.0, order=2)))
+    skfmm = pytest.importorskip("skfmm")
+    phi = np.ones((n, n))
+    phi[19, 14] = -1
+    S = np.asarray(skfmm.travel_time(phi, 1.0 / J.astype(np.float64), dx=1.0, order=2))
+    T1 = np.asarray(navfn.navigation(J, goal, 1.0))
+    assert np.abs(T - S).mean() < np.abs(T1 - S).mean()
+
+
 def test_gradient_matches_finite_differences():
     rng = np.random.default_rng(4)
     J = jnp.asarray(rng.uniform(1.0, 3.0, (12, 12)), jnp.float32)
