@@ -164,7 +164,19 @@ def local_update(Tc, up, down, left, right, J, T0c, T0u, T0d, T0l, T0r, gy, gx, 
     s = jnp.where(ok, J, 0.0)
     tau = _solve_local(sy, Ty, fy, T0y, sx, Tx, fx, T0x, s, T0c, gy, gx, h)[0]
     good = ok & jnp.isfinite(tau)
-    return jnp.where(good, jnp.where(good, tau, 0.0) * T0c, INF)      # no inf·0 in gradients
+    T = causal(jnp.where(good, tau, 0.0) * T0c, jnp.minimum(Ty, Tx))
+    return jnp.where(good, T, INF)      # no inf·0 in gradients
+
+
+def causal(T, upwind):
+    """A cell's candidate T [cost units] raised to at least `upwind`, the smaller T of its
+    upwind neighbours: the exact T has no minimum but at the goal, and the plain update never
+    goes below it, but the factored one, not monotone, can; on maps of cost patches with large
+    contrasts its values then fed each other down round after round (a 128² map of 16-cell
+    patches, cost e^(1.5·N(0,1)): T 0.40 too low on average against scikit-fmm, where T is 0.8;
+    0.07 with this bound) or never settled (256 rounds). Where the update is accurate the bound is
+    inactive: fields unchanged bitwise on uniform, refraction, smooth and obstacle maps."""
+    return jnp.maximum(T, upwind)
 
 
 # ---- the sweeps, in the sheared layout of `plan.layout` ---------------------------------------

@@ -103,7 +103,8 @@ def local_update2(Tc, nb, T0nb, Jnb, J, T0c, gy, gx, h, jumps: bool = True):
         cx = jnp.where(fx, ax * _half_step(Jx, s, Dy, Dx, h), 0.0)
         tau, Dy, Dx = _solve(sy, ty + cy * inv, fy, ky, sx, tx + cx * inv, fx, kx, s, T0c, gy, gx, h)
     good = ok & jnp.isfinite(tau)
-    return jnp.where(good, jnp.where(good, tau, 0.0) * T0c, INF)
+    T = E.causal(jnp.where(good, tau, 0.0) * T0c, jnp.minimum(jnp.minimum(nb[0], nb[2]), jnp.minimum(nb[4], nb[6])))
+    return jnp.where(good, T, INF)
 
 
 def _solve(sy, ty, fy, ky, sx, tx, fx, kx, s, T0c, gy, gx, h):

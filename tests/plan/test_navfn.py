@@ -95,6 +95,48 @@ def test_refraction_error_below_skfmm(n):
     assert np.abs(T - exact).max() < 1.0 * h                     # first order at the interface
 
 
+def _patches(n, blk, amp, seed):
+    """n² cost map of blk-cell square patches, cost e^(amp·N(0,1))."""
+    z = np.random.default_rng(seed).normal(size=(n // blk, n // blk))
+    return np.exp(amp * z).repeat(blk, 0).repeat(blk, 1).astype(np.float32)
+
+
+def test_factored_scheme_does_not_spiral_down_on_high_contrast_patches():
+    """On this map (found by search) the factored update's values fed each other below their
+    upwind neighbours round after round: T 0.40 too low on average against scikit-fmm (mean T
+    0.8). With the causal bound the field is a fixed point with no minimum but at the goal, and
+    as near scikit-fmm as the plain scheme is."""
+    skfmm = pytest.importorskip("skfmm")
+    n, h, goal = 128, 1.0 / 128, (0.3, 0.4)
+    J = _patches(n, 16, 1.5, 2)
+    T = np.asarray(navfn.navigation(J, goal, h))
+    plain = np.asarray(navfn.navigation(J, goal, h, factored=False))
+    phi = np.ones((n, n))
+    phi[51, 38] = -1
+    S = np.asarray(skfmm.travel_time(phi, 1.0 / J.astype(np.float64), dx=h, order=2))
+    assert np.abs(T - S).mean() < 0.1 * S.mean()
+    assert np.abs(T - S).mean() < 1.5 * np.abs(plain - S).mean()
+    p = np.pad(T, 1, constant_values=np.inf)
+    lowest = np.minimum.reduce([p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]])
+    fixed, _ = navfn.goal_cells(J.shape, (goal,), h)
+    assert np.all((T >= lowest * (1 - 1e-6)) | fixed)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10 ** 6), amp=st.floats(0.5, 1.5), blk=st.sampled_from([2, 4, 8]))
+def test_no_value_below_its_neighbours_but_at_the_goal(seed, amp, blk):
+    """Random patch maps: every reachable cell but the goal's is at least its lowest neighbour
+    (the exact field has no other minimum), in both orders and both schemes."""
+    n, goal = 32, (11.0, 13.0)
+    J = _patches(n, blk, amp, seed)
+    fixed, _ = navfn.goal_cells(J.shape, (goal,), 1.0)
+    for kw in (dict(), dict(factored=False), dict(order=2)):
+        T = np.asarray(navfn.navigation(J, goal, 1.0, **kw))
+        p = np.pad(T, 1, constant_values=np.inf)
+        lowest = np.minimum.reduce([p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]])
+        assert np.all((T >= lowest * (1 - 1e-6)) | fixed), kw
+
+
 def test_refraction_reference_obeys_snell():
     x0, y0, yi, s1, s2 = 0.0, 0.0, 1.0, 1.0, 1.7
     X, Y = np.array([2.0]), np.array([2.5])
