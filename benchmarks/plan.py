@@ -10,7 +10,8 @@ order 2 (`order2_time_ratio_vs_skfmm` repeats its time ratio per size at the top
 Replanning: a 10 × 10-cell cost change (raise ×5, new obstacle, lowering ×0.5) beside the goal's
 quadrant (`replan_ratio`: their mean), `navfn.replan` from the previous solution against a full
 solve of the changed map; then the same changes at random places (`replan_random`: median, p90,
-max of the ratio).
+max of the ratio). `patches`: three maps of high-contrast cost patches (no exact answer), both
+orders' time and mean difference against scikit-fmm.
 Usage: python benchmarks/plan.py [--json] [--quick] [--sizes 256,512,1024] [--random-changes 8]
 """
 from __future__ import annotations
@@ -43,6 +44,33 @@ def cases(n):
         "refraction": (np.where(y < yi, 1.0, 2.0), analytic.refraction(x, y, goal[0], goal[1], yi, 1.0, 2.0)),
         "linear": (1.0 / (1.0 + 2.0 * y), analytic.linear_velocity(x, y, goal[0], goal[1], v0, 2.0)),
     }
+
+
+def patch_maps(skfmm, reps, n=256, seeds=(0, 1, 2)):
+    """Maps of cost patches (8 × 8 cells, cost e^(1.5·N(0,1)): contrasts of up to ~100), no exact
+    answer: both orders' time against scikit-fmm's and their mean |T − scikit-fmm|, per map (the
+    factored update's weak spot: rounds grow with the patches, see plan.eikonal.causal and
+    plan.second_order.solve2)."""
+    h, goal = 1.0 / n, (0.3, 0.4)
+    phi = np.ones((n, n))
+    phi[int(round(goal[1] / h)), int(round(goal[0] / h))] = 0.0
+    fs = {o: jax.jit(lambda J, o=o: navfn.navigation(J, goal, h, order=o)) for o in (1, 2)}
+    rows = []
+    for seed in seeds:
+        J = np.exp(1.5 * np.random.default_rng(seed).normal(size=(n // 8, n // 8))).repeat(8, 0).repeat(8, 1)
+        Jj = jax.numpy.asarray(J, jax.numpy.float32)
+        t_sk, t1, t2 = best_of_each([lambda: skfmm.travel_time(phi, 1.0 / J, dx=h, order=2),
+                                     lambda: fs[1](Jj).block_until_ready(),
+                                     lambda: fs[2](Jj).block_until_ready()], reps)
+        S = np.asarray(skfmm.travel_time(phi, 1.0 / J, dx=h, order=2))
+        d = {o: float(np.abs(np.asarray(fs[o](Jj)) - S).mean()) for o in (1, 2)}
+        rows.append(dict(seed=seed, time_ratio_order1=t1 / t_sk, time_ratio_order2=t2 / t_sk, skfmm_s=t_sk,
+                         mean_diff_order1=d[1], mean_diff_order2=d[2], mean_T=float(S.mean())))
+        print(f"patches    {n:>6} seed {seed}: order 1 {t1:.4f} s ({t1 / t_sk:.2f}×), order 2 {t2:.4f} s "
+              f"({t2 / t_sk:.2f}×), scikit-fmm {t_sk:.4f} s; mean |T − scikit-fmm| order 1 {d[1]:.2e}, "
+              f"order 2 {d[2]:.2e} (mean T {S.mean():.3f})")
+    return dict(n=n, maps=rows, time_ratio_order1=float(np.median([r["time_ratio_order1"] for r in rows])),
+                time_ratio_order2=float(np.median([r["time_ratio_order2"] for r in rows])))
 
 
 def main(argv=None):
@@ -154,6 +182,7 @@ def main(argv=None):
         rand = dict(n=len(ratios), median=float(q[0]), p90=float(q[1]), max=float(q[2]), max_diff=worst)
         print(f"replan at {a.random_changes} random places × 3 kinds, n={n}: ratio median {q[0]:.3f}, p90 {q[1]:.3f}, "
               f"max {q[2]:.3f}; max |ΔT| vs full solve {worst:.1e}")
+    patches = patch_maps(skfmm, reps)
     out = dict(time_ratio_vs_skfmm=time_ratio, time_ratio_linear=res[1]["time_linear"], replan_random=rand,
                error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
                replan_ratio=float(np.mean([v["ratio"] for v in rep.values()])), replan=rep,
@@ -164,7 +193,7 @@ def main(argv=None):
                order2=dict(time_ratio_vs_skfmm=res[2]["time"], time_ratio_linear=res[2]["time_linear"],
                            error_ratio_vs_skfmm=res[2]["err"],
                            max_error_ratio_vs_skfmm=res[2]["maxr"], empirical_order=orders[2], mean_error=res[2]["errs"]),
-               order2_time_ratio_vs_skfmm=res[2]["time"], **info)
+               order2_time_ratio_vs_skfmm=res[2]["time"], patches=patches, **info)
     if a.json:
         print(json.dumps(out, separators=(",", ":")))
     return out
