@@ -208,9 +208,10 @@ def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rou
     tol·(1+|T|). The second-order update is not monotone: on maps of small cost patches with
     large contrasts its sweeps can end in a cycle among the update's discrete choices (which side
     is upwind, whether the two-cell stencil applies) at a few cells, with a residual of
-    1e-5–1e-3 relative, instead of converging. So the rounds also end when STALL_ROUNDS rounds in a
-    row have not lowered the largest relative residual, and the field of the smallest residual is
-    returned. Returns (T, rounds, residual: that largest relative residual)."""
+    1e-5–1e-2 relative, instead of converging. So the rounds also end when STALL_ROUNDS rounds in a
+    row have not lowered the largest relative residual |Φ(T) − T|/(1 + |T|), and the field of the
+    smallest one is returned. Returns (T, rounds, residual: 0 when converged, else that smallest
+    largest relative residual)."""
     prepared = prepare2(J, fac, fixed, orientations)
 
     def cond(c):
