@@ -25,7 +25,8 @@ def add_parser(sub) -> None:
     so.add_argument("--plain", action="store_true", help="plain E* update (no factoring at the goal)")
     so.add_argument("--order", type=int, default=1, choices=(1, 2),
                     help="1: E*'s first-order update (default, fastest); 2: second-order update (several times "
-                         "more accurate, about 2–3× the time; see benchmarks/plan.py)")
+                         "more accurate; about 2.5–4× order 1's time on smooth costs, 3–7× on maps of cost patches; "
+                         "see benchmarks/plan.py)")
     so.add_argument("--plot", metavar="PNG", help="figure of T, obstacles and the path")
     so.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
     so.set_defaults(func=cmd_solve)
