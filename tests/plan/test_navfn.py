@@ -122,6 +122,22 @@ def test_factored_scheme_does_not_spiral_down_on_high_contrast_patches():
     assert np.all((T >= lowest * (1 - 1e-6)) | fixed)
 
 
+def test_gradient_on_high_contrast_patches_obeys_euler_and_finite_differences():
+    """On this patch map the field spiralled down before the causal bound, and its gradient was
+    wrong by three orders of magnitude (Σ J·∂T/∂J = 161 for T = 37; ∂T/∂J 1629 where finite
+    differences give 1.08)."""
+    J = _patches(48, 4, 1.5, 3)
+    f = jax.jit(lambda J: navfn.navigation(J, (14.0, 19.0), 1.0)[40, 40])
+    Jj = jnp.asarray(J)
+    g = np.asarray(jax.grad(f)(Jj))
+    np.testing.assert_allclose(np.sum(J * g), float(f(Jj)), rtol=1e-3)
+    for k in np.argsort(-np.abs(g).ravel())[:3]:
+        i, j = divmod(int(k), 48)
+        e = 1e-2 * J[i, j]
+        fd = (float(f(Jj.at[i, j].add(e))) - float(f(Jj.at[i, j].add(-e)))) / (2 * e)
+        assert abs(g[i, j] - fd) < 0.05 * abs(fd) + 1e-3, (i, j, g[i, j], fd)
+
+
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 10 ** 6), amp=st.floats(0.5, 1.5), blk=st.sampled_from([2, 4, 8]))
 def test_no_value_below_its_neighbours_but_at_the_goal(seed, amp, blk):
