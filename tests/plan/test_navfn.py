@@ -101,6 +101,13 @@ def _patches(n, blk, amp, seed):
     return np.exp(amp * z).repeat(blk, 0).repeat(blk, 1).astype(np.float32)
 
 
+def _no_minimum_but_the_goal(T, fixed):
+    """Every cell but the goal's is at least its lowest 4-neighbour (to rounding)."""
+    p = np.pad(T, 1, constant_values=np.inf)
+    lowest = np.minimum.reduce([p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]])
+    return bool(np.all((T >= lowest * (1 - 1e-6)) | fixed))
+
+
 def test_factored_scheme_does_not_spiral_down_on_high_contrast_patches():
     """On this map (found by search) the factored update's values fed each other below their
     upwind neighbours round after round: T 0.40 too low on average against scikit-fmm (mean T
@@ -116,10 +123,8 @@ def test_factored_scheme_does_not_spiral_down_on_high_contrast_patches():
     S = np.asarray(skfmm.travel_time(phi, 1.0 / J.astype(np.float64), dx=h, order=2))
     assert np.abs(T - S).mean() < 0.1 * S.mean()
     assert np.abs(T - S).mean() < 1.5 * np.abs(plain - S).mean()
-    p = np.pad(T, 1, constant_values=np.inf)
-    lowest = np.minimum.reduce([p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]])
     fixed, _ = navfn.goal_cells(J.shape, (goal,), h)
-    assert np.all((T >= lowest * (1 - 1e-6)) | fixed)
+    assert _no_minimum_but_the_goal(T, fixed)
 
 
 def test_gradient_on_high_contrast_patches_obeys_euler_and_finite_differences():
@@ -148,9 +153,7 @@ def test_no_value_below_its_neighbours_but_at_the_goal(seed, amp, blk):
     fixed, _ = navfn.goal_cells(J.shape, (goal,), 1.0)
     for kw in (dict(), dict(factored=False), dict(order=2)):
         T = np.asarray(navfn.navigation(J, goal, 1.0, **kw))
-        p = np.pad(T, 1, constant_values=np.inf)
-        lowest = np.minimum.reduce([p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]])
-        assert np.all((T >= lowest * (1 - 1e-6)) | fixed), kw
+        assert _no_minimum_but_the_goal(T, fixed), kw
 
 
 def test_refraction_reference_obeys_snell():
