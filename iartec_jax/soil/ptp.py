@@ -191,25 +191,27 @@ def window_size(grid: Grid, shape: Shape, margin_cells: int = 2) -> tuple[int, i
 
 def _depth_datum(params: PTPParams, N, grid: Grid):
     """Height [m] bulldozing depths are measured from: z = 0 (transport None), else each column's own
-    surface (`transport.surface_height`, (wx, wy)). Both forms' faces use it."""
-    return 0.0 if params.transport is None else cells.surface_height(N, grid)
+    surface (`transport.surface_height` of the window's cells (nz, wx, wy), (wx, wy)). Both forms' faces use it."""
+    return 0.0 if params.transport is None else cells.surface_height(N, grid, z_axis=0)
 
 
 def _face_pressure(params: PTPParams, N, cz, grid: Grid):
-    """Discrete form: bulldozing pressure B_c + B·depth [Pa] of each cell (…, nz) (or (nz,) for the
-    legacy model), depth below `_depth_datum`."""
+    """Discrete form: bulldozing pressure B_c + B·depth [Pa] of each cell of the window N (nz, wx, wy)
+    at cell-centre heights cz (nz, 1, 1) (the legacy model's (nz, 1, 1) depend on cz alone), depth
+    below `_depth_datum`."""
     B_c = 0.0 if params.B_c is None else params.B_c
     if params.transport is None:
         return params.B * jnp.maximum(-cz, 0.0) + jnp.where(cz < 0, B_c, 0.0)
-    return params.B * jnp.maximum(_depth_datum(params, N, grid)[..., None] - cz, 0.0) + B_c
+    return params.B * jnp.maximum(_depth_datum(params, N, grid) - cz, 0.0) + B_c
 
 
 class Columns(NamedTuple):
     """What a form (smooth or discrete) makes of the foot over the window's columns: cov (wx, wy)
-    coverage weight; N (wx, wy, nz) the particles after the push; zs (wx, wy) plastic surface [m];
-    chi (wx, wy) contact weight of each column; sigma (wx, wy) its normal stress [Pa]; contact ()
-    in [0, 1]; bull (4,) face-pressure sums behind the foot along +x, −x, +y, −y [Pa·cells];
-    direction (2,) sign of the horizontal motion (smooth: tanh(v/v0))."""
+    coverage weight; N (nz, wx, wy) the particles after the push (z first, as every cell array of
+    the forms); zs (wx, wy) plastic surface [m]; chi (wx, wy) contact weight of each column; sigma
+    (wx, wy) its normal stress [Pa]; contact () in [0, 1]; bull (4,) face-pressure sums behind the
+    foot along +x, −x, +y, −y [Pa·cells]; direction (2,) sign of the horizontal motion (smooth:
+    tanh(v/v0))."""
 
     cov: jax.Array
     N: jax.Array
@@ -264,20 +266,21 @@ def _smooth_faces(params: PTPParams, N, cov, zb, zs, grid: Grid):
 
 def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape,
                     relax=True) -> Columns:
-    """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring)."""
+    """Smooth form: volume-fraction occupancy, fractional pushes (see module docstring); the window's
+    cells N (nz, wx, wy), cell-centre heights cz (nz, 1, 1)."""
     hx, hy, hz = grid.h
     # column coverage weights the forces (continuous in x, y); inside any touched column the
     # occupancy is the vertical volume fraction below the underside (continuous in z)
     cov = jnp.clip(0.5 - d_xy / min(hx, hy), 0.0, 1.0)
-    O = (cov > 0)[:, :, None] * jnp.clip(0.5 + (cz[None, None, :] - zb[:, :, None]) / hz, 0.0, 1.0)
-    occ = jnp.clip(0.5 + (cz[None, None, :] - zb_prev[:, :, None]) / hz, 0.0, 1.0)
+    O = (cov > 0) * jnp.clip(0.5 + (cz - zb) / hz, 0.0, 1.0)
+    occ = jnp.clip(0.5 + (cz - zb_prev) / hz, 0.0, 1.0)
     f = jnp.where(O > 0.999, 1.0, jnp.clip((O - occ) / (1.0 - occ + 1e-6), 0.0, 1.0))
     moved = N * f
     direction = jnp.tanh(vel / v0)
-    N_new, down = cells.carry(params, N - moved, jnp.sum(moved, axis=2), cov, shares, direction, grid, True,
+    N_new, down = cells.carry(params, N - moved, jnp.sum(moved, axis=0), cov, shares, direction, grid, True,
                               relax)
-    Dz = cells.front(O, 2, -1)                                  # contact cells: free, foot above
-    N_new = N_new + cells.deposit(Dz, down[..., None], 2, -1)
+    Dz = cells.front(O, 0, -1)                                  # contact cells: free, foot above
+    N_new = N_new + cells.deposit(Dz, down[None], 0, -1)
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
     bull = _smooth_faces(params, N_new, cov, zb, zs_new, grid)
     gap = jnp.maximum(zb - zs_new, 0.0)
@@ -298,23 +301,24 @@ def _smooth_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid:
 def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, grid: Grid, shape: Shape,
                       relax=True) -> Columns:
     """Discrete form on column indices: the foot occupies cells k >= kb of each covered column
-    (extruded underside), so pushes, contact cells and front faces are index ranges."""
-    nz = N.shape[2]
-    k = jnp.arange(nz)
+    (extruded underside), so pushes, contact cells and front faces are index ranges; the window's
+    cells N (nz, wx, wy), cell-centre heights cz (nz, 1, 1)."""
+    nz = N.shape[0]
+    k = jnp.arange(nz)[:, None, None]
     covered = d_xy < 0
-    kb = jnp.where(covered, jnp.sum(cz[None, None, :] <= zb[:, :, None], axis=2), nz)
-    kb_prev = jnp.sum(cz[None, None, :] <= zb_prev[:, :, None], axis=2)
-    newly = (k >= kb[:, :, None]) & (k < kb_prev[:, :, None])
-    moved = jnp.sum(jnp.where(newly, N, 0.0), axis=2)
+    kb = jnp.where(covered, jnp.sum(cz <= zb, axis=0), nz)
+    kb_prev = jnp.sum(cz <= zb_prev, axis=0)
+    newly = (k >= kb) & (k < kb_prev)
+    moved = jnp.sum(jnp.where(newly, N, 0.0), axis=0)
     kd = jnp.maximum(kb - 1, 0)                            # first free cell beneath (or the bottom)
     direction = jnp.sign(vel)
     N_new, down = cells.carry(params, jnp.where(newly, 0.0, N), moved, covered.astype(N.dtype), shares, direction,
                               grid, False, relax)
     # index ranges as masks over k, not gathers (XLA:CPU runs a gather as a scalar loop): with the
     # face sums below, the 6-foot step of benchmarks/soil.py 10–17 % faster, transport unchanged
-    at_kd = k == kd[:, :, None]
-    N_front = jnp.sum(jnp.where(at_kd, N_new, 0.0), axis=2) + down
-    N_new = N_new + jnp.where(at_kd, down[:, :, None], 0.0)
+    at_kd = k == kd
+    N_front = jnp.sum(jnp.where(at_kd, N_new, 0.0), axis=0) + down
+    N_new = N_new + jnp.where(at_kd, down, 0.0)
     front = covered & (kb >= 1) & (kb <= nz - 1)
     if params.transport is not None:
         # particles carried ahead are not compacted beneath, but the underside still bears on soil
@@ -325,13 +329,14 @@ def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, gri
     chi = front_w * jnp.clip(N_front, 0.0, 1.0)
     # front faces: cells k in [kb(behind), kb(here)) are free here and occupied behind; the face
     # pressure x of the cells below kb, its tail sums Q[m] = Σ_{k ≥ m} x_k (a small triangular
-    # matmul), and per direction Q at kb(behind) picked by a mask (no gathers)
-    x = jnp.where(k < kb[:, :, None], jnp.clip(N_new, 0.0, 1.0) * _face_pressure(params, N_new, cz, grid), 0.0)
-    tri = (jnp.arange(nz)[:, None] >= jnp.arange(nz)[None, :]).astype(N.dtype)
-    Q = x @ tri
+    # matmul, z last: the matmul also makes XLA keep x, which the sums below would otherwise
+    # recompute per direction), and per direction Q at kb(behind) picked by a mask (no gathers)
+    x = jnp.where(k < kb, jnp.clip(N_new, 0.0, 1.0) * _face_pressure(params, N_new, cz, grid), 0.0)
     kb_pad = jnp.pad(kb, 1, constant_values=nz)            # no foot beyond the window edge
     behind = jnp.stack((kb_pad[:-2, 1:-1], kb_pad[2:, 1:-1], kb_pad[1:-1, :-2], kb_pad[1:-1, 2:]))   # +x, -x, +y, -y
-    bull = jnp.sum(jnp.where(k == jnp.minimum(behind, kb)[..., None], Q, 0.0), axis=(1, 2, 3))
+    tri = (jnp.arange(nz)[:, None] >= jnp.arange(nz)[None, :]).astype(N.dtype)
+    Q = jnp.moveaxis(x, 0, -1) @ tri                       # Q[…, m] = Σ_{k ≥ m} x[k]
+    bull = jnp.sum(jnp.where(k[:, 0, 0] == jnp.minimum(behind, kb)[..., None], Q, 0.0), axis=(1, 2, 3))
     cov = covered.astype(N.dtype)
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
     sigma = front_w * _pressure(params, N_front, chi, grid, shape)   # λ(N) of the contact cells
@@ -395,7 +400,11 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
 
     cx = grid.origin[0] + (ix0 + jnp.arange(wx) + 0.5) * hx
     cy = grid.origin[1] + (iy0 + jnp.arange(wy) + 0.5) * hy
-    cz = grid.origin[2] + (jnp.arange(nz) + 0.5) * hz
+    cz = (grid.origin[2] + (jnp.arange(nz) + 0.5) * hz)[:, None, None]
+    # the forms hold the window's cells z first (nz, wx, wy): XLA:CPU then sums over z with whole-
+    # plane vector adds (the transport step of benchmarks/soil.py 1.5–1.7× faster than z last, the
+    # plain step the same); the state keeps z last
+    N = jnp.moveaxis(N, -1, 0)
     # the foot is its lower surface extruded upward (its leg displaces soil too)
     c, s_ = jnp.cos(yaw), jnp.sin(yaw)
     dxw, dyw = (cx - pos[0])[:, None], (cy - pos[1])[None, :]
@@ -439,13 +448,14 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
                   sinkage=jnp.maximum(-pos[2], 0.0))
 
     zb_new = jnp.where(col.cov > 0, zb, NO_FOOT)
+    N_out = jnp.moveaxis(col.N, 0, -1)
     if grid.wrap:
         tag = jnp.stack(jnp.broadcast_arrays(Iw[:, None], Jw[None, :]), -1)
-        new = PTPState(N=state.N.at[at].set(col.N), zb_prev=state.zb_prev.at[at].set(zb_new),
+        new = PTPState(N=state.N.at[at].set(N_out), zb_prev=state.zb_prev.at[at].set(zb_new),
                        zs=state.zs.at[at].set(col.zs), pos=pos, yaw=yaw, slip=slip, twist=twist,
                        tag=state.tag.at[at].set(tag), j=None if j_col is None else state.j.at[at].set(j_col))
     else:
-        new = PTPState(N=jax.lax.dynamic_update_slice(state.N, col.N, (ix0, iy0, zero)),
+        new = PTPState(N=jax.lax.dynamic_update_slice(state.N, N_out, (ix0, iy0, zero)),
                        zb_prev=jax.lax.dynamic_update_slice(state.zb_prev, zb_new, (ix0, iy0)),
                        zs=jax.lax.dynamic_update_slice(state.zs, col.zs, (ix0, iy0)),
                        pos=pos, yaw=yaw, slip=slip, twist=twist, tag=state.tag,
@@ -462,8 +472,8 @@ def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape:
     With transport the pile slumps every `slump_every`-th step (static; steps 0, k, 2k, …; default
     every step). k > 1 trades the pile's relaxation for speed: each pass sheds what one pass does,
     so the pile relaxes k times slower per step of travel (the discrete form at most one cell per
-    column a pass). Measured on the benchmark's six feet (`benchmarks/soil.py`): k = 4 is 20 %
-    cheaper than k = 1 and moves fx by 0.14 N rms (1.8 N at most of a 63 N peak); with no shear
+    column a pass). Measured on the benchmark's six feet (`benchmarks/soil.py`, 2026-12-24): k = 4 is
+    6 % cheaper than k = 1 and moves fx by 0.14 N rms (1.8 N at most of a 63 N peak); with no shear
     to hold it (tan φ = 0) the discrete pile stands taller, so keep k = 1 to fit or compare.
 
     Returns (final PTPState, StepOut with leading time axis T).
@@ -478,7 +488,8 @@ def simulate(params: PTPParams, state: PTPState, traj, dt, *, grid: Grid, shape:
     def body(s, row):
         # a traced predicate even for k = 1: the pass is then a `lax.cond` branch, which XLA:CPU
         # compiles apart from the rest of the step — the same numbers, measured 25 % faster with
-        # transport (benchmarks/soil.py) than the pass inlined
+        # transport (benchmarks/soil.py) than the pass inlined when the cells were z last, 4 % with
+        # them z first (2026-12-24)
         relax = (row[2] % k) == 0
         return ptp_step(params, s, row[0][:3], row[0][3], row[1], grid=grid, shape=shape, smooth=smooth,
                         relax=relax)

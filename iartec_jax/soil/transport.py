@@ -5,7 +5,9 @@ motion carried ahead and laid on the soil in front, which then slumps at the ang
 Every operation here moves particles between cells with weights that sum to one, so the count
 is conserved exactly in the discrete form (integral counts stay integral) and to float rounding
 in the smooth one; the smooth weights are piecewise linear in the state (differentiable).
-Arrays are a window of columns (wx, wy, nz), z upward; units: m, particles.
+Cell arrays are a window (nz, wx, wy), z leading and upward, as the PTP forms hold it (`soil.ptp`;
+`PTPState.N` keeps z last): XLA:CPU then sums over z with whole-plane vector adds. Column arrays
+are (wx, wy). Units: m, particles.
 """
 from __future__ import annotations
 
@@ -51,23 +53,26 @@ def axis_shares(delta, smooth: bool, eps: float = 1e-7):
     return jnp.stack([k == 1, k == 2, k == 0]).astype(delta.dtype)
 
 
-def surface_height(N, grid):
-    """Soil surface per column [m] of particle counts N (…, nz): the bed's bottom plus one cell
+def surface_height(N, grid, z_axis: int = -1):
+    """Soil surface per column [m] of particle counts N, z along `z_axis` (the last, as in
+    `PTPState.N` (nx, ny, nz); 0 for a cell window (nz, wx, wy)): the bed's bottom plus one cell
     height per cell that holds soil (min(N, 1)) — 0 for an undisturbed column, above 0 under a
     pile, below 0 in a rut (compaction N > 1 does not raise it)."""
-    return grid.origin[2] + grid.h[2] * jnp.sum(jnp.clip(N, 0.0, 1.0), axis=-1)
+    return grid.origin[2] + grid.h[2] * jnp.sum(jnp.clip(N, 0.0, 1.0), axis=z_axis)
 
 
-def lay_on_top(N, col_mass):
-    """Lay column masses (wx, wy) [particles] on each column's soil, one cell height per particle
+def lay_on_top(N, col_mass, T=None):
+    """Lay column masses (wx, wy) [particles] on each column's soil of N (nz, wx, wy), one cell height per particle
     from the surface up (the column's soil taken as contiguous from the bottom, T = Σ min(N, 1)
     cells high): cell k gains clip(T + m − k, 0, 1) − clip(T − k, 0, 1) (m ≥ 0). Integral masses on
     integral columns stay integral; what would rise past the bed's top stays in its top cell (the
-    fills sum to clip(T + m, 0, nz) − clip(T, 0, nz), so the excess needs no second reduction)."""
-    nz = N.shape[-1]
-    T = jnp.sum(jnp.clip(N, 0.0, 1.0), axis=-1, keepdims=True)
-    m = col_mass[..., None]
-    k = jnp.arange(nz, dtype=N.dtype)
+    fills sum to clip(T + m, 0, nz) − clip(T, 0, nz), so the excess needs no second reduction).
+    `T` (wx, wy): the columns' Σ min(N, 1) where the caller has it (None: summed here)."""
+    nz = N.shape[0]
+    if T is None:
+        T = jnp.sum(jnp.clip(N, 0.0, 1.0), axis=0)
+    m = col_mass
+    k = jnp.arange(nz, dtype=N.dtype)[:, None, None]
     fill = jnp.clip(T + m - k, 0.0, 1.0) - jnp.clip(T - k, 0.0, 1.0)
     over = m - (jnp.clip(T + m, 0.0, nz) - jnp.clip(T, 0.0, nz))
     return N + fill + over * (k == nz - 1)
@@ -97,7 +102,7 @@ def ahead_split(mass, p, fronts, axis: int):
 
 
 def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
-    """One relaxation pass at the angle of repose φ: a column that the foot does not cover and whose
+    """One relaxation pass of N (nz, wx, wy) at the angle of repose φ: a column that the foot does not cover and whose
     surface stands more than r = tanφ × spacing / hz cells above a neighbour's (along x or y)
     sheds soil from its top cell onto that neighbour. Smooth form: a share `rate` of each excess
     (together at most the top cell's content); discrete form: whole particles, ⌊excess / 2⌋ (at
@@ -106,17 +111,17 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
     on its neighbour."""
     free = 1.0 - C
     S = jnp.clip(N, 0.0, 1.0)
-    T = jnp.sum(S, axis=2)                                 # surface in cells
+    T = jnp.sum(S, axis=0)                                 # surface in cells
     if smooth:
-        top = S * (1.0 - behind(S, 2, -1))                 # soil cells with no soil above
-        per_top = 1.0 / jnp.maximum(jnp.sum(top, axis=2), 1e-6)   # their weights top × per_top sum to one
-        content = jnp.sum(top * N, axis=2) * per_top
+        top = S * (1.0 - behind(S, 0, -1))                 # soil cells with no soil above
+        per_top = 1.0 / jnp.maximum(jnp.sum(top, axis=0), 1e-6)   # their weights top × per_top sum to one
+        content = jnp.sum(top * N, axis=0) * per_top
     else:                                                  # whole particles: the column's highest soil cell
-        k = jax.lax.broadcasted_iota(jnp.int32, N.shape, 2)
-        highest = jnp.max(jnp.where(N > 0, k, -1), axis=2, keepdims=True)
+        k = jax.lax.broadcasted_iota(jnp.int32, N.shape, 0)
+        highest = jnp.max(jnp.where(N > 0, k, -1), axis=0)
         top = (k == highest).astype(N.dtype)               # one cell per column that holds soil, else none
         per_top = 1.0
-        content = jnp.take_along_axis(N, jnp.maximum(highest, 0), axis=2)[..., 0] * (highest[..., 0] >= 0)
+        content = jnp.sum(top * N, axis=0)                 # (a mask, not a gather: a scalar loop on XLA:CPU)
     # neighbours zero past the window's edge: there the free share is 0, so no soil moves past it
     # (nor into the foot)
     (nTx, nTy), (pTx, pTy) = neighbours(T)
@@ -135,11 +140,14 @@ def slump(N, C, tan_phi, grid, smooth: bool, rate: float = 0.2):
         flow = steepest * jnp.minimum(jnp.floor(E / 2), jnp.floor(content))
     F = jnp.pad(flow, ((0, 0), (1, 1), (1, 1)))             # what goes to i ± 1 arrives from i ∓ 1
     came = F[0, :-2, 1:-1] + F[1, 2:, 1:-1] + F[2, 1:-1, :-2] + F[3, 1:-1, 2:]
-    return lay_on_top(N - top * (jnp.sum(flow, axis=0) * per_top)[..., None], came)
+    out = jnp.sum(flow, axis=0) * per_top
+    # discrete: only the highest soil cell changes, so the surface after is known without a sum
+    T_after = None if smooth else T - jnp.clip(content, 0.0, 1.0) + jnp.clip(content - out, 0.0, 1.0)
+    return lay_on_top(N - top * out, came, T_after)
 
 
 def carry(params, N, moved_col, C, shares, direction, grid, smooth: bool, relax=True):
-    """Pile transport of a form's displaced column masses `moved_col` (wx, wy): the share
+    """Pile transport in the cells N (nz, wx, wy) of a form's displaced column masses `moved_col` (wx, wy): the share
     transport·(w_x, w_y) goes ahead (split between + and − by the motion's sign, `direction`
     (2,) in [−1, 1]) onto the pile, which then slumps at the angle of repose (`slump`) when
     `relax` (True, or a traced boolean: the pass is then a `lax.cond` branch, skipped while

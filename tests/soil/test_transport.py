@@ -109,10 +109,10 @@ def test_a_heap_slumps_to_the_angle_of_repose(smooth):
     N[5, 5, 5:] = 1.0
     N[5, 5, -1] = 6.0                                        # 14 particles above the surface in one column
     tan_phi = 0.7
-    M = jnp.asarray(N)
+    M = jnp.moveaxis(jnp.asarray(N), -1, 0)                  # slump's cells are z first
     for _ in range(40):
         M = transport.slump(M, jnp.zeros(g.shape[:2]), tan_phi, g, smooth)
-    M = np.asarray(M)
+    M = np.moveaxis(np.asarray(M), 0, -1)
     assert M.sum() == pytest.approx(N.sum(), rel=1e-6)
     T = np.asarray(transport.surface_height(jnp.asarray(M), g)) / H   # surface in cells
     inner = (slice(1, -1), slice(1, -1))                     # the edge columns do not take part
@@ -209,3 +209,49 @@ def test_one_deposit_for_both_signs_equals_the_two(seed, p, fractional):
         ref = np.asarray(transport.ahead(p * mass, C, axis, 1) + transport.ahead((1 - p) * mass, C, axis, -1))
         np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
         assert abs(got.sum() - float(mass.sum())) <= 1e-4 * float(mass.sum())
+
+
+def _numpy_slump_discrete(N, C, tan_phi, h, hz):
+    """One discrete repose pass written cell by cell (N (nz, wx, wy) whole particles): the steepest
+    excess towards a free 4-neighbour inside the window, ⌊excess / 2⌋ particles capped by the
+    highest soil cell's count, laid on the neighbour's soil from its surface up."""
+    nz, wx, wy = N.shape
+    T = np.clip(N, 0, 1).sum(0)
+    out, came = N.copy(), np.zeros((wx, wy))
+    for i in range(wx):
+        for j in range(wy):
+            E = []
+            for di, dj, axis in ((1, 0, 0), (-1, 0, 0), (0, 1, 1), (0, -1, 1)):
+                a, b = i + di, j + dj
+                inside = 0 <= a < wx and 0 <= b < wy
+                E.append(max(T[i, j] - T[a, b] - tan_phi * h[axis] / hz, 0.0) * (1 - C[i, j]) * (1 - C[a, b])
+                         if inside else 0.0)
+            d = int(np.argmax(E))
+            soil = np.nonzero(N[:, i, j] > 0)[0]
+            f = min(np.floor(E[d] / 2), np.floor(N[soil[-1], i, j])) if len(soil) else 0.0
+            if f > 0:
+                out[soil[-1], i, j] -= f
+                di, dj = ((1, 0), (-1, 0), (0, 1), (0, -1))[d]
+                came[i + di, j + dj] += f
+    for i in range(wx):
+        for j in range(wy):
+            m, top = came[i, j], np.clip(out[:, i, j], 0, 1).sum()
+            for k in range(nz):
+                out[k, i, j] += np.clip(top + m - k, 0, 1) - np.clip(top - k, 0, 1)
+            out[nz - 1, i, j] += m - (np.clip(top + m, 0, nz) - np.clip(top, 0, nz))
+    return out
+
+
+@given(seed=st.integers(0, 10_000), tan_phi=st.floats(0.0, 1.2))
+def test_the_discrete_slump_equals_a_cell_by_cell_reference(seed, tan_phi):
+    """Any whole-particle bed, columns with gaps included (the pass's surface after the shed is
+    not summed again but known from the one cell that changed)."""
+    rng = np.random.default_rng(seed)
+    g = ptp.make_grid((0.0, 5 * H), (0.0, 4 * H), 4 * H, H, n_above=3)
+    nz, wx, wy = g.shape[2], g.shape[0], g.shape[1]
+    height = rng.integers(0, nz + 1, (wx, wy))                 # columns of soil, some cells compacted
+    N = (np.arange(nz)[:, None, None] < height) * rng.integers(1, 3, (nz, wx, wy)) * (rng.random((nz, wx, wy)) < 0.9)
+    N = N.astype(np.float32)                                   # and a few gaps
+    C = (rng.random((wx, wy)) < 0.2).astype(np.float32)
+    got = np.asarray(transport.slump(jnp.asarray(N), jnp.asarray(C), tan_phi, g, False))
+    np.testing.assert_array_equal(got, _numpy_slump_discrete(N.astype(np.float64), C, tan_phi, g.h, g.h[2]))
