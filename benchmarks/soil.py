@@ -98,20 +98,30 @@ def bench_steps(quick):
     runs = {}
     # and the transport step slumping every 4th step (`ptp.simulate(slump_every=4)`: cheaper, the
     # pile relaxes slower; its force difference to every step is reported)
-    for key, pp, grid, k in (("plain", p, GRID, 1), ("tall", p, grid_t, 1), ("transport", p_t, grid_t, 1),
-                             ("slump4", p_t, grid_t, 4)):
-        sim = jax.jit(jax.vmap(lambda s, tr, pp=pp, grid=grid, k=k: ptp.simulate(pp, s, tr, 0.002, grid=grid, shape=SHAPE,
-                                                                                 unroll=4, slump_every=k)[1].force))
+    # and the smooth form (the one fits differentiate) on the taller bed, without and with transport;
+    # its forces depend on the cells only through the pile, so it returns the final cells too (else
+    # XLA drops the cells' update from the step without transport)
+    def run(pp, grid, k, sm):
+        def one(s, tr):
+            final, out = ptp.simulate(pp, s, tr, 0.002, grid=grid, shape=SHAPE, unroll=4, slump_every=k, smooth=sm)
+            return (out.force, final.N) if sm else out.force
+        return jax.jit(jax.vmap(one))
+
+    for key, pp, grid, k, sm in (("plain", p, GRID, 1, False), ("tall", p, grid_t, 1, False),
+                                 ("transport", p_t, grid_t, 1, False), ("slump4", p_t, grid_t, 4, False),
+                                 ("smooth", p, grid_t, 1, True), ("smooth_transport", p_t, grid_t, 1, True)):
+        sim = run(pp, grid, k, sm)
         st = jax.vmap(lambda tr, grid=grid: ptp.init_state(grid, tr[0, :3]))(trajs)
         t0 = time.perf_counter()
-        forces = sim(st, trajs).block_until_ready()
+        forces = jax.block_until_ready(sim(st, trajs))
         runs[key] = dict(fn=sim, state=st, forces=forces, compile_s=time.perf_counter() - t0, us=[])
     for _ in range(5):
         for r in runs.values():
             t0 = time.perf_counter()
-            r["fn"](r["state"], trajs).block_until_ready()
+            jax.block_until_ready(r["fn"](r["state"], trajs))
             r["us"].append((time.perf_counter() - t0) / T * 1e6)
-    us_6, us_6_tall, us_6_t, us_6_k4 = (min(runs[k]["us"]) for k in ("plain", "tall", "transport", "slump4"))
+    us_6, us_6_tall, us_6_t, us_6_k4, us_sm, us_sm_t = (min(runs[k]["us"]) for k in (
+        "plain", "tall", "transport", "slump4", "smooth", "smooth_transport"))
     dfx = np.asarray(runs["slump4"]["forces"][..., 0] - runs["transport"]["forces"][..., 0])
     st6, ref_forces, compile_s = runs["plain"]["state"], runs["plain"]["forces"], runs["plain"]["compile_s"]
     # numpy: same model, same trajectories
@@ -144,6 +154,8 @@ def bench_steps(quick):
                 us_per_step_6_feet_tall_bed=us_6_tall, transport_step_ratio_same_bed=us_6_t / us_6_tall,
                 us_per_step_6_feet_transport_slump4=us_6_k4, transport_slump4_step_ratio=us_6_k4 / us_6,
                 transport_slump4_fx_rms_diff_n=float(np.sqrt(np.mean(dfx ** 2))),
+                us_per_step_6_feet_smooth=us_sm, us_per_step_6_feet_smooth_transport=us_sm_t,
+                transport_step_ratio_smooth=us_sm_t / us_sm,
                 numpy_us_per_step_6_feet=us_np, speedup_vs_numpy=us_np / us_6,
                 numpy_max_rel_force_diff=err, batch_robots=B, batch_steps_per_s=batch_steps,
                 compile_s=compile_s)
@@ -206,6 +218,8 @@ def main():
     print(f"  the same slumping every 4th step: {r['us_per_step_6_feet_transport_slump4']:8.1f} us = "
           f"{r['transport_slump4_step_ratio']:.2f}x the step without (fx rms {r['transport_slump4_fx_rms_diff_n']:.2f} N "
           f"from slumping every step)")
+    print(f"  smooth form (fits), same taller bed: {r['us_per_step_6_feet_smooth']:8.1f} us without transport, "
+          f"{r['us_per_step_6_feet_smooth_transport']:8.1f} us with it = {r['transport_step_ratio_smooth']:.2f}x")
     print(f"PTP batch of {r['batch_robots']} robots x 6 feet: {r['batch_steps_per_s']:,.0f} robot-steps/s "
           f"(compile {r['compile_s']:.1f} s)")
     print(f"fit of a {r['log_seconds']:.0f} s log: ours (LM, jacfwd) {r['fit_s']:.2f} s warm / {r['fit_cold_s']:.2f} s cold, "
