@@ -115,7 +115,7 @@ def bench_steps(quick):
         t0 = time.perf_counter()
         forces = jax.block_until_ready(sim(st, trajs))
         runs[key] = dict(fn=sim, state=st, forces=forces, compile_s=time.perf_counter() - t0, us=[])
-    for _ in range(5):
+    for _ in range(10):
         for r in runs.values():
             t0 = time.perf_counter()
             jax.block_until_ready(r["fn"](r["state"], trajs))
