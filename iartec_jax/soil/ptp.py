@@ -197,8 +197,8 @@ def _depth_datum(params: PTPParams, N, grid: Grid):
 
 def _face_pressure(params: PTPParams, N, cz, grid: Grid):
     """Discrete form: bulldozing pressure B_c + B·depth [Pa] of each cell of the window N (nz, wx, wy)
-    at cell-centre heights cz (nz, 1, 1) (the legacy model's (nz, 1, 1) depend on cz alone), depth
-    below `_depth_datum`."""
+    at cell-centre heights cz (nz, 1, 1) (without transport it depends on cz alone: (nz, 1, 1)),
+    depth below `_depth_datum`."""
     B_c = 0.0 if params.B_c is None else params.B_c
     if params.transport is None:
         return params.B * jnp.maximum(-cz, 0.0) + jnp.where(cz < 0, B_c, 0.0)
@@ -402,8 +402,8 @@ def ptp_step(params: PTPParams, state: PTPState, pos, yaw, dt, *, grid: Grid, sh
     cy = grid.origin[1] + (iy0 + jnp.arange(wy) + 0.5) * hy
     cz = (grid.origin[2] + (jnp.arange(nz) + 0.5) * hz)[:, None, None]
     # the forms hold the window's cells z first (nz, wx, wy): XLA:CPU then sums over z with whole-
-    # plane vector adds (the transport step of benchmarks/soil.py 1.5–1.7× faster than z last, the
-    # plain step the same); the state keeps z last
+    # plane vector adds (with transport the step of benchmarks/soil.py 1.7× faster than z last in
+    # the discrete form, 1.1× in the smooth one; without, the same); the state keeps z last
     N = jnp.moveaxis(N, -1, 0)
     # the foot is its lower surface extruded upward (its leg displaces soil too)
     c, s_ = jnp.cos(yaw), jnp.sin(yaw)
