@@ -79,10 +79,7 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None, pile: 
     exceeds a tenth of fz's (elsewhere they hold only noise). `pile`: room above the surface for
     the pile of a model with transport (`pile_layers`)."""
     traj, dt = trajectory_of(log)
-    if stride is None:
-        step = np.abs(np.diff(traj[:, :3], axis=0)).max(axis=1)
-        typical = float(np.percentile(step, 90)) if step.size else h
-        stride = int(np.clip(np.floor(0.25 * h / max(typical, 1e-9)), 1, 10))
+    stride = fit_stride(traj, h) if stride is None else stride
     idx = np.arange(0, traj.shape[0], stride)
     t = log["t"][idx]
     dts = np.diff(t, prepend=t[0] - (t[1] - t[0]))
@@ -94,6 +91,14 @@ def prepare(log: dict, shape: Shape, h: float, stride: int | None = None, pile: 
     n_levels = soilfit.n_levels_for(-traj[:, 2].min(), h)
     return LogCase(shape, grid, n_levels, traj[idx].astype(np.float32), dts.astype(np.float32),
                    target.astype(np.float32), weight.astype(np.float32), stride, log)
+
+
+def fit_stride(traj, h: float) -> int:
+    """Rows of a trajectory (T, ≥3) [m] per step of a fit at cell size h [m]: as many as the foot
+    needs to move about a quarter cell (its 90th-percentile step), 1 to 10."""
+    step = np.abs(np.diff(np.asarray(traj)[:, :3], axis=0)).max(axis=1)
+    typical = float(np.percentile(step, 90)) if step.size else h
+    return int(np.clip(np.floor(0.25 * h / max(typical, 1e-9)), 1, 10))
 
 
 def pile_layers(traj, h: float) -> int:
@@ -112,10 +117,12 @@ def model_params(p, case: LogCase) -> ptp.PTPParams:
     return ptp_params(p, case.grid.h[2], case.n_levels)
 
 
-def forces(params: ptp.PTPParams, case: LogCase, smooth=True):
-    """Predicted (T, 3) forces of a case."""
+def forces(params: ptp.PTPParams, case: LogCase, smooth=True, slump_every: int = 1):
+    """Predicted (T, 3) forces of a case (with transport the pile slumps every `slump_every`-th
+    step, `ptp.simulate`)."""
     st = ptp.init_state(case.grid, pos0=case.traj[0, :3], yaw0=case.traj[0, 3])
-    _, out = ptp.simulate(params, st, case.traj, case.dt, grid=case.grid, shape=case.shape, smooth=smooth)
+    _, out = ptp.simulate(params, st, case.traj, case.dt, grid=case.grid, shape=case.shape, smooth=smooth,
+                          slump_every=slump_every)
     return out.force
 
 
@@ -374,7 +381,11 @@ def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth
     (ValueError for another `cell`). `shape`: the object that made the log (default the fit's): the
     soil carries over — the law's k_c/b term takes b from the other object's contact patch, shear
     and bulldozing act on its own footprint and front — but a table fit's λ belongs to its object
-    (ValueError). Returns (forces (T, 3) [N], dict(cell=…, form=…)).
+    (ValueError). Every row is replayed; with transport the pile slumps once per `fit_stride` rows,
+    as often per distance travelled as in a fit, whose logs are sub-sampled by that stride (a
+    slump pass is one per step, so replaying every row and slumping at each made the pile relax
+    up to 10× faster than the fitted one: fx NRMSE 0.16 against the fit's own 0.03 on its drag).
+    Returns (forces (T, 3) [N], dict(cell=…, form=…)).
     """
     smooth = (sf.form == "smooth") if smooth is None else smooth
     if shape is not None and shape != sf.shape and sf.law is None:
@@ -394,4 +405,6 @@ def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth
         h = float(cell or prediction_cell(sf, log))
         case = prepare(log, shape, h, stride=1, pile=sf.params.get("transport") is not None)
         params = sf.ptp_params(h, case.n_levels)
-    return np.asarray(forces(params, case, smooth=smooth)), dict(cell=h, form="smooth" if smooth else "discrete")
+    every = fit_stride(case.traj, h) if params.transport is not None else 1
+    return (np.asarray(forces(params, case, smooth=smooth, slump_every=every)),
+            dict(cell=h, form="smooth" if smooth else "discrete"))

@@ -1,11 +1,12 @@
 """Fitting: identifiability on logs of the PTP model itself; prediction of unseen reference experiments."""
 import math
+from types import SimpleNamespace
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from iartec_jax.soil import fit, objects, ptp, soils, testbed
+from iartec_jax.soil import fit, objects, ptp, soilfit, soils, testbed
 
 
 def _log_from(traj, forces, dt=0.01):
@@ -93,3 +94,23 @@ def test_drag_depths_of_logs():
     assert fit.drag_depths([log(0.012, 0.05), log(0.0125, 0.05)]) == [pytest.approx(0.012, abs=1e-3)]
     assert fit.drag_depths([log(0.010, 0.05), log(0.015, 0.05), log(0.025, 0.005)]) == \
         [pytest.approx(0.010, abs=1e-3), pytest.approx(0.015, abs=1e-3)]
+
+
+def test_predict_slumps_a_transport_fit_as_often_per_distance_as_its_fit_did():
+    """A fit sub-samples its logs (`fit.fit_stride` rows per step) and the pile slumps once per
+    step, so `predict`, which replays every row, slumps once per stride: on the fit's own log it
+    gives the forces the fit saw. Slumping at every row relaxed the pile up to 10× faster per
+    distance (here fx 0.077 off, and 0.16 on a CLI fit's own drag)."""
+    shape, h, n = objects.OBJECTS["S60"], 0.004, 400
+    tr = np.stack([np.concatenate([np.zeros(100), np.linspace(0, 0.03, 300)]), np.zeros(n),
+                   np.concatenate([np.linspace(0.004, -0.015, 100), np.full(300, -0.015)]), np.zeros(n)], 1)
+    log = _log_from(tr, np.zeros((n, 3)))
+    params = dict(kphi_ref=2.0e4, kc_ref=0.0, n=1.05, c=1.2e3, tan_phi=0.55, K=0.008, B=3e5, k_e=1.5e8, transport=1.0)
+    sf = soilfit.from_result(SimpleNamespace(params=params, errors={}, method="lm"), shape, (h, h, h), [log])
+    case = fit.prepare(log, shape, h, pile=True)             # the log as a fit steps through it
+    assert case.stride == fit.fit_stride(tr, h) > 1
+    seen = np.asarray(fit.forces(sf.ptp_params(h, case.n_levels), case))
+    pred, _ = fit.predict(sf, log)
+    rows = np.arange(0, n, case.stride)
+    assert fit.nrmse(pred[rows, 0], seen[:, 0]) < 0.04
+    assert fit.nrmse(pred[rows, 2], seen[:, 2]) < 0.01
