@@ -383,10 +383,9 @@ def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth
     and bulldozing act on its own footprint and front — but a table fit's λ belongs to its object
     (ValueError). Every row is replayed; with transport the pile slumps once per `fit_stride` rows,
     as often per distance travelled as in a fit at the default stride (`fit(stride=None)`, the
-    CLI's), whose logs are sub-sampled by that stride (a
-    slump pass is one per step, so replaying every row and slumping at each made the pile relax
-    up to 10× faster than the fitted one: fx NRMSE 0.16 against the fit's own 0.03 on its drag).
-    Returns (forces (T, 3) [N], dict(cell=…, form=…)).
+    CLI's), whose logs are sub-sampled by that stride: a slump pass is one per step, and slumping
+    at every replayed row relaxed the pile up to 10× faster than in the fit (fx NRMSE 0.16 against
+    the fit's own 0.03 on its drag). Returns (forces (T, 3) [N], dict(cell=…, form=…)).
     """
     smooth = (sf.form == "smooth") if smooth is None else smooth
     if shape is not None and shape != sf.shape and sf.law is None:
