@@ -405,6 +405,7 @@ def predict(sf: soilfit.SoilFit, log: dict, *, cell: float | None = None, smooth
         h = float(cell or prediction_cell(sf, log))
         case = prepare(log, shape, h, stride=1, pile=sf.params.get("transport") is not None)
         params = sf.ptp_params(h, case.n_levels)
-    every = fit_stride(case.traj, h) if params.transport is not None else 1
+    # the stride of the log's own trajectory, as `prepare` takes it in a fit (not the float32 copy)
+    every = fit_stride(trajectory_of(log)[0], h) if params.transport is not None else 1
     return (np.asarray(forces(params, case, smooth=smooth, slump_every=every)),
             dict(cell=h, form="smooth" if smooth else "discrete"))

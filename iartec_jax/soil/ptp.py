@@ -336,7 +336,7 @@ def _discrete_columns(params, N, zb_prev, zs, d_xy, zb, cz, shares, vel, v0, gri
     behind = jnp.stack((kb_pad[:-2, 1:-1], kb_pad[2:, 1:-1], kb_pad[1:-1, :-2], kb_pad[1:-1, 2:]))   # +x, -x, +y, -y
     tri = (jnp.arange(nz)[:, None] >= jnp.arange(nz)[None, :]).astype(N.dtype)
     Q = jnp.moveaxis(x, 0, -1) @ tri                       # Q[…, m] = Σ_{k ≥ m} x[k]
-    bull = jnp.sum(jnp.where(k[:, 0, 0] == jnp.minimum(behind, kb)[..., None], Q, 0.0), axis=(1, 2, 3))
+    bull = jnp.sum(jnp.where(jnp.arange(nz) == jnp.minimum(behind, kb)[..., None], Q, 0.0), axis=(1, 2, 3))
     cov = covered.astype(N.dtype)
     zs_new = jnp.where(cov > 0, jnp.minimum(zs, zb), zs)
     sigma = front_w * _pressure(params, N_front, chi, grid, shape)   # λ(N) of the contact cells
