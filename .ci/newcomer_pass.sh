@@ -76,6 +76,9 @@ check - -- iartec classify visual eval nosuch emptydir
 check mos -- iartec classify visual mosaic emptydir --n 2 --out mos
 check lab.png -- iartec classify visual segment nosuch bad.json --out lab.png
 check - -- iartec classify visual eval-seg nosuch emptydir emptydir
+check vm.json -- iartec classify visual train photos --out vm --reject 1.5
+check - -- iartec classify visual novelty photos
+check - -- iartec classify visual novelty emptydir --quantile 0
 check board.png -- iartec camera board --out board.png --pattern 2x2
 check cam.json -- iartec camera calibrate emptydir --out cam.json
 check T.npy -- iartec plan solve text.npy --goal 1,1 --out T.npy

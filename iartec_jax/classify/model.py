@@ -87,14 +87,8 @@ def save(model: chain.Model, path, extra: dict | None = None) -> tuple[Path, Pat
         arrays.update(X=np.asarray(m.X), coef=np.asarray(m.coef), b=np.asarray(m.b))
         hyper = dict(multi_class=est.multi_class, kernel=m.kernel, gamma=float(m.gamma), degree=int(m.degree),
                      coef0=float(m.coef0), bias_k=float(m.bias_k))
-    reject = None
-    if model.novelty is not None:
-        d = model.novelty.density
-        arrays.update(reject_mean=np.asarray(d.norm.mean), reject_scale=np.asarray(d.norm.scale),
-                      reject_means=np.asarray(d.means), reject_present=np.asarray(d.present),
-                      reject_precision=np.asarray(d.precision))
-        reject = dict(threshold=float(model.novelty.threshold), quantile=float(model.novelty.quantile),
-                      shrinkage=float(d.shrinkage))
+    rej_arrays, reject = reject_arrays(model.novelty)
+    arrays.update(rej_arrays)
     meta = dict(format=FORMAT, estimator=kind, hyper=hyper, reject=reject, classes=list(model.classes),
                 channels=list(model.channels), rate=model.rate, params=model.params, spec=model.spec, search=model.search,
                 feature_names=list(model.feature_names), arrays=sorted(arrays), **(extra or {}))
@@ -140,21 +134,35 @@ def load(path) -> chain.Model:
         raise ModelError(str(e)) from None
     return chain.Model(spec, list(meta["classes"]), list(meta["channels"]), float(meta["rate"]), norm, est,
                        dict(meta["params"]), list(meta.get("search", [])), list(meta.get("feature_names", [])),
-                       _reject(meta, arr, path))
+                       read_reject(meta, arr, path))
 
 
-def _reject(meta: dict, arr: dict, path):
-    """The stored reject option (classify.novelty.Novelty), or None (models without one)."""
+def reject_arrays(nov) -> tuple[dict, dict | None]:
+    """(arrays, the JSON field 'reject') storing a reject option (classify.novelty.Novelty; None:
+    no arrays and None) in a model's files; `read_reject` reads them back."""
+    if nov is None:
+        return {}, None
+    d = nov.density
+    arrays = dict(reject_mean=np.asarray(d.norm.mean), reject_scale=np.asarray(d.norm.scale),
+                  reject_means=np.asarray(d.means), reject_present=np.asarray(d.present),
+                  reject_precision=np.asarray(d.precision))
+    return arrays, dict(threshold=float(nov.threshold), quantile=float(nov.quantile), shrinkage=float(d.shrinkage))
+
+
+def read_reject(meta: dict, arr: dict, path, error=None):
+    """The stored reject option (classify.novelty.Novelty) of a model's files, or None (models
+    without one); a malformed one raises `error` (default ModelError) naming the file."""
     from iartec_jax.classify import novelty
 
+    error = error or ModelError
     r = meta.get("reject")
     if r is None:
         return None
     js = paths(path)[1]
     if not isinstance(r, dict) or not all(isinstance(r.get(k), (int, float)) for k in ("threshold", "quantile")):
-        raise ModelError(f"{js}: field 'reject' must hold a numeric threshold and quantile")
+        raise error(f"{js}: field 'reject' must hold a numeric threshold and quantile")
     names = ("reject_mean", "reject_scale", "reject_means", "reject_present", "reject_precision")
-    require(arr, names, path, ModelError)
+    require(arr, names, path, error)
     d = novelty.Density(nodes.Normalization(jnp.asarray(arr["reject_mean"]), jnp.asarray(arr["reject_scale"])),
                         jnp.asarray(arr["reject_means"]), jnp.asarray(arr["reject_present"]),
                         jnp.asarray(arr["reject_precision"]), jnp.asarray(r.get("shrinkage", 0.0), jnp.float32))

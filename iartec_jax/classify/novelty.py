@@ -134,7 +134,7 @@ def fit(F, y, groups, quantile: float = 0.95, folds: int = 5, seed: int = 0, mas
         w[idx[tr]] = 1.0
         held.append(np.asarray(score(fit_density(F, y, K, w), F))[idx[te]])
     if not held:
-        raise ValueError("novelty: every class needs runs in at least two folds to calibrate the threshold")
+        raise ValueError("novelty: every class needs runs (photographs) in at least two folds to calibrate the threshold")
     w = np.zeros(len(y), np.float32)
     w[idx] = 1.0
     return Novelty(fit_density(F, y, K, w), float(np.quantile(np.concatenate(held), quantile)), float(quantile))
@@ -162,13 +162,15 @@ def auroc(new_scores, known_scores) -> float:
 
 
 def leave_class_out(F, y, groups, classes, quantile: float = 0.95, folds: int = 5, seed: int = 0,
-                    progress=None) -> dict:
+                    progress=None, features_of=None) -> dict:
     """Each class of `classes` (names, indexed by y) left out of training in turn (see the module
     docstring): per class its true-unknown rate (share of its windows rejected), the false-unknown
     rate of the known classes' held-out runs, the AUROC of its scores against theirs (how well any
     threshold could do), and the means over the classes. Needs ≥ 3 classes.
-    progress(done, total) is called after each class."""
-    F, y, groups = np.asarray(F, np.float32), np.asarray(y), np.asarray(groups)
+    progress(done, total) is called after each class. `features_of(c)`, where features depend on
+    the training data (a visual vocabulary): the features (n, D) of every window as the training
+    without class c computes them (F is then unused and may be None)."""
+    y, groups = np.asarray(y), np.asarray(groups)
     if len(classes) < 3:
         raise ValueError(f"leaving a class out needs at least 3 classes, found {len(classes)}")
     per = {}
@@ -177,6 +179,7 @@ def leave_class_out(F, y, groups, classes, quantile: float = 0.95, folds: int = 
         new = np.where(y == c)[0]
         if len(new) == 0:
             continue
+        F = np.asarray(F if features_of is None else features_of(c), np.float32)
         tu, fu, au = [], [], []
         for tr, te in validate.grouped_folds(y[known], groups[known], folds, seed):
             train = np.zeros(len(y), bool)

@@ -176,3 +176,15 @@ def plot_force_log(path, log, pred, title: str = "", names=None) -> None:
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=100)
     plt.close(fig)
+
+
+def write_png(path, arr) -> None:
+    """Write an image array (grey, or BGR as OpenCV holds it) to `path` as PNG, atomically."""
+    import cv2
+
+    from iartec_jax.io import atomic_write_bytes
+
+    ok, buf = cv2.imencode(".png", arr)
+    if not ok:
+        raise CLIError(f"{path}: cannot encode PNG")
+    atomic_write_bytes(path, buf.tobytes())

@@ -15,7 +15,7 @@ import sys
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
 from iartec_jax import compile_cache  # noqa: E402
-from iartec_jax.cli import classify, mission, plan, sim, soil, tune, visual  # noqa: E402
+from iartec_jax.cli import camera, classify, mission, plan, sim, soil, tune  # noqa: E402
 from iartec_jax.cli.common import CLIError, Progress, emit_json  # noqa: E402
 
 
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     soil.add_parser(sub)
     sim.add_parser(sub)
     classify.add_parser(sub)
-    visual.add_camera_parser(sub)
+    camera.add_camera_parser(sub)
     plan.add_parser(sub)
     tune.add_parser(sub)
     return p

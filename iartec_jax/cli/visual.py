@@ -1,18 +1,18 @@
-"""`iartec classify visual …` and `iartec camera …`: the visual terrain classifier and camera
-calibration (parse, call, print, plot)."""
+"""`iartec classify visual …`: the visual terrain classifier (parse, call, print, plot); the camera
+commands are `cli.camera`'s."""
 from __future__ import annotations
 
 import sys
 import time
 from pathlib import Path
 
-from iartec_jax.cli.common import CLIError, Progress, check_output_folders, check_outputs, plural
+from iartec_jax.cli.common import CLIError, Progress, check_output_folders, plural, write_png
 
 
 def add_classify_parser(s) -> None:
     """`classify visual` under the `classify` sub-command group `s`."""
     v = s.add_parser("visual", help="classify terrain in camera images (dataset: DATA/<class>/<images>)")
-    c = v.add_subparsers(dest="visual_cmd", required=True, metavar="{train,eval,segment,eval-seg,mosaic}")
+    c = v.add_subparsers(dest="visual_cmd", required=True, metavar="{train,eval,segment,eval-seg,mosaic,novelty}")
     tr = c.add_parser("train", help="train on augmented views of the photographs → MODEL.npz + MODEL.json")
     tr.add_argument("data", metavar="DATA", help="folder of <class>/<image files>")
     tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json)")
@@ -26,6 +26,9 @@ def add_classify_parser(s) -> None:
                     help="extra views per photograph that straddle a boundary with another class, labelled by "
                          "their centre (sharper mixed-terrain segmentation; default views/4, 0 = none)")
     tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--reject", type=float, default=0.95, metavar="Q",
+                    help="store a reject option for unknown terrain accepting a share Q in (0, 1) of known views of "
+                         "new photographs (default 0.95; 0: none; `novelty` measures it)")
     tr.add_argument("--json", action="store_true", help="print a one-line JSON summary last")
     tr.set_defaults(func=cmd_train)
     ev = c.add_parser("eval", help="classify the tiles of every image of a dataset folder: accuracy, recall, confusion")
@@ -61,28 +64,18 @@ def add_classify_parser(s) -> None:
     mo.add_argument("--out", required=True, help="folder: images/NNN.png and masks/NNN.png")
     mo.add_argument("--json", action="store_true")
     mo.set_defaults(func=cmd_mosaic)
-
-
-def add_camera_parser(sub) -> None:
-    p = sub.add_parser("camera", help="camera model: a checkerboard to print, calibration from its photographs")
-    s = p.add_subparsers(dest="camera_cmd", required=True, metavar="{board,calibrate}")
-    b = s.add_parser("board", help="write a printable checkerboard PNG (and optionally rendered photographs of it)")
-    b.add_argument("--out", required=True, metavar="PNG", help="the board image to print")
-    b.add_argument("--pattern", default="9x6", help="board size in squares, COLSxROWS (default 9x6: 8x5 inner corners)")
-    b.add_argument("--px", type=int, default=80, help="pixels per square (default 80)")
-    b.add_argument("--views", metavar="DIR", help="also render photographs of the board into DIR (created), taken "
-                   "by a 640×480 camera with fx = fy = 600 px, cx = 320, cy = 240 px: a dry run of calibrate")
-    b.add_argument("--n", type=int, default=12, help="number of rendered photographs (default 12)")
-    b.add_argument("--json", action="store_true")
-    b.set_defaults(func=cmd_board)
-    c = s.add_parser("calibrate", help="intrinsics and distortion from checkerboard images (OpenCV) → JSON")
-    c.add_argument("images", nargs="+", metavar="IMAGE", help="image files, or one folder of them")
-    c.add_argument("--out", required=True, metavar="JSON", help="the calibration (format iartec-camera/1: K, dist, "
-                   "image size, board, reprojection errors)")
-    c.add_argument("--pattern", default="9x6", help="board size in squares, COLSxROWS (default 9x6: 8x5 inner corners)")
-    c.add_argument("--square", type=float, default=0.035, help="square side [m] (default 0.035)")
-    c.add_argument("--json", action="store_true")
-    c.set_defaults(func=cmd_calibrate)
+    nv = c.add_parser("novelty", help="unknown-terrain detection, measured: each class left out of the vocabularies "
+                                      "and the training in turn (photo-grouped folds): its views rejected vs known ones")
+    nv.add_argument("data", metavar="DATA", help="folder of <class>/<image files> (at least 3 classes)")
+    nv.add_argument("--pipeline", choices=("fused", "thesis", "texture"), default="fused", help="features (default fused)")
+    nv.add_argument("--views", type=int, default=12, help="augmented views per photograph (default 12)")
+    nv.add_argument("--size", type=int, default=448, help="view size [px] (default 448)")
+    nv.add_argument("--quantile", type=float, default=0.95,
+                    help="share of known views of new photographs to accept, in (0, 1) (default 0.95)")
+    nv.add_argument("--folds", type=int, default=5, help="photo-grouped folds (default 5)")
+    nv.add_argument("--seed", type=int, default=0)
+    nv.add_argument("--json", action="store_true")
+    nv.set_defaults(func=cmd_novelty)
 
 
 def _photos(data):
@@ -102,6 +95,8 @@ def cmd_train(args) -> dict:
             raise CLIError(f"{flag} must be ≥ {lo}{' px' if flag == '--size' else ''} (got {v})")
     if args.boundary is None:
         args.boundary = args.views // 4
+    if not 0.0 <= args.reject < 1.0:                        # NaN fails too
+        raise CLIError(f"--reject must be 0 (none) or within (0, 1), got {args.reject:g}")
     photos, classes = _photos(args.data)
     if len(classes) < 2:
         raise CLIError(f"{args.data}: need at least 2 class folders, found {len(classes)}")
@@ -121,7 +116,8 @@ def cmd_train(args) -> dict:
         prog.update(at[stage] + done, f"{name} ({done}/{total} photos)" if stage in (0, 2) else name)
 
     try:
-        m, info = train.fit_photos(spec, photos, classes, args.views, args.boundary, args.seed, progress=report)
+        m, info = train.fit_photos(spec, photos, classes, args.views, args.boundary, args.seed, progress=report,
+                                   reject=args.reject or None)
     except (ValueError, views.ImageError) as e:
         raise CLIError(str(e)) from None
     finally:
@@ -133,26 +129,40 @@ def cmd_train(args) -> dict:
                                       train_time_s=t, training_accuracy=acc))
     print(f"classes {', '.join(classes)}; {args.pipeline} pipeline; C {m.params['C']}; training accuracy "
           f"{100 * acc:.1f} % ({t:.1f} s) → {npz}, {js}")
+    if m.novelty is not None:
+        print(f"reject option: novelty score threshold {m.novelty.threshold:.4g} (rejects ≈ "
+              f"{100 * (1 - m.novelty.quantile):.0f} % of known views of new photographs; `eval` reports the unknown share)")
+    elif info.reject_note:
+        print(f"no reject option: {info.reject_note}", file=sys.stderr)
+    reject = None if m.novelty is None else dict(threshold=m.novelty.threshold, quantile=m.novelty.quantile)
     return dict(model=str(js), classes=classes, params=m.params, training_accuracy=acc, n_views=info.n_views,
-                train_time_s=t)
+                train_time_s=t, reject=reject)
 
 
 def cmd_eval(args) -> dict:
 
     from iartec_jax.classify import report
-    from iartec_jax.vision import model, terrain
+    from iartec_jax.vision import model, terrain, unknown
 
     try:
         m = model.load(args.model)
     except model.ModelError as e:
         raise CLIError(str(e)) from None
     photos, classes = _photos(args.data)
-    unknown = [c for c in classes if c not in m.classes]
-    if unknown:
-        raise CLIError(f"{args.data}: class folder(s) {', '.join(unknown)} unknown to the model "
-                       f"(model classes: {', '.join(m.classes)})")
+    new = [c for c in classes if c not in m.classes]
+    if new and m.novelty is None:
+        raise CLIError(f"{args.data}: class folder(s) {', '.join(new)} unknown to the model "
+                       f"(model classes: {', '.join(m.classes)}; a model with a reject option scores them as new "
+                       f"terrain)")
+    known = [ph for ph in photos if ph.label in m.classes]
+    if not known:
+        raise CLIError(f"{args.data}: no class folder of the model's ({', '.join(m.classes)})")
     prog = Progress("images", len(photos))
-    met = terrain.evaluate_photos(m, photos, progress=lambda i, n: prog.update(i))
+    met = terrain.evaluate_photos(m, known, progress=lambda i, n: prog.update(i))
+    new_share = None
+    if new:
+        new_share = unknown.unknown_share(m, [ph for ph in photos if ph.label not in m.classes],
+                                          progress=lambda i, n: prog.update(len(known) + i))
     prog.close()
     n_tiles = met["n_tiles"]
     if args.confusion:
@@ -161,8 +171,11 @@ def cmd_eval(args) -> dict:
     print(report.summary_text(met))
     print(f"{plural(n_tiles, 'tile')} of {m.spec.size} px from {plural(len(photos), 'image')}, "
           f"{met['ms_per_tile']:.1f} ms per tile")
-    return {k: met[k] for k in ("accuracy", "balanced_accuracy", "recall", "precision", "confusion", "classes",
-                                "n_windows", "n_images", "ms_per_tile")}
+    if new:
+        print(f"new terrain ({', '.join(new)}): {100 * new_share:.1f} % of its tiles called unknown")
+    keys = ("accuracy", "balanced_accuracy", "recall", "precision", "confusion", "classes", "n_windows", "n_images",
+            "ms_per_tile", "unknown_share", "unknown_share_per_class")
+    return {k: met[k] for k in keys if k in met} | (dict(new_classes=new, new_unknown_share=new_share) if new else {})
 
 
 def _model(path):
@@ -172,17 +185,6 @@ def _model(path):
         return model.load(path)
     except model.ModelError as e:
         raise CLIError(str(e)) from None
-
-
-def _write_png(path, arr) -> None:
-    import cv2
-
-    from iartec_jax.io import atomic_write_bytes
-
-    ok, buf = cv2.imencode(".png", arr)
-    if not ok:
-        raise CLIError(f"{path}: cannot encode PNG")
-    atomic_write_bytes(path, buf.tobytes())
 
 
 def cmd_segment(args) -> dict:
@@ -198,9 +200,9 @@ def cmd_segment(args) -> dict:
     t0 = time.perf_counter()
     labels, _ = segment.segment(m, img, args.stride, refine=not args.no_refine)
     t = time.perf_counter() - t0
-    _write_png(args.out, labels)
+    write_png(args.out, labels)
     if args.overlay:
-        _write_png(args.overlay, segment.overlay(img, labels, m.classes))
+        write_png(args.overlay, segment.overlay(img, labels, m.classes))
     share = {c: float(np.mean(labels == i)) for i, c in enumerate(m.classes)}
     print(", ".join(f"{c} {100 * v:.1f} %" for c, v in share.items()) + f" ({t:.1f} s) → {args.out}")
     return dict(out=args.out, share=share, seconds=t, classes=m.classes)
@@ -262,86 +264,42 @@ def cmd_mosaic(args) -> dict:
     out = Path(args.out)
     for k in range(args.n):
         img, mask = segment.mosaic(photos, classes, (args.size, args.size), args.regions, args.seed + k, args.view_size)
-        _write_png(out / "images" / f"{k:03d}.png", (img[..., ::-1] * 255).round().astype(np.uint8))
-        _write_png(out / "masks" / f"{k:03d}.png", mask)
+        write_png(out / "images" / f"{k:03d}.png", (img[..., ::-1] * 255).round().astype(np.uint8))
+        write_png(out / "masks" / f"{k:03d}.png", mask)
     print(f"{plural(args.n, 'mosaic')} of {', '.join(classes)} → {out}/images, {out}/masks (pixel value = class index)")
     return dict(n=args.n, classes=classes, out=str(out))
 
 
-def _pattern(text: str):
+def cmd_novelty(args) -> dict:
+    from iartec_jax.vision import terrain, unknown, views
+
+    if not 0.0 < args.quantile < 1.0:                       # NaN fails too
+        raise CLIError(f"--quantile must be within (0, 1), got {args.quantile:g}")
+    for flag, v, lo in (("--views", args.views, 1), ("--size", args.size, 48), ("--folds", args.folds, 2)):
+        if v < lo:
+            raise CLIError(f"{flag} must be ≥ {lo}{' px' if flag == '--size' else ''} (got {v})")
+    photos, classes = _photos(args.data)
+    if len(classes) < 3:
+        raise CLIError(f"{args.data}: leaving a class out needs at least 3 class folders, found {len(classes)}")
+    spec = dict(thesis=terrain.VisualSpec.thesis, texture=terrain.VisualSpec.textured,
+                fused=terrain.VisualSpec)[args.pipeline](size=args.size)
+    prog = Progress("photos (2 passes per class left out)", 2 * len(photos) * len(classes))
+    t0 = time.perf_counter()
     try:
-        cols, rows = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise CLIError(f"--pattern: expected COLSxROWS squares such as 9x6, got {text!r}") from None
-    if cols < 3 or rows < 3:
-        raise CLIError(f"--pattern needs at least 3x3 squares (got {text})")
-    return cols, rows
-
-
-def cmd_board(args) -> dict:
-    import numpy as np
-
-    from iartec_jax.vision import calibrate, camera
-
-    cols, rows = _pattern(args.pattern)
-    if not 8 <= args.px <= 1000:
-        raise CLIError(f"--px must lie in [8, 1000] pixels per square (got {args.px})")
-    if args.n < 3:
-        raise CLIError(f"--n must be ≥ 3 (calibration needs 3 views; got {args.n})")
-    check_outputs(out=args.out)
-    if args.views is not None:
-        d = Path(args.views)
-        if d.exists() and (not d.is_dir() or any(d.iterdir())):
-            raise CLIError(f"--views {d}: exists and is not an empty folder")
-        if not d.parent.exists():
-            raise CLIError(f"--views {d}: folder {d.parent} does not exist")
-    img = calibrate.board_image((cols, rows), args.px)
-    _write_png(args.out, img)
-    out = dict(out=args.out, pattern=[cols, rows], px=args.px)
-    print(f"{cols}×{rows}-square board ({cols - 1}×{rows - 1} inner corners), {args.px} px per square → {args.out}: "
-          "print it flat and measure a square's side for --square")
-    if args.views is not None:
-        K = camera.intrinsics(600.0, 600.0, 320.0, 240.0)
-        ims, _ = calibrate.render_views(np.asarray(K), n_views=args.n, squares=(cols, rows), seed=0, noise=0.01)
-        d = Path(args.views)
-        d.mkdir(exist_ok=True)
-        for i, im in enumerate(ims):
-            _write_png(d / f"view_{i:02d}.png", np.clip(np.round(im * 255), 0, 255).astype(np.uint8))
-        print(f"{plural(len(ims), 'rendered photograph')} (fx = fy = 600, cx = 320, cy = 240 px; squares 0.035 m) → {d}/")
-        out.update(views=str(d), n_views=len(ims))
-    return out
-
-
-def cmd_calibrate(args) -> dict:
-    import numpy as np
-
-    from iartec_jax.vision import calibrate, views
-
-    cols, rows = _pattern(args.pattern)
-    if not args.square > 0:
-        raise CLIError(f"--square must be a positive size [m] (got {args.square:g})")
-    check_outputs(out=args.out)
-    files = args.images
-    if len(files) == 1 and Path(files[0]).is_dir():
-        folder = files[0]
-        files = sorted(str(p) for p in Path(folder).iterdir() if p.suffix.lower() in views.EXTS)
-        if not files:
-            raise CLIError(f"{folder}: no images ({', '.join(views.EXTS)})")
-    try:
-        imgs = [views.read_image(f).mean(2) for f in files]
-        res = calibrate.calibrate(np.stack(imgs) if len({i.shape for i in imgs}) == 1 else imgs, (cols, rows),
-                                  args.square, names=files)
-    except (views.ImageError, calibrate.CalibrationError) as e:
+        r = unknown.leave_class_out(spec, photos, classes, args.views, args.quantile, args.folds, args.seed,
+                                    progress=lambda i, n: prog.update(i))
+    except (ValueError, views.ImageError) as e:
         raise CLIError(str(e)) from None
-    K = res["K"]
-    print(f"{len(res['used'])} of {len(files)} images used; mean reprojection error {res['mean_error']:.3f} px "
-          f"(RMS {res['rms']:.3f} px)")
-    print(f"fx {K[0, 0]:.2f}  fy {K[1, 1]:.2f}  cx {K[0, 2]:.2f}  cy {K[1, 2]:.2f}  skew {K[0, 1]:.3f} px; "
-          f"distortion {np.round(res['dist'], 5).tolist()}")
-    if res["skipped"]:
-        print(f"no board found in: {', '.join(res['skipped'])}")
-    calibrate.save_calibration(args.out, res, (imgs[res["used"][0]].shape[1], imgs[res["used"][0]].shape[0]),
-                               (cols, rows), args.square, names=files)
-    print(f"→ {args.out}")
-    return dict(out=args.out, K=K.tolist(), dist=res["dist"].tolist(), mean_error_px=res["mean_error"], rms_px=res["rms"],
-                used=[files[i] for i in res["used"]], skipped=res["skipped"])
+    finally:
+        prog.close()
+    print(f"unknown terrain (score above the {args.quantile:g} quantile of known views of unseen photographs), each "
+          f"class left out of the vocabularies and the training in turn, {args.folds} photo-grouped folds, "
+          f"{args.pipeline} pipeline, {plural(args.views, 'view')} per photograph:")
+    print(f"{'left out':14s} {'its views rejected':>20s} {'known views rejected':>22s} {'AUROC':>7s}")
+    for name, v in r["per_class"].items():
+        print(f"{name:14s} {100 * v['true_unknown']:19.1f} % {100 * v['false_unknown']:21.1f} % {v['auroc']:7.3f}")
+    print(f"{'mean':14s} {100 * r['mean_true_unknown']:19.1f} % {100 * r['mean_false_unknown']:21.1f} % "
+          f"{r['mean_auroc']:7.3f}")
+    print("(AUROC: the chance that a view of the left-out class scores above a known one; 0.5 = chance)")
+    return dict(r, classes=list(classes), n_photos=len(photos), n_views=len(photos) * args.views,
+                pipeline=args.pipeline, time_s=time.perf_counter() - t0)

@@ -1,9 +1,10 @@
 """The long-range (visual) terrain classifier (thesis ch. 6, §7.10): U-SURF descriptors and the
 fast-Hessian detector, bag of words, the pinhole camera and its calibration, augmented training
-views, the homogeneous classifier and mixed-terrain segmentation with boundary refinement. Uses
+views, the homogeneous classifier (with a reject option for unknown terrain) and mixed-terrain
+segmentation with boundary refinement. Uses
 `classify` (its SVM)."""
 from iartec_jax.vision import (bow, calibrate, camera, hessian, model, refine, segment, surf, terrain, texture, train,
-                               views)
+                               unknown, views)
 from iartec_jax.vision.calibrate import CalibrationError, load_calibration
 from iartec_jax.vision.camera import Camera, intrinsics, look_from, project, to_ground
 from iartec_jax.vision.terrain import VisualModel, VisualSpec

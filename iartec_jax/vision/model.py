@@ -1,6 +1,8 @@
-"""Visual classifier models on disk: arrays in MODEL.npz (vocabularies, normalisation, SVM weights),
-the rest in MODEL.json (format tag, pipeline spec, classes, chosen C). No pickle; both files
-written atomically, the JSON last."""
+"""Visual classifier models on disk: arrays in MODEL.npz (vocabularies, normalisation, SVM weights,
+the reject option's density where the model has one), the rest in MODEL.json (format tag,
+pipeline spec, classes, chosen C, `reject`: its threshold and quantile or null; a file without the
+field, as every one before it, has none). No pickle; both files written atomically, the JSON
+last."""
 from __future__ import annotations
 
 import dataclasses
@@ -9,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.classify import nodes, svm
-from iartec_jax.classify.model import paths, read, require, write
+from iartec_jax.classify.model import paths, read, read_reject, reject_arrays, require, write
 from iartec_jax.vision import terrain
 
 FORMAT = "iartec-visual-model/1"
@@ -24,8 +26,10 @@ def save(model: terrain.VisualModel, path, extra: dict | None = None):
     arrays = {f"vocab_{i}": np.asarray(v) for i, v in enumerate(model.vocabs)}
     arrays.update(norm_mean=np.asarray(model.norm.mean), norm_scale=np.asarray(model.norm.scale),
                   w=np.asarray(model.estimator.model_.w), b=np.asarray(model.estimator.model_.b))
+    rej_arrays, reject = reject_arrays(model.novelty)
+    arrays.update(rej_arrays)
     meta = dict(format=FORMAT, spec=dataclasses.asdict(model.spec), classes=list(model.classes), params=model.params,
-                multi_class=model.estimator.multi_class, n_vocabs=len(model.vocabs), **(extra or {}))
+                multi_class=model.estimator.multi_class, n_vocabs=len(model.vocabs), reject=reject, **(extra or {}))
     return write(path, arrays, meta)
 
 
@@ -46,4 +50,4 @@ def load(path) -> terrain.VisualModel:
                                      meta["params"].get("C", 1.0))
     norm = nodes.Normalization(jnp.asarray(arr["norm_mean"]), jnp.asarray(arr["norm_scale"]))
     return terrain.VisualModel(spec, list(meta["classes"]), [arr[f"vocab_{i}"] for i in range(meta["n_vocabs"])],
-                               norm, est, dict(meta["params"]))
+                               norm, est, dict(meta["params"]), read_reject(meta, arr, path, ModelError))

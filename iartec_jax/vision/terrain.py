@@ -140,7 +140,8 @@ def features(spec: VisualSpec, vocabs, views, descs=None) -> np.ndarray:
 
 @dataclass
 class VisualModel:
-    """A trained visual classifier: spec, class names, vocabularies, normalisation, linear SVM."""
+    """A trained visual classifier: spec, class names, vocabularies, normalisation, linear SVM, and
+    optionally a reject option for unknown terrain (`vision.unknown`)."""
 
     spec: VisualSpec
     classes: list
@@ -148,6 +149,7 @@ class VisualModel:
     norm: nodes.Normalization
     estimator: svm.LinearSVM
     params: dict = field(default_factory=dict)
+    novelty: object = None                  # the reject option (classify.novelty.Novelty) or None
 
 
 #: the stages of `fit`, in order (its progress callback receives each name as it starts)
@@ -206,24 +208,35 @@ def predict(model: VisualModel, views) -> np.ndarray:
 
 def evaluate_photos(model: VisualModel, photos, progress=None) -> dict:
     """Classify every photo (views.Photo with a label the model knows) cut into tiles of the
-    model's window size; returns validate.metrics of the tiles plus n_tiles, n_images and
-    ms_per_tile (classification time only). `progress(i, n)` after each photo. One photo's
-    tiles are held at a time."""
+    model's window size; returns validate.metrics of the tiles plus n_tiles, n_images,
+    ms_per_tile (classification time only), and with a reject option unknown_share and
+    unknown_share_per_class (the share of tiles it calls unknown terrain, all and per class).
+    `progress(i, n)` after each photo. One photo's tiles are held at a time."""
     import time
 
     from iartec_jax.classify import validate
     from iartec_jax.vision import views
 
-    y, pred, t_cls, n_tiles = [], [], 0.0, 0
+    y, pred, unknown, t_cls, n_tiles = [], [], [], 0.0, 0
     for i, ph in enumerate(photos):
         T = views.tiles(ph.image, model.spec.size)
         t0 = time.perf_counter()
-        pred += list(predict(model, T))
+        F = features(model.spec, model.vocabs, T)
+        pred += list(predict_features(model, F))
         t_cls += time.perf_counter() - t0
+        if model.novelty is not None:
+            from iartec_jax.classify import novelty
+
+            unknown += list(np.asarray(novelty.is_unknown(model.novelty, F)))
         n_tiles += len(T)
         y += [model.classes.index(ph.label)] * len(T)
         if progress:
             progress(i + 1, len(photos))
     met = validate.metrics(np.array(y), np.array(pred), len(model.classes), model.classes)
     met.update(n_tiles=n_tiles, n_images=len(photos), ms_per_tile=1e3 * t_cls / max(n_tiles, 1))
+    if model.novelty is not None:
+        unknown, y = np.asarray(unknown, bool), np.asarray(y)
+        met["unknown_share"] = float(np.mean(unknown)) if n_tiles else 0.0
+        met["unknown_share_per_class"] = {c: float(np.mean(unknown[y == k])) if np.any(y == k) else None
+                                          for k, c in enumerate(model.classes)}
     return met

@@ -18,6 +18,7 @@ in [0, 1]; sizes in pixels.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
@@ -30,13 +31,15 @@ STAGES = ("vocabulary views", "vocabularies", "features", "choosing C", "final S
 
 class TrainInfo(NamedTuple):
     """What a streamed training saw: views used for the classifier (plain + boundary), plain views,
-    photos, the training accuracy on the plain views, and the views cut for the vocabulary."""
+    photos, the training accuracy on the plain views, the views cut for the vocabulary, and why no
+    reject option was fitted where one was asked for ("" otherwise)."""
 
     n_views: int
     n_plain: int
     n_photos: int
     training_accuracy: float
     n_vocab_views: int
+    reject_note: str = ""
 
 
 class Reservoir:
@@ -64,55 +67,80 @@ def _rng(seed: int, stage: int, i: int):
     return np.random.default_rng([seed, stage, i])
 
 
-def fit_photos(spec: terrain.VisualSpec, photos, classes, n_views: int, boundary: int = 0, seed: int = 0,
-               vocab_views: int = 2, pool: int = 12, block: int = 64, progress=None):
-    """Train the visual classifier on photos (views.Photo, labels in `classes`) in bounded memory
-    (see the module docstring). Returns (VisualModel, TrainInfo). `progress(stage, name, done,
-    total)`: per photo in the two passes, once as each later stage starts."""
+def vocabulary_pass(spec: terrain.VisualSpec, photos, classes, seed: int = 0, vocab_views: int = 2, pool: int = 12,
+                    block: int = 64, progress=None):
+    """Passes 1–2 of the module docstring: (vocabularies, per-class pools of views (Reservoir),
+    number of views cut). `progress(i, n)` before each photo."""
     step = progress or (lambda *a: None)
-    cls = {c: k for k, c in enumerate(classes)}
     size = spec.size
     samples = [Reservoir(spec.vocab_sample, _rng(seed, 9, s)) for s in range(len(spec.scales))]
-    pools = {c: Reservoir(pool, _rng(seed, 8, k)) for c, k in cls.items()}
+    pools = {c: Reservoir(pool, _rng(seed, 8, k)) for k, c in enumerate(classes)}
     n_vocab = 0
     for i, ph in enumerate(photos):
-        step(0, STAGES[0], i, len(photos))
+        step(i, len(photos))
         img, rng = ph.image, _rng(seed, 0, i)
         V = np.stack([views.random_view(img, size, rng) for _ in range(vocab_views)])
         for r, D in zip(samples, terrain.descriptors_of(spec, V, batch=block)):
             r.add(D.reshape(-1, D.shape[-1]))
         pools[ph.label].add(V)
         n_vocab += len(V)
-    step(1, STAGES[1], 0, 1)
-    vocabs = terrain.vocabularies_of_samples(spec, [r.rows for r in samples], seed)
+    return terrain.vocabularies_of_samples(spec, [r.rows for r in samples], seed), pools, n_vocab
 
-    rows, ys, groups, plain = [], [], [], []
-    buf, meta = [], []
+
+def feature_pass(spec: terrain.VisualSpec, vocabs, photos, classes, n_views: int, boundary: int = 0, pools=None,
+                 seed: int = 0, block: int = 64, progress=None):
+    """Pass 3 of the module docstring: (F (n, D) feature rows, y (n,) class indices in `classes`,
+    groups (n,) the photo's position, plain (n,) False for boundary views) of each photo's
+    `n_views` augmented views and `boundary` boundary views (with a view from `pools` of another
+    class; none without pools). `progress(i, n)` before each photo."""
+    step = progress or (lambda *a: None)
+    cls = {c: k for k, c in enumerate(classes)}
+    rows, meta, buf = [], [], []
 
     def flush():
         if buf:
             rows.append(terrain.features(spec, vocabs, np.concatenate(buf)))
-            for y, g, p in meta:
-                ys.append(y)
-                groups.append(g)
-                plain.append(p)
             buf.clear()
-            meta.clear()
 
     for i, ph in enumerate(photos):
-        step(2, STAGES[2], i, len(photos))
+        step(i, len(photos))
         img, rng = ph.image, _rng(seed, 1, i)
-        V = [views.random_view(img, size, rng) for _ in range(n_views)]
-        others = [v for c, r in pools.items() if c != ph.label and r.rows is not None for v in r.rows]
+        V = [views.random_view(img, spec.size, rng) for _ in range(n_views)]
+        others = [v for c, r in (pools or {}).items() if c != ph.label and r.rows is not None for v in r.rows]
         nb = boundary if others else 0
         for _ in range(nb):
-            V.append(views.straddle(views.random_view(img, size, rng), others[int(rng.integers(len(others)))], rng))
+            V.append(views.straddle(views.random_view(img, spec.size, rng), others[int(rng.integers(len(others)))], rng))
         buf.append(np.stack(V))
         meta += [(cls[ph.label], i, k < n_views) for k in range(len(V))]
         if sum(len(b) for b in buf) >= block:
             flush()
     flush()
-    F, y, g, plain = np.concatenate(rows), np.asarray(ys), np.asarray(groups), np.asarray(plain)
+    y, g, plain = (np.asarray(c) for c in zip(*meta))
+    return np.concatenate(rows), y, g, plain.astype(bool)
+
+
+def fit_photos(spec: terrain.VisualSpec, photos, classes, n_views: int, boundary: int = 0, seed: int = 0,
+               vocab_views: int = 2, pool: int = 12, block: int = 64, progress=None, reject: float | None = None):
+    """Train the visual classifier on photos (views.Photo, labels in `classes`) in bounded memory
+    (see the module docstring). With `reject` = q, the model also carries a reject option
+    (`classify.novelty` on the plain views' features, its threshold the q-quantile of
+    out-of-photo scores; `vision.unknown`), or none where the photos cannot calibrate one (a class
+    with a single photograph). Returns (VisualModel, TrainInfo). `progress(stage, name, done,
+    total)`: per photo in the two passes, once as each later stage starts."""
+    step = progress or (lambda *a: None)
+    vocabs, pools, n_vocab = vocabulary_pass(spec, photos, classes, seed, vocab_views, pool, block,
+                                             lambda i, n: step(0, STAGES[0], i, n))
+    step(1, STAGES[1], 0, 1)
+    F, y, g, plain = feature_pass(spec, vocabs, photos, classes, n_views, boundary, pools, seed, block,
+                                  lambda i, n: step(2, STAGES[2], i, n))
     model = terrain.fit_features(spec, F, y, classes, vocabs, seed, g, lambda k, name: step(k, name, 0, 1))
+    note = ""
+    if reject is not None:
+        from iartec_jax.classify import novelty
+
+        try:
+            model = dataclasses.replace(model, novelty=novelty.fit(F, y, g, reject, mask=plain))
+        except ValueError as e:
+            note = str(e)
     acc = float(np.mean(terrain.predict_features(model, F[plain]) == y[plain]))
-    return model, TrainInfo(len(y), int(plain.sum()), len(photos), acc, n_vocab)
+    return model, TrainInfo(len(y), int(plain.sum()), len(photos), acc, n_vocab, note)

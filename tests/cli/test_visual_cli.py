@@ -1,5 +1,6 @@
 """`iartec classify visual train|eval` and `iartec camera calibrate` end to end on small synthetic
 folders; bad input exits 2 with one clear line."""
+import dataclasses
 import json
 
 import cv2
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from iartec_jax.cli.main import main
-from iartec_jax.vision import calibrate, camera
+from iartec_jax.vision import calibrate, camera, model
 
 
 def last_json(capsys):
@@ -40,9 +41,19 @@ def test_visual_train_and_eval(tmp_path, capsys, pipeline):
     e = last_json(capsys)
     assert e["accuracy"] >= 0.8 and set(e["recall"]) == {"grass", "sand"} and e["n_images"] == 4
     assert (tmp_path / "c.png").exists()
+    # a class folder the model lacks: new terrain, scored by the model's reject option (stored by
+    # default); a model without one refuses it
+    assert s["reject"]["quantile"] == 0.95
     (new / "mud").mkdir()
-    cv2.imwrite(str(new / "mud" / "m.png"), np.zeros((64, 64), np.uint8))
-    assert main(["classify", "visual", "eval", str(tmp_path / "vm"), str(new)]) == 2
+    cv2.imwrite(str(new / "mud" / "m.png"), np.full((200, 200), 40, np.uint8))
+    assert main(["classify", "visual", "eval", str(tmp_path / "vm"), str(new), "--json"]) == 0
+    e2 = last_json(capsys)
+    assert e2["new_classes"] == ["mud"] and 0.0 <= e2["new_unknown_share"] <= 1.0
+    assert e2["accuracy"] == e["accuracy"] and 0.0 <= e2["unknown_share"] <= 1.0
+    assert set(e2["unknown_share_per_class"]) == {"grass", "sand"}
+    m = model.load(tmp_path / "vm")
+    model.save(dataclasses.replace(m, novelty=None), tmp_path / "plain")
+    assert main(["classify", "visual", "eval", str(tmp_path / "plain"), str(new)]) == 2
     assert "mud" in capsys.readouterr().err
 
 
