@@ -169,7 +169,7 @@ def cmd_eval(args) -> dict:
         report.confusion_png(args.confusion, met["confusion"], met["classes"],
                              f"{Path(args.data).name}: accuracy {100 * met['accuracy']:.1f} %")
     print(report.summary_text(met))
-    print(f"{plural(n_tiles, 'tile')} of {m.spec.size} px from {plural(len(photos), 'image')}, "
+    print(f"{plural(n_tiles, 'tile')} of {m.spec.size} px from {plural(len(known), 'image')} of its classes, "
           f"{met['ms_per_tile']:.1f} ms per tile")
     if new:
         print(f"new terrain ({', '.join(new)}): {100 * new_share:.1f} % of its tiles called unknown")

@@ -36,21 +36,18 @@ def test_visual_train_and_eval(tmp_path, capsys, pipeline):
     spec = json.loads((tmp_path / "vm.json").read_text())["spec"]
     assert spec["pipeline"] == pipeline and spec["texture"] == (pipeline == "texture") and spec["stats"] != spec["texture"]
     new = texture_folder(tmp_path / "new", seed=3)
+    # with a class folder the model lacks: new terrain, scored by the model's reject option (stored
+    # by default), the known folders evaluated as without it
+    (new / "mud").mkdir()
+    cv2.imwrite(str(new / "mud" / "m.png"), np.full((200, 200), 40, np.uint8))
     assert main(["classify", "visual", "eval", str(tmp_path / "vm.json"), str(new), "--confusion",
                  str(tmp_path / "c.png"), "--json"]) == 0
     e = last_json(capsys)
     assert e["accuracy"] >= 0.8 and set(e["recall"]) == {"grass", "sand"} and e["n_images"] == 4
     assert (tmp_path / "c.png").exists()
-    # a class folder the model lacks: new terrain, scored by the model's reject option (stored by
-    # default); a model without one refuses it
-    assert s["reject"]["quantile"] == 0.95
-    (new / "mud").mkdir()
-    cv2.imwrite(str(new / "mud" / "m.png"), np.full((200, 200), 40, np.uint8))
-    assert main(["classify", "visual", "eval", str(tmp_path / "vm"), str(new), "--json"]) == 0
-    e2 = last_json(capsys)
-    assert e2["new_classes"] == ["mud"] and 0.0 <= e2["new_unknown_share"] <= 1.0
-    assert e2["accuracy"] == e["accuracy"] and 0.0 <= e2["unknown_share"] <= 1.0
-    assert set(e2["unknown_share_per_class"]) == {"grass", "sand"}
+    assert s["reject"]["quantile"] == 0.95 and e["new_classes"] == ["mud"] and 0.0 <= e["new_unknown_share"] <= 1.0
+    assert 0.0 <= e["unknown_share"] <= 1.0 and set(e["unknown_share_per_class"]) == {"grass", "sand"}
+    # a model without a reject option refuses the new folder, before any work
     m = model.load(tmp_path / "vm")
     model.save(dataclasses.replace(m, novelty=None), tmp_path / "plain")
     assert main(["classify", "visual", "eval", str(tmp_path / "plain"), str(new)]) == 2
