@@ -95,7 +95,7 @@ def test_a_stored_reject_option_round_trips_and_flags_a_new_material(photos, tmp
 
 def test_visual_novelty_cli(photos, tmp_path, capsys):
     data = _folder(tmp_path / "d", 4)          # 4 photos per class: 2 to calibrate on in each of 2 folds
-    argv = ["classify", "visual", "novelty", str(data), "--views", "2", "--size", "96", "--folds", "2"]
+    argv = ["classify", "visual", "novelty", str(data), "--views", "2", "--size", "96", "--folds", "2", "--pipeline", "thesis"]
     assert main([*argv, "--quantile", "1.5"]) == 2
     assert "--quantile must be within (0, 1)" in capsys.readouterr().err
     assert main([*argv, "--views", "0"]) == 2
@@ -109,6 +109,6 @@ def test_visual_novelty_cli(photos, tmp_path, capsys):
     assert main([*argv, "--json"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     s = json.loads(out[-1])
-    assert set(s["per_class"]) == set(CLASSES) and s["n_photos"] == 16 and s["n_views"] == 32
+    assert set(s["per_class"]) == set(CLASSES) and s["n_photos"] == 16 and s["n_views"] == 32 and s["pipeline"] == "thesis"
     assert 0.0 <= s["mean_false_unknown"] <= 1.0 and any(line.startswith("mean") for line in out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "two"]          # nothing written
