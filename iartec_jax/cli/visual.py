@@ -8,6 +8,9 @@ from pathlib import Path
 
 from iartec_jax.cli.common import CLIError, Progress, check_output_folders, plural, write_png
 
+#: the pipelines `vision.terrain.VisualSpec.named` builds (named here: importing vision takes seconds)
+PIPELINES = ("fused", "thesis", "texture")
+
 
 def add_classify_parser(s) -> None:
     """`classify visual` under the `classify` sub-command group `s`."""
@@ -16,7 +19,7 @@ def add_classify_parser(s) -> None:
     tr = c.add_parser("train", help="train on augmented views of the photographs → MODEL.npz + MODEL.json")
     tr.add_argument("data", metavar="DATA", help="folder of <class>/<image files>")
     tr.add_argument("--out", required=True, metavar="MODEL", help="model path (MODEL.npz and MODEL.json)")
-    tr.add_argument("--pipeline", choices=("fused", "thesis", "texture"), default="fused",
+    tr.add_argument("--pipeline", choices=PIPELINES, default="fused",
                     help="fused (words at two scales + colour + descriptor statistics; default), thesis (U-SURF "
                          "words) or texture (fused with spectral texture instead of descriptor statistics: better "
                          "on materials not trained on, worse across terrain boundaries)")
@@ -67,7 +70,7 @@ def add_classify_parser(s) -> None:
     nv = c.add_parser("novelty", help="unknown-terrain detection, measured: each class left out of the vocabularies "
                                       "and the training in turn (photo-grouped folds): its views rejected vs known ones")
     nv.add_argument("data", metavar="DATA", help="folder of <class>/<image files> (at least 3 classes)")
-    nv.add_argument("--pipeline", choices=("fused", "thesis", "texture"), default="fused", help="features (default fused)")
+    nv.add_argument("--pipeline", choices=PIPELINES, default="fused", help="features (default fused)")
     nv.add_argument("--views", type=int, default=12, help="augmented views per photograph (default 12)")
     nv.add_argument("--size", type=int, default=448, help="view size [px] (default 448)")
     nv.add_argument("--quantile", type=float, default=0.95,
@@ -103,8 +106,7 @@ def cmd_train(args) -> dict:
     out = Path(args.out)
     if not out.parent.exists():
         raise CLIError(f"{out.parent}: output folder does not exist")
-    spec = dict(thesis=terrain.VisualSpec.thesis, texture=terrain.VisualSpec.textured,
-                fused=terrain.VisualSpec)[args.pipeline](size=args.size)
+    spec = terrain.VisualSpec.named(args.pipeline, size=args.size)
     print(f"{plural(len(photos), 'photograph')}, {len(classes)} classes → {plural(args.views, 'view')} each of "
           f"{args.size} px…", file=sys.stderr)
     t0 = time.perf_counter()
@@ -281,8 +283,7 @@ def cmd_novelty(args) -> dict:
     photos, classes = _photos(args.data)
     if len(classes) < 3:
         raise CLIError(f"{args.data}: leaving a class out needs at least 3 class folders, found {len(classes)}")
-    spec = dict(thesis=terrain.VisualSpec.thesis, texture=terrain.VisualSpec.textured,
-                fused=terrain.VisualSpec)[args.pipeline](size=args.size)
+    spec = terrain.VisualSpec.named(args.pipeline, size=args.size)
     prog = Progress("photos (2 passes per class left out)", 2 * len(photos) * len(classes))
     t0 = time.perf_counter()
     try:

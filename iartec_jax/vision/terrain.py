@@ -63,6 +63,15 @@ class VisualSpec:
         statistics."""
         return VisualSpec(**(dict(pipeline="texture", stats=False, texture=True) | kw))
 
+    @staticmethod
+    def named(pipeline: str, **kw) -> "VisualSpec":
+        """The spec of a pipeline by name ("fused", the default; "thesis"; "texture"), with the
+        fields `kw` changed."""
+        make = {"fused": VisualSpec, "thesis": VisualSpec.thesis, "texture": VisualSpec.textured}
+        if pipeline not in make:
+            raise ValueError(f"unknown visual pipeline {pipeline!r} (known: {', '.join(make)})")
+        return make[pipeline](**kw)
+
 
 def colour_features(views) -> np.ndarray:
     """Colour statistics (N, 22): Lab L/a/b means and standard deviations (scaled to about unit
@@ -214,7 +223,7 @@ def evaluate_photos(model: VisualModel, photos, progress=None) -> dict:
     `progress(i, n)` after each photo. One photo's tiles are held at a time."""
     import time
 
-    from iartec_jax.classify import validate
+    from iartec_jax.classify import novelty, validate
     from iartec_jax.vision import views
 
     y, pred, unknown, t_cls, n_tiles = [], [], [], 0.0, 0
@@ -225,8 +234,6 @@ def evaluate_photos(model: VisualModel, photos, progress=None) -> dict:
         pred += list(predict_features(model, F))
         t_cls += time.perf_counter() - t0
         if model.novelty is not None:
-            from iartec_jax.classify import novelty
-
             unknown += list(np.asarray(novelty.is_unknown(model.novelty, F)))
         n_tiles += len(T)
         y += [model.classes.index(ph.label)] * len(T)
