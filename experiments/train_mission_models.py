@@ -5,6 +5,10 @@
   photograph of a folder `<class>/<image>` (default ../shared/data/textures) laid on flat ground at
   random poses, pans, texture scales, lighting, blur and noise; accuracy on photographs held out
   (half of each class's photographs) is measured first and recorded, then the model is refitted on all.
+  With --visual-reject Q (default 0.95; 0: none) it carries a reject option (`classify.novelty` on
+  the patches' features, threshold the Q-quantile of photo-grouped out-of-photo scores), so the
+  loop's remote map marks cells of a material it was not trained on ("seen unknown"); its rates on
+  held-out photographs and with each class left out in turn are measured first and recorded.
 - proprio.{npz,json} and feet/<leg>.{npz,json}: the default node chain (`classify.chain`), without
   the heading and temperature channels (`mission.practice.HISTORY_CHANNELS`), on the whole body's
   channels, and one per leg on that leg's channels in one-gait-cycle windows (`mission.feet`),
@@ -20,7 +24,7 @@
   visual and whole-body models from the defaults. The whole-body model never carries one (its
   density over 3800 features would be a 58 MB matrix).
 Usage: python experiments/train_mission_models.py [--photos DIR] [--out DIR] [--walks-per-class 12] [--seconds 30]
-       [--views-per-photo 8] [--reject Q] [--turn 0.5] [--skip-visual] [--skip-proprio] [--json]
+       [--views-per-photo 8] [--visual-reject 0.95] [--reject Q] [--turn 0.5] [--skip-visual] [--skip-proprio] [--json]
 """
 from __future__ import annotations
 
@@ -47,9 +51,13 @@ MISSION_RATE = 50.0
 FEET_C = (0.003, 0.03)
 
 
-def photo_patches(photo, n_views: int, rng, head=remote.HeadCamera(), cell: float = 0.25, per_view: int = 40):
+def photo_patches(photo, n_views: int, rng, head=remote.HeadCamera(), cell: float = 0.25, per_view: int = 40,
+                  survey_share: float = 0.25):
     """Cell patches (n, PATCH, PATCH, 3) of one photograph laid on flat ground, seen by the head
-    camera from random poses (height, heading, pan, tilt), texture sizes 0.7–1.5 m."""
+    camera from random poses (height, heading, pan; the survey tilt in `survey_share` of the views,
+    the normal tilt in the others), texture sizes 0.7–1.5 m. Per view `per_view` of the visible
+    cells are drawn with probability ∝ their confidence + 0.05: the near, well-resolved cells that
+    weigh most in the remote map are not outnumbered by the many far ones."""
     side = 8.0
     flat = SimpleNamespace(classes=np.zeros((16, 16), int), cell=side / 16, origin=(-side / 2, -side / 2))
     grid = NavGrid(origin=(-side / 2, -side / 2), cell=cell, shape=(int(side / cell),) * 2)
@@ -57,11 +65,13 @@ def photo_patches(photo, n_views: int, rng, head=remote.HeadCamera(), cell: floa
     for _ in range(n_views):
         ground, ext = textures.ground_image(flat, [photo], [rng.uniform(0.7, 1.5)], seed=int(rng.integers(1 << 30)))
         pose = (rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(0.2, 0.3))
-        cam = remote.head_camera(head, pose, rng.uniform(-np.pi, np.pi), float(rng.choice(head.pans)))
+        tilt = head.survey_tilt if rng.random() < survey_share else head.tilt
+        cam = remote.head_camera(head, pose, rng.uniform(-np.pi, np.pi), float(rng.choice(head.pans)), tilt)
         img = remote.render(cam, ground, ext, head.size, rng)
         P = remote.cell_patches(cam, img, grid, PATCH)
         if len(P.cells):
-            k = rng.choice(len(P.cells), min(per_view, len(P.cells)), replace=False)
+            w = P.confidence + 0.05
+            k = rng.choice(len(P.cells), min(per_view, len(P.cells)), replace=False, p=w / w.sum())
             out.append(P.patches[k])
     return np.concatenate(out) if out else np.zeros((0, PATCH, PATCH, 3), np.float32)
 
@@ -78,7 +88,8 @@ def visual_data(photos, classes, n_views, seed):
     return np.concatenate(X), np.asarray(y), np.asarray(g)
 
 
-def train_visual(photo_dir, out, n_views, seed=0) -> dict:
+def train_visual(photo_dir, out, n_views, seed=0, reject=0.95) -> dict:
+    from iartec_jax.classify import novelty
     from iartec_jax.vision import model as vmodel
 
     photos, classes = views.load_folder(photo_dir)
@@ -96,15 +107,56 @@ def train_visual(photo_dir, out, n_views, seed=0) -> dict:
     per = {c: float(np.mean(terrain.predict(m, X[te & (y == k)]) == k)) for k, c in enumerate(classes) if np.any(te & (y == k))}
     print(f"visual: held-out photographs, patch accuracy {100 * acc:.1f} % "
           f"({', '.join(f'{c} {100 * v:.0f} %' for c, v in per.items())}), {time.perf_counter() - t0:.0f} s", flush=True)
+    extra = {}
+    if reject:
+        extra = visual_reject(m, X, y, g, te, classes, reject, seed)
     m = terrain.fit(VISUAL_SPEC, X, y, classes, seed, groups=g)
+    if reject:
+        F = terrain.features(m.spec, m.vocabs, X)
+        m = dataclasses.replace(m, novelty=novelty.fit(F, y, g, reject, seed=seed))
     top = Path(photo_dir).resolve().parent
     prov = dict(trained_by="experiments/train_mission_models.py",
                 photos=[str(Path(p.path).relative_to(top) if Path(p.path).is_absolute() else p.path) for p in photos],
                 photo_licences="CC0 ground photographs; sources in the photo folder's README", n_patches=int(len(y)),
                 views_per_photo=n_views, seed=seed, held_out_accuracy=acc, held_out_per_class=per,
-                patch=PATCH, head=dataclasses.asdict(remote.HeadCamera()))
+                patch=PATCH, head=dataclasses.asdict(remote.HeadCamera()), **extra)
     vmodel.save(m, out / "visual", prov)
     return prov
+
+
+def visual_reject(m_half, X, y, g, te, classes, reject, seed) -> dict:
+    """The visual reject option measured on the head camera's cell patches, printed and returned:
+    (1) new photographs of known classes: the held-out model `m_half` (trained without the
+    patches `te`) with a reject option fitted on its training patches (threshold calibrated on
+    photo-grouped folds) — the share of the held-out photographs' patches it calls unknown;
+    (2) new materials: each class left out of the vocabularies, the density and the threshold in
+    turn (`novelty.leave_class_out`, photo-grouped) — the share of its patches called unknown and
+    that of the known classes' held-out photographs."""
+    from iartec_jax.classify import novelty
+
+    t0 = time.perf_counter()
+    nov = novelty.fit(terrain.features(m_half.spec, m_half.vocabs, X[~te]), y[~te], g[~te], reject, seed=seed)
+    unk = np.asarray(novelty.is_unknown(nov, terrain.features(m_half.spec, m_half.vocabs, X[te])))
+    yt = y[te]
+    new_photo = {c: float(np.mean(unk[yt == k])) for k, c in enumerate(classes) if np.any(yt == k)}
+    print(f"visual: held-out photographs of known classes called unknown {100 * np.mean(unk):.1f} % "
+          f"({', '.join(f'{c} {100 * v:.0f}' for c, v in new_photo.items())} %)", flush=True)
+    descs = terrain.descriptors_of(VISUAL_SPEC, X)
+
+    def features_of(c):
+        vocabs = terrain.vocabularies(VISUAL_SPEC, [D[y != c] for D in descs], seed)
+        return terrain.features(VISUAL_SPEC, vocabs, X, descs)
+
+    r = novelty.leave_class_out(None, y, g, list(classes), reject, seed=seed, features_of=features_of)
+    print(f"visual: held-out material called unknown {100 * r['mean_true_unknown']:.1f} % ("
+          + ", ".join(f"{c} {100 * v['true_unknown']:.0f}" for c, v in r["per_class"].items())
+          + f" %), known classes' held-out photographs {100 * r['mean_false_unknown']:.1f} %, AUROC {r['mean_auroc']:.3f}, "
+          f"{time.perf_counter() - t0:.0f} s", flush=True)
+    return dict(reject_quantile=reject, held_out_photos_unknown=float(np.mean(unk)),
+                held_out_photos_unknown_per_class=new_photo,
+                held_out_material=dict(true_unknown=r["mean_true_unknown"], false_unknown=r["mean_false_unknown"],
+                                       auroc=r["mean_auroc"],
+                                       per_class={c: v["true_unknown"] for c, v in r["per_class"].items()}))
 
 
 def _shrink(img, side: int = 256):
@@ -218,6 +270,10 @@ def _quantile(v):
     return q
 
 
+def _quantile_or_zero(v):
+    return 0.0 if v.strip() in ("0", "0.0") else _quantile(v)
+
+
 def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--photos", default=str(ROOT.parent / "shared" / "data" / "textures"))
@@ -227,6 +283,9 @@ def main(argv=None):
     ap.add_argument("--reject", type=_quantile, default=None,
                     help="give the per-leg models a reject option of this quantile (the share of known-terrain "
                          "windows it accepts, 0 < q < 1); default none (the shipped legs: 0.95, see the README)")
+    ap.add_argument("--visual-reject", type=_quantile_or_zero, default=0.95,
+                    help="the visual model's reject option: the quantile of known patches it accepts (0 < q < 1; "
+                         "0: none; default 0.95)")
     ap.add_argument("--turn", type=_at_least(0.0, float), default=0.5,
                     help="heading step of the practice paths per waypoint [rad] (mission.practice; default 0.5)")
     ap.add_argument("--skip-visual", action="store_true")
@@ -234,7 +293,7 @@ def main(argv=None):
     a, out = expargs.parse(ap, argv, str(ROOT / "iartec_jax" / "data" / "models"))
     res = {}
     if not a.skip_visual:
-        res["visual"] = train_visual(a.photos, out, a.views_per_photo)
+        res["visual"] = train_visual(a.photos, out, a.views_per_photo, reject=a.visual_reject)
     if not a.skip_proprio:
         res["proprio"] = train_proprio(out, a.walks_per_class, a.seconds, reject=a.reject, turn=a.turn)
     if a.json:

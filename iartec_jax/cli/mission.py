@@ -110,7 +110,7 @@ def _run(mission, args, report_dir, iartec=(False, True), random_missions=None):
     _print(summary)
     if report_dir is not None:
         page = report.write_report(report_dir, random_missions[0] if random_missions else mission, summary,
-                                   traces, mdl.visual.classes, cfg.min_weight)
+                                   traces, mdl.visual.classes, cfg.min_weight, cfg.max_unknown)
         summary["report"] = str(page)
         print(f"report → {page}")
     return summary
@@ -146,6 +146,8 @@ def _print(s):
     for i, r in enumerate(s["runs"]):
         fr = ", ".join(f"{k} {100 * v:.0f} %" for k, v in r["fraction_on"].items())
         extra = f", map accuracy {100 * r['map_accuracy']:.0f} %" if r.get("map_accuracy") is not None else ""
+        if r.get("cells_seen_unknown"):
+            extra += f", {r['cells_seen_unknown']} cells seen unknown terrain"
         if r.get("cells_felt_unknown"):
             extra += f", {r['cells_felt_unknown']} of {r['cells_felt']} felt cells unknown terrain"
         print(f"run {i} ({'with' if r['iartec'] else 'without'} iARTEC): {r['path_length_m']:.2f} m walked ({fr}), "

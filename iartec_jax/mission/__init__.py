@@ -9,7 +9,8 @@ from iartec_jax.mission.loop import LoopConfig, MissionRunError, RunTrace, run_b
 from iartec_jax.mission.metric import cell_lambda, embodied_costs, lambda_cost, learned_mtcn
 from iartec_jax.mission.models import Models, load_models
 from iartec_jax.mission.practice import HISTORY_CHANNELS, PracticeWalk, body_runs, leg_runs, practice_spec, practice_walks
-from iartec_jax.mission.remote import HeadCamera, RemoteMap, cell_patches, classify_patches, fuse, head_camera, render
+from iartec_jax.mission.remote import (HeadCamera, PatchClasses, RemoteMap, cell_patches, classify_patches, fuse, head_camera,
+                                       render, seen_unknown, unknown_share)
 from iartec_jax.mission.report import write_report
 from iartec_jax.mission.runner import run_mission, run_random, validate
 from iartec_jax.mission.scenario import (DEFAULT_MTCN, Mission, MissionError, default_mission, load_mission,

@@ -2,9 +2,11 @@
 
 Every `image_every` seconds of walking, for each run of a batch:
 1. remote acquisition (iARTEC on): the head camera scans (`remote.HeadCamera.pans`), the visual
-   classifier labels the visible cells, the views are fused into the run's remote map and stored;
+   classifier labels the visible cells (its reject option, where the model has one, marks views
+   of a material it was not trained on), the views are fused into the run's remote map and stored;
 2. costs: Λ per class (the mission's MTCN, or learned from the store's associated experience,
-   `metric.learned_mtcn`) → J = 1/(τΛ) per cell, unseen cells by the mission's unknown strategy
+   `metric.learned_mtcn`) → J = 1/(τΛ) per cell; unseen cells, cells seen unknown (most of their
+   views rejected, `remote.seen_unknown`) and cells felt unknown by the mission's unknown strategy
    (iARTEC off: a uniform map, Λ = 1 everywhere);
 3. planning: the navigation function (`plan.navfn.navigation`, or `replan` when only some cells
    changed) and the path from the robot's position (`plan.path.extract`);
@@ -47,7 +49,8 @@ class LoopConfig:
     metres of travel: half a metre off a path that turns at the start); controller
     (`plan.follow.CONTROLLERS`); time limit [s]; stop and reached radii [m]; a cell closes after
     this long untouched [s]; summed confidence for a cell to count as seen; sensor-noise scale;
-    footprint [m²] (unknown strategy "intermediate"); metrics Λ is learned from; head camera and
+    footprint [m²] (unknown strategy "intermediate"); share of a cell's views the visual reject option
+    must call unknown for the cell to be seen unknown; metrics Λ is learned from; head camera and
     image effects; planner order; standard deviation of the start position error [m] (heading:
     0.03 rad), which with the sensor noise and the camera images makes the runs of a batch differ.
     gaits: a gait per terrain class ((class name, GaitParams) pairs, e.g. from `iartec tune gait`):
@@ -68,6 +71,7 @@ class LoopConfig:
     min_weight: float = 0.2
     noise: float = 1.0
     footprint: float = 0.25
+    max_unknown: float = 0.5
     learn_metrics: tuple = metric.LEARN_METRICS
     head: remote.HeadCamera = remote.HeadCamera()
     degradation: remote.Degradation = remote.Degradation()
@@ -116,9 +120,10 @@ def loop_params(noise: float) -> walk.Static:
 def _class_under(tr: RunTrace, g, pose, vis, cfg: LoopConfig):
     """The class the remote map reports in the robot's cell (None where it is not seen enough)."""
     c = G.cell_index(g, pose[:2])
-    if c[0] < 0 or tr.remote.weight[c[1], c[0]] < cfg.min_weight:
+    if c[0] < 0:
         return None
-    return vis[int(np.argmax(remote.distribution(tr.remote)[c[1], c[0]]))]
+    k = int(remote.map_classes(tr.remote, cfg.min_weight, cfg.max_unknown)[c[1], c[0]])
+    return vis[k] if k >= 0 else None
 
 
 def world_key(mission) -> str:
@@ -190,11 +195,11 @@ def _look(trace: RunTrace, models, cfg, ground, pose, z, t, k, true_names, rng):
         cam = remote.head_camera(cfg.head, (pose[0], pose[1], z), pose[2], pan, tilt)
         img = remote.render(cam, ground[0], ground[1], cfg.head.size, rng, cfg.degradation)
         pt = remote.cell_patches(cam, img, g, models.visual.spec.size)
-        probs = remote.classify_patches(models.visual, pt.patches)
-        trace.remote = remote.fuse(trace.remote, pt.cells, probs, pt.confidence)
-        for (ix, iy), p, c in zip(pt.cells, probs, pt.confidence):
+        pc = remote.classify_patches(models.visual, pt.patches)
+        trace.remote = remote.fuse(trace.remote, pt.cells, pc.probs, pt.confidence, pc.unknown)
+        for (ix, iy), p, u, c in zip(pt.cells, pc.probs, pc.unknown, pt.confidence):
             rows.append(dict(cell=(ix, iy), xy=cc[iy, ix], true_class=true_names[iy, ix], t=t,
-                             **{"class": vis[int(np.argmax(p))]}, confidence=float(c),
+                             **{"class": vis[int(np.argmax(p))]}, confidence=float(c), unknown=bool(u),
                              distribution={v: round(float(q), 4) for v, q in zip(vis, p)}))
     return rows
 
@@ -248,6 +253,7 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
                 tr.lam, unseen = _lam_for(tr, store, vis, cfg, present)
                 lc = metric.cell_lambda(remote.distribution(tr.remote), tr.remote.weight, metric.lambda_vector(tr.lam, vis),
                                         cfg.min_weight)
+                lc = np.where(remote.seen_unknown(tr.remote, cfg.min_weight, cfg.max_unknown), np.nan, lc)
                 lc = felt_unknown_lambda(lc, tr.felt_unknown)
                 if unseen is not None:
                     lc = np.where(np.isnan(lc), unseen, lc)
@@ -305,7 +311,8 @@ def _feel(tr: RunTrace, models, cfg, store, g, true_names, vis, final: bool) -> 
         return
     obs = local.observe(models.proprio, lg, closing, models.feet)
     local_classes = models.feet.classes if models.feet is not None else models.proprio.classes
-    cm = remote.map_classes(tr.remote, cfg.min_weight)
+    cm = remote.map_classes(tr.remote, cfg.min_weight, cfg.max_unknown)
+    su = remote.seen_unknown(tr.remote, cfg.min_weight, cfg.max_unknown)
     cc = G.cell_centres(g)
     rows = []
     for o in obs:
@@ -313,9 +320,10 @@ def _feel(tr: RunTrace, models, cfg, store, g, true_names, vis, final: bool) -> 
         rc = vis[int(cm[iy, ix])] if tr.iartec and cm[iy, ix] >= 0 else None
         lc = local_classes[o.local_class] if o.local_class >= 0 else None
         rows.append(dict(cell=o.cell, xy=cc[iy, ix], true_class=true_names[iy, ix], obs=o, local_class=lc,
-                         remote_class=rc, remote_confidence=float(tr.remote.weight[iy, ix]) if rc else None))
+                         remote_class=rc, remote_confidence=float(tr.remote.weight[iy, ix]) if rc else None,
+                         remote_unknown=bool(tr.iartec and su[iy, ix])))
         tr.cells.append(dict(cell=o.cell, t0=o.t0, t1=o.t1, metrics=o.metrics, local_class=lc, remote_class=rc,
-                             true_class=true_names[iy, ix], unknown=o.unknown))
+                             true_class=true_names[iy, ix], unknown=o.unknown, seen_unknown=bool(tr.iartec and su[iy, ix])))
         if o.unknown:
             tr.felt_unknown.add(tuple(o.cell))
     store.record(tr.run_id, world_key(tr.mission), local=rows)
@@ -331,7 +339,8 @@ def summarize(tr: RunTrace, cfg: LoopConfig, vis, better, wall_s: float) -> dict
     xy = analysis.smooth_track(xy, int(round(cfg.rate * GAIT_CYCLE)))
     fr = analysis.fraction_on(m.world, m.names, xy)
     final = float(np.hypot(*(lg["body_pos"][-1, :2] - np.asarray(m.goal)))) if lg else float("inf")
-    cm = remote.map_classes(tr.remote, cfg.min_weight)
+    cm = remote.map_classes(tr.remote, cfg.min_weight, cfg.max_unknown)
+    seen_unk = int(remote.seen_unknown(tr.remote, cfg.min_weight, cfg.max_unknown).sum()) if tr.iartec else 0
     acc, seen = analysis.map_accuracy(cm, G.true_classes(m.grid, m.world), vis, m.names) if tr.iartec else (None, 0)
     both = [c for c in tr.cells if c["remote_class"] and c["local_class"]]
     agree = float(np.mean([c["remote_class"] == c["local_class"] for c in both])) if both else None
@@ -339,6 +348,7 @@ def summarize(tr: RunTrace, cfg: LoopConfig, vis, better, wall_s: float) -> dict
     local_acc = float(np.mean([c["local_class"] == c["true_class"] for c in local_ok])) if local_ok else None
     return dict(iartec=tr.iartec, seed=tr.seed, path_length_m=analysis.path_length(xy), fraction_on=fr,
                 route=analysis.route_of(fr, better), reached_goal=bool(final <= cfg.reach_tol), final_distance_m=final,
-                time_s=tr.done_t, wall_s=wall_s, cells_seen=seen, map_accuracy=acc, cells_felt=len(tr.cells),
+                time_s=tr.done_t, wall_s=wall_s, cells_seen=seen, cells_seen_unknown=seen_unk, map_accuracy=acc,
+                cells_felt=len(tr.cells),
                 cells_felt_unknown=len(tr.felt_unknown), local_accuracy=local_acc, remote_local_agreement=agree,
                 mtcn={k: round(v, 4) for k, v in tr.lam.items()})

@@ -10,9 +10,12 @@ labels the ground under each visible navigation cell; the labels are fused into 
   inverse perspective view of that cell) with a confidence = visible share × resolution share
   (camera pixels on the cell / patch pixels, capped at 1): far cells are seen by few pixels;
 - `classify_patches`: the visual model (`vision.terrain`) → class probabilities per patch
-  (softmax of the SVM decision values);
+  (softmax of the SVM decision values) and, where the model has a reject option
+  (`vision.unknown`), whether each patch shows a material it was not trained on;
 - `RemoteMap` / `fuse`: per cell, the confidence-weighted mean class distribution of every view
-  of it so far, and the summed confidence; `map_classes` → class per cell or UNKNOWN.
+  of it so far, the summed confidence, and the confidence-weighted share of views rejected as
+  unknown terrain (`unknown_share`); `map_classes` → class per cell, or UNKNOWN where the cell
+  is not seen enough or most of what was seen of it was rejected ("seen unknown").
 Units: m, rad, px.
 """
 from __future__ import annotations
@@ -156,14 +159,23 @@ def cell_patches(cam: camera.Camera, image, grid: NavGrid, patch: int, min_px: f
     return Patches(np.asarray(cells, int), np.stack(out).astype(np.float32), np.asarray(conf))
 
 
-def classify_patches(model, patches) -> np.ndarray:
-    """Class probabilities (n, C) of patches under a visual model (softmax of decision values)."""
-    from iartec_jax.classify import nodes
+class PatchClasses(NamedTuple):
+    """The visual model's view of patches: probs (n, C) class probabilities; unknown (n,) bool,
+    whether its reject option calls the patch's material new (all False without one)."""
+
+    probs: np.ndarray
+    unknown: np.ndarray
+
+
+def classify_patches(model, patches) -> PatchClasses:
+    """Class probabilities (softmax of decision values) of patches (n, P, P, 3) under a visual
+    model, and its reject option's verdict per patch."""
+    from iartec_jax.classify import nodes, novelty
     from iartec_jax.vision import terrain
 
     n = len(patches)
     if not n:
-        return np.zeros((0, len(model.classes)), np.float32)
+        return PatchClasses(np.zeros((0, len(model.classes)), np.float32), np.zeros(0, bool))
     # pad to a multiple of BUCKET patches: few distinct shapes, so the feature ops compile once each
     pad = (-n) % BUCKET
     x = np.concatenate([patches, np.repeat(patches[-1:], pad, 0)]) if pad else patches
@@ -172,28 +184,48 @@ def classify_patches(model, patches) -> np.ndarray:
     if d.ndim == 1:
         d = np.stack([-d, d], 1)
     p = np.exp(d - d.max(1, keepdims=True))
-    return (p / p.sum(1, keepdims=True)).astype(np.float32)
+    unk = (np.asarray(novelty.is_unknown(model.novelty, F)) if getattr(model, "novelty", None) is not None
+           else np.zeros(n, bool))
+    return PatchClasses((p / p.sum(1, keepdims=True)).astype(np.float32), unk.astype(bool))
 
 
 class RemoteMap(NamedTuple):
-    """Per cell: mass (H, W, C) confidence-weighted sum of class distributions; weight (H, W)."""
+    """Per cell: mass (H, W, C) confidence-weighted sum of class distributions; weight (H, W)
+    summed confidence; unknown (H, W) summed confidence of the views rejected as unknown terrain."""
 
     mass: np.ndarray
     weight: np.ndarray
+    unknown: np.ndarray
 
 
 def empty_map(grid: NavGrid, n_classes: int) -> RemoteMap:
-    return RemoteMap(np.zeros(grid.shape + (n_classes,), np.float64), np.zeros(grid.shape, np.float64))
+    return RemoteMap(np.zeros(grid.shape + (n_classes,), np.float64), np.zeros(grid.shape, np.float64),
+                     np.zeros(grid.shape, np.float64))
 
 
-def fuse(m: RemoteMap, cells, probs, confidence) -> RemoteMap:
-    """Add views of cells (n, 2) (ix, iy) with distributions (n, C) and confidences (n,)."""
-    mass, weight = m.mass.copy(), m.weight.copy()
+def fuse(m: RemoteMap, cells, probs, confidence, unknown=None) -> RemoteMap:
+    """Add views of cells (n, 2) (ix, iy) with distributions (n, C), confidences (n,) and
+    reject verdicts (n,) bool (default none rejected)."""
+    mass, weight, unk = m.mass.copy(), m.weight.copy(), m.unknown.copy()
     if len(cells):
         ix, iy = np.asarray(cells)[:, 0], np.asarray(cells)[:, 1]
-        np.add.at(mass, (iy, ix), np.asarray(probs) * np.asarray(confidence)[:, None])
-        np.add.at(weight, (iy, ix), np.asarray(confidence))
-    return RemoteMap(mass, weight)
+        conf = np.asarray(confidence, np.float64)
+        np.add.at(mass, (iy, ix), np.asarray(probs) * conf[:, None])
+        np.add.at(weight, (iy, ix), conf)
+        if unknown is not None:
+            np.add.at(unk, (iy, ix), conf * np.asarray(unknown, bool))
+    return RemoteMap(mass, weight, unk)
+
+
+def unknown_share(m: RemoteMap) -> np.ndarray:
+    """(H, W) the confidence-weighted share of a cell's views rejected as unknown terrain (0 unseen)."""
+    return np.where(m.weight > 0, m.unknown / np.maximum(m.weight, 1e-12), 0.0)
+
+
+def seen_unknown(m: RemoteMap, min_weight: float = 0.2, max_unknown: float = 0.5) -> np.ndarray:
+    """(H, W) bool: cells seen with summed confidence ≥ min_weight whose views were mostly
+    (share > max_unknown) rejected as unknown terrain."""
+    return (m.weight >= min_weight) & (unknown_share(m) > max_unknown)
 
 
 def distribution(m: RemoteMap) -> np.ndarray:
@@ -202,7 +234,8 @@ def distribution(m: RemoteMap) -> np.ndarray:
     return np.where(m.weight[..., None] > 0, m.mass / np.maximum(m.weight, 1e-12)[..., None], 1.0 / C)
 
 
-def map_classes(m: RemoteMap, min_weight: float = 0.2) -> np.ndarray:
-    """(H, W) int: the most probable class of cells seen with summed confidence ≥ min_weight, else UNKNOWN."""
+def map_classes(m: RemoteMap, min_weight: float = 0.2, max_unknown: float = 0.5) -> np.ndarray:
+    """(H, W) int: the most probable class of cells seen with summed confidence ≥ min_weight, else
+    UNKNOWN; UNKNOWN too where the cell is seen unknown (`seen_unknown`)."""
     cls = np.argmax(m.mass, -1)
-    return np.where(m.weight >= min_weight, cls, UNKNOWN)
+    return np.where((m.weight >= min_weight) & ~seen_unknown(m, min_weight, max_unknown), cls, UNKNOWN)

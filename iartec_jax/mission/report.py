@@ -22,12 +22,13 @@ from iartec_jax.mission import grid as G
 from iartec_jax.mission import remote
 
 COLOURS = {"tile": "#9fb6cd", "pavement": "#7f7f7f", "grass": "#4caf50", "sand": "#f2d16b", "gravel": "#8d6e63"}
+#: colours of other classes (a world's own terrains), in turn: none close to the built-in ones
+OTHER_COLOURS = ("#ff7f0e", "#d62728", "#17becf", "#e377c2", "#bcbd22", "#9467bd", "#1f77b4")
+SEEN_UNKNOWN = "#212121"      # cells the visual reject option called a new material
 
 
 def _colour(name, i):
-    import matplotlib
-
-    return COLOURS.get(name, matplotlib.colormaps["tab10"](i % 10))
+    return COLOURS.get(name, OTHER_COLOURS[i % len(OTHER_COLOURS)])
 
 
 def _class_image(classes, names):
@@ -86,25 +87,32 @@ def trajectories_png(path, mission, traces):
     plt.close(fig)
 
 
-def maps_png(path, mission, trace, vis, min_weight):
+def maps_png(path, mission, trace, vis, min_weight, max_unknown):
+    from matplotlib.colors import to_rgb
+    from matplotlib.patches import Patch
+
     plt = _plt()
     g = mission.grid
     true = G.true_classes(g, mission.world)
-    cm = remote.map_classes(trace.remote, min_weight)
+    cm = remote.map_classes(trace.remote, min_weight, max_unknown)
+    su = remote.seen_unknown(trace.remote, min_weight, max_unknown)
     # remote classes as names, mapped to the true map's colours by name
     names = list(mission.names) + [v for v in vis if v not in mission.names]
     idx = np.where(cm >= 0, np.vectorize(lambda c: names.index(vis[c]) if c >= 0 else -1)(cm), -1)
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.6))
     ext = g.extent
+    rm = _class_image(idx, names)
+    rm[su] = to_rgb(SEEN_UNKNOWN)
     for ax, img, title in ((axs[0], _class_image(true, mission.names), "true classes per navigation cell"),
-                           (axs[1], _class_image(idx, names), "remote (camera) map, grey = unseen")):
+                           (axs[1], rm, "remote (camera) map, grey = unseen")):
         ax.imshow(img, origin="lower", extent=(ext[0], ext[2], ext[1], ext[3]))
         ax.set_title(title)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.plot(*mission.start[:2], "ko", ms=6)
         ax.plot(*mission.goal, "k*", ms=10)
-    axs[1].legend(handles=_legend_patches(names), loc="upper right", fontsize=8)
+    axs[1].legend(handles=_legend_patches(names) + [Patch(color=SEEN_UNKNOWN, label="seen unknown")],
+                  loc="upper right", fontsize=8)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=90)
     plt.close(fig)
@@ -150,21 +158,23 @@ def _fmt(v):
     return html.escape(str(v))
 
 
-def write_report(out, mission, summary, traces, vis, min_weight) -> Path:
-    """Figures and report.html (+ summary.json) in folder `out`; returns the page's path."""
+def write_report(out, mission, summary, traces, vis, min_weight, max_unknown) -> Path:
+    """Figures and report.html (+ summary.json) in folder `out`; returns the page's path. min_weight,
+    max_unknown: the loop's (`LoopConfig`) thresholds of a cell seen and a cell seen unknown."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figs = [out / "trajectories.png", out / "maps.png", out / "terrain_time.png"]
     trajectories_png(figs[0], mission, traces)
     on = [t for t in traces if t.iartec]
     if on:
-        maps_png(figs[1], mission, on[0], vis, min_weight)
+        maps_png(figs[1], mission, on[0], vis, min_weight, max_unknown)
     else:
         figs.remove(figs[1])
     terrain_time_png(figs[-1], mission, traces)
     names = list(mission.names)
     head = ["run", "iartec", "path_length_m"] + [f"on_{n}" for n in names] + ["route", "reached_goal", "final_distance_m",
-                                                                                "map_accuracy", "remote_local_agreement",
+                                                                                "map_accuracy", "cells_seen_unknown",
+                                                                                "cells_felt_unknown", "remote_local_agreement",
                                                                                 "wall_s"]
     rows = []
     for i, r in enumerate(summary["runs"]):

@@ -2,18 +2,21 @@
 SQLite (stdlib `sqlite3`: embedded, durable, queryable with any SQLite client) and reused across
 runs and missions.
 
-Schema (format `iartec-mission-store/1`, in table `meta`):
+Schema (format `iartec-mission-store/2`, in table `meta`; a /1 store is migrated when opened, its
+rows keeping NULL in the columns /2 added):
 - `runs`(id, started, finished, status 'running' | 'complete' | 'aborted', pid, world, scenario,
   iartec 0/1, seed, nav_cell [m], origin_x, origin_y [m], path_length_m, reached_goal, wall_s);
 - `cells`(id, world, ix, iy, x, y [m] cell centre, true_class) — one row per cell of a world's
   navigation grid that was seen or walked (unique on world, ix, iy);
-- `remote_obs`(id, run_id, cell_id, t [s], class, confidence, distribution JSON {class: p}) — one
-  per camera view of a cell;
+- `remote_obs`(id, run_id, cell_id, t [s], class, confidence, distribution JSON {class: p},
+  unknown 0/1: the visual reject option called the view a new material) — one per camera view of a cell;
 - `local_obs`(id, run_id, cell_id, t0, t1 [s], n_contacts, class (NULL: not classified),
   confidence, sinkage [m], slip [m/s], vibration [m/s²] (body), foot_vibration [m/s²] (feet in the cell),
-  energy_per_m [J/m], time_in_cell [s]);
-- `associations`(id, run_id, cell_id, local_obs_id, remote_class (NULL: never seen), remote_confidence,
-  local_class, agree 0/1/NULL) — remote ↔ local per traversed cell.
+  energy_per_m [J/m], time_in_cell [s], unknown 0/1: felt unknown terrain);
+- `associations`(id, run_id, cell_id, local_obs_id, remote_class (NULL: not seen enough, or seen
+  unknown), remote_confidence, local_class, agree 0/1/NULL, remote_unknown 0/1: the cell was seen
+  unknown) — remote ↔ local per traversed cell (what the feet found where the camera saw a new
+  material is the near-to-far knowledge of it).
 Every batch of writes is one transaction (WAL journal): a run killed at any point leaves the store
 consistent, its run row still 'running' (marked 'aborted' when the store is next opened and the
 process is gone); learning reads complete runs and the current one.
@@ -26,7 +29,10 @@ import sqlite3
 import time
 from pathlib import Path
 
-FORMAT = "iartec-mission-store/1"
+FORMAT = "iartec-mission-store/2"
+#: columns format /2 added to /1's tables (a /1 store gains them, NULL, when opened)
+OLD_FORMAT = "iartec-mission-store/1"
+ADDED = (("remote_obs", "unknown"), ("local_obs", "unknown"), ("associations", "remote_unknown"))
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS runs(
@@ -39,15 +45,15 @@ CREATE TABLE IF NOT EXISTS cells(
   x REAL NOT NULL, y REAL NOT NULL, true_class TEXT, UNIQUE(world, ix, iy));
 CREATE TABLE IF NOT EXISTS remote_obs(
   id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id), cell_id INTEGER NOT NULL REFERENCES cells(id),
-  t REAL NOT NULL, class TEXT NOT NULL, confidence REAL NOT NULL, distribution TEXT NOT NULL);
+  t REAL NOT NULL, class TEXT NOT NULL, confidence REAL NOT NULL, distribution TEXT NOT NULL, unknown INTEGER);
 CREATE TABLE IF NOT EXISTS local_obs(
   id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id), cell_id INTEGER NOT NULL REFERENCES cells(id),
   t0 REAL NOT NULL, t1 REAL NOT NULL, n_contacts INTEGER NOT NULL, class TEXT, confidence REAL,
-  sinkage REAL, slip REAL, vibration REAL, foot_vibration REAL, energy_per_m REAL, time_in_cell REAL);
+  sinkage REAL, slip REAL, vibration REAL, foot_vibration REAL, energy_per_m REAL, time_in_cell REAL, unknown INTEGER);
 CREATE TABLE IF NOT EXISTS associations(
   id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id), cell_id INTEGER NOT NULL REFERENCES cells(id),
   local_obs_id INTEGER NOT NULL REFERENCES local_obs(id), remote_class TEXT, remote_confidence REAL,
-  local_class TEXT, agree INTEGER);
+  local_class TEXT, agree INTEGER, remote_unknown INTEGER);
 CREATE INDEX IF NOT EXISTS remote_by_cell ON remote_obs(cell_id);
 CREATE INDEX IF NOT EXISTS local_by_cell ON local_obs(cell_id);
 """
@@ -101,29 +107,31 @@ class Store:
                                      (world, ix, iy)).fetchone()[0])
 
     def record(self, run_id: int, world: str, remote=(), local=()) -> None:
-        """One transaction: remote views [dict(cell, xy, true_class, t, class, confidence, distribution)]
-        and closed cells [dict(cell, xy, true_class, obs: local.CellObs, local_class, remote_class,
-        remote_confidence)] with their associations."""
+        """One transaction: remote views [dict(cell, xy, true_class, t, class, confidence, distribution,
+        unknown (optional, default False))] and closed cells [dict(cell, xy, true_class, obs:
+        local.CellObs, local_class, remote_class, remote_confidence, remote_unknown (optional))]
+        with their associations."""
         with self.conn:
             for r in remote:
                 cid = self._cell(world, r["cell"], r["xy"], r["true_class"])
-                self.conn.execute("INSERT INTO remote_obs(run_id, cell_id, t, class, confidence, distribution)"
-                                  " VALUES (?, ?, ?, ?, ?, ?)", (run_id, cid, float(r["t"]), r["class"],
-                                                                 float(r["confidence"]), json.dumps(r["distribution"])))
+                self.conn.execute("INSERT INTO remote_obs(run_id, cell_id, t, class, confidence, distribution, unknown)"
+                                  " VALUES (?, ?, ?, ?, ?, ?, ?)", (run_id, cid, float(r["t"]), r["class"],
+                                                                    float(r["confidence"]), json.dumps(r["distribution"]),
+                                                                    int(bool(r.get("unknown", False)))))
             for c in local:
                 cid = self._cell(world, c["cell"], c["xy"], c["true_class"])
                 o = c["obs"]
                 vals = [None if v != v else float(v) for v in (o.metrics[k] for k in METRIC_COLUMNS)]  # NaN → NULL
                 cur = self.conn.execute(
                     "INSERT INTO local_obs(run_id, cell_id, t0, t1, n_contacts, class, confidence, sinkage, slip, vibration,"
-                    " foot_vibration, energy_per_m, time_in_cell) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (run_id, cid, o.t0, o.t1, o.n_contacts, c["local_class"], o.local_confidence, *vals))
+                    " foot_vibration, energy_per_m, time_in_cell, unknown) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (run_id, cid, o.t0, o.t1, o.n_contacts, c["local_class"], o.local_confidence, *vals, int(bool(o.unknown))))
                 known = c["remote_class"] is not None and c["local_class"] is not None
                 agree = int(c["remote_class"] == c["local_class"]) if known else None
                 self.conn.execute("INSERT INTO associations(run_id, cell_id, local_obs_id, remote_class, remote_confidence,"
-                                  " local_class, agree) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                                  " local_class, agree, remote_unknown) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                                   (run_id, cid, cur.lastrowid, c["remote_class"], c["remote_confidence"], c["local_class"],
-                                   agree))
+                                   agree, int(bool(c.get("remote_unknown", False)))))
 
     def finish_run(self, run_id: int, path_length_m: float, reached_goal: bool, wall_s: float) -> None:
         with self.conn:
@@ -172,13 +180,19 @@ def open_store(path) -> Store:
         if tables and "meta" not in tables:
             conn.close()
             raise StoreError(f"{p}: an SQLite file that is not an iartec mission store")
+        old = False
         if "meta" in tables:
             fmt = conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()
-            if not fmt or fmt[0] != FORMAT:
+            old = bool(fmt) and fmt[0] == OLD_FORMAT
+            if not fmt or fmt[0] not in (FORMAT, OLD_FORMAT):
                 conn.close()
                 raise StoreError(f"{p}: store format {fmt[0] if fmt else 'unknown'!r}, expected {FORMAT!r}")
         conn.execute("PRAGMA journal_mode = WAL")
         with conn:
+            if old:
+                for table, col in ADDED:
+                    conn.execute(f"ALTER TABLE {table} ADD COLUMN {col} INTEGER")
+                conn.execute("UPDATE meta SET value = ? WHERE key = 'format'", (FORMAT,))
             conn.executescript(SCHEMA)
             conn.execute("INSERT OR IGNORE INTO meta(key, value) VALUES ('format', ?)", (FORMAT,))
         stale = [r for r in conn.execute("SELECT id, pid FROM runs WHERE status = 'running'") if not _alive(r[1])]

@@ -12,16 +12,30 @@ import pytest
 from iartec_jax.cli.main import main
 
 
-# 4 m × 2.5 m: tile, a grass band over y ∈ [0.5, 1.5) m; start (0, 0) heading +x, goal 1.6 m ahead
-WORLD = dict(terrains=["tile", "grass"], map=[[0] * 8, [0] * 8, [0] * 8, [1] * 8, [1] * 8], cell=0.5, origin=[-1.0, -1.0],
+# 4 m × 2.5 m: tile, a grass band over y ∈ [0.5, 1.5) m; start (0, 0) heading +x, goal 1.6 m ahead;
+# in the row y ∈ [-1, -0.5) m ahead a stretch of "carpet" (tile's soil), a material the visual model
+# never saw (tests.mission.test_remote.new_material, written beside the world file)
+CARPET = dict(name="carpet", like="tile", texture="carpet.png")
+WORLD = dict(terrains=["tile", "grass", CARPET], map=[[0] * 4 + [2] * 4, [0] * 8, [0] * 8, [1] * 8, [1] * 8], cell=0.5,
+             origin=[-1.0, -1.0],
              start=[0.0, 0.0, 0.0], goal=[1.6, 0.0], mtcn={"grass": 1.0, "tile": 0.5, "sand": 0.5, "pavement": 0.5,
                                                           "gravel": 0.5}, seed=1)
+
+
+def write_world(d, world) -> None:
+    """world.json and its carpet texture in folder d."""
+    import cv2
+
+    from tests.mission.test_remote import new_material
+
+    (d / "world.json").write_text(json.dumps(world))
+    cv2.imwrite(str(d / "carpet.png"), (255 * new_material()[..., ::-1]).astype(np.uint8))
 
 
 @pytest.fixture(scope="module")
 def mission_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("mission")
-    (d / "world.json").write_text(json.dumps(WORLD))
+    write_world(d, WORLD)
     import io
     import contextlib
 
@@ -42,7 +56,7 @@ def test_json_line_and_runs(mission_run):
     assert len(s["runs"]) == 2 and [r["iartec"] for r in s["runs"]] == [False, True]
     for r in s["runs"]:
         assert r["reached_goal"], r
-        assert set(r["fraction_on"]) == {"tile", "grass"} and abs(sum(r["fraction_on"].values()) - 1) < 1e-6
+        assert set(r["fraction_on"]) == {"tile", "grass", "carpet"} and abs(sum(r["fraction_on"].values()) - 1) < 1e-6
         assert r["path_length_m"] >= 1.2 and r["wall_s"] > 0
     for r in s["runs"][:1]:                           # uniform map: the straight line over tile
         assert r["fraction_on"]["tile"] >= 0.9 and r["route"] == "direct"
@@ -50,6 +64,8 @@ def test_json_line_and_runs(mission_run):
     assert s["alpha"] == pytest.approx(2.0) and s["beta"] == pytest.approx(3.2, rel=0.02)
     assert s["condition"] == "direct"
     assert 0.0 <= s["map_accuracy"] <= 1.0
+    # the carpet the visual model never saw is seen unknown (its reject option), the rest rarely
+    assert s["runs"][0]["cells_seen_unknown"] == 0 and s["runs"][1]["cells_seen_unknown"] >= 2
 
 
 @pytest.mark.slow
@@ -67,6 +83,13 @@ def test_store_holds_runs_cells_and_associations(mission_run):
     # the felt cells lie along the walk (start to goal, within the robot's half-width)
     xy = np.asarray(c.execute("SELECT c.x, c.y FROM local_obs l JOIN cells c ON c.id = l.cell_id").fetchall())
     assert xy[:, 0].min() > -0.9 and xy[:, 0].max() < 2.5 and np.abs(xy[:, 1]).max() < 0.8
+    # views the visual reject option called a new material: most of the carpet's, few of the
+    # rest (the row of cells along the carpet left out: a sliver of its stripes in their patches)
+    rej = dict(c.execute("SELECT c.true_class = 'carpet', AVG(r.unknown) FROM remote_obs r JOIN cells c ON c.id = r.cell_id "
+                         "WHERE c.true_class = 'carpet' OR c.y > -0.25 GROUP BY c.true_class = 'carpet'").fetchall())
+    assert rej[1] > 0.6 and rej[0] < 0.1, rej
+    # the felt cells are associated with what the camera made of them; none of them lies on the carpet
+    assert c.execute("SELECT COUNT(*) FROM associations WHERE remote_unknown IS NULL").fetchone()[0] == 0
     m = c.execute("SELECT AVG(vibration), AVG(sinkage), MIN(time_in_cell) FROM local_obs").fetchone()
     assert m[0] > 0.5 and 0 < m[1] < 0.05 and m[2] >= 0
     # the proprioceptive classifier labels closed cells of the tile walk mostly as tile
@@ -122,9 +145,8 @@ window.addEventListener('load', () => {
     (dict(terrains=["tile", "mud"]), "mud"),
 ])
 def test_bad_worlds_fail_in_one_line_without_output(tmp_path, capsys, change, msg):
-    w = dict(WORLD, **change)
-    (tmp_path / "w.json").write_text(json.dumps(w))
-    rc = main(["mission", "--world", str(tmp_path / "w.json"), "--runs", "1", "--store", str(tmp_path / "s.sqlite"),
+    write_world(tmp_path, dict(WORLD, **change))
+    rc = main(["mission", "--world", str(tmp_path / "world.json"), "--runs", "1", "--store", str(tmp_path / "s.sqlite"),
                "--report", str(tmp_path / "rep"), "--json"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and err[-1].startswith("iartec: error:") and msg in err[-1]
@@ -132,11 +154,11 @@ def test_bad_worlds_fail_in_one_line_without_output(tmp_path, capsys, change, ms
 
 
 def test_bad_arguments(tmp_path, capsys):
-    (tmp_path / "w.json").write_text(json.dumps(WORLD))
+    write_world(tmp_path, WORLD)
     (tmp_path / "afile").write_text("x")
-    assert main(["mission", "--world", str(tmp_path / "w.json"), "--runs", "0"]) == 2
-    assert main(["mission", "--world", str(tmp_path / "w.json"), "--report", str(tmp_path / "afile")]) == 2
-    assert main(["mission", "--world", str(tmp_path / "w.json"), "--store", str(tmp_path / "no" / "s.sqlite")]) == 2
+    assert main(["mission", "--world", str(tmp_path / "world.json"), "--runs", "0"]) == 2
+    assert main(["mission", "--world", str(tmp_path / "world.json"), "--report", str(tmp_path / "afile")]) == 2
+    assert main(["mission", "--world", str(tmp_path / "world.json"), "--store", str(tmp_path / "no" / "s.sqlite")]) == 2
     assert main(["mission", "--world", str(tmp_path / "nope.json")]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("iartec: error:") == 4

@@ -61,3 +61,56 @@ def test_fusion_is_the_confidence_weighted_mean():
     assert dist[0, 0] == pytest.approx([0.5, 0.5])                      # unseen: uniform
     cls = remote.map_classes(m, min_weight=0.2)
     assert cls[0, 1] == 1 and cls[1, 2] == remote.UNKNOWN and cls[0, 0] == remote.UNKNOWN
+
+
+def test_views_rejected_as_unknown_make_a_cell_seen_unknown():
+    g = NavGrid(origin=(0.0, 0.0), cell=1.0, shape=(2, 3))
+    m = remote.empty_map(g, 2)
+    # cell (0, 0): two views, the more confident one rejected (share 0.75); cell (1, 0): one of
+    # three equally confident views rejected (share 1/3); cell (2, 1): rejected but barely seen
+    m = remote.fuse(m, [(0, 0), (0, 0), (1, 0), (1, 0), (1, 0), (2, 1)],
+                    [[1.0, 0.0]] * 6, [0.25, 0.75, 0.5, 0.5, 0.5, 0.1], [False, True, True, False, False, True])
+    share = remote.unknown_share(m)
+    assert share[0, 0] == pytest.approx(0.75) and share[0, 1] == pytest.approx(1 / 3) and share[1, 1] == 0.0
+    su = remote.seen_unknown(m, min_weight=0.2, max_unknown=0.5)
+    assert su.tolist() == [[True, False, False], [False, False, False]]
+    cls = remote.map_classes(m, min_weight=0.2, max_unknown=0.5)
+    assert cls[0, 0] == remote.UNKNOWN and cls[0, 1] == 0 and cls[1, 2] == remote.UNKNOWN
+    # the distribution still holds what the classifier made of the rejected views
+    assert remote.distribution(m)[0, 0] == pytest.approx([1.0, 0.0])
+    # without verdicts nothing is rejected
+    m2 = remote.fuse(remote.empty_map(g, 2), [(0, 0)], [[0.3, 0.7]], [1.0])
+    assert not remote.seen_unknown(m2).any() and remote.map_classes(m2)[0, 0] == 1
+
+
+def new_material(side: int = 256, seed: int = 0) -> np.ndarray:
+    """A synthetic ground material unlike any photograph (saturated magenta and cyan stripes),
+    float32 RGB (side, side, 3) in [0, 1]."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[:side, :side]
+    return np.stack([0.9 * (np.sin(xx / 3.0) > 0), 0.2 + 0.7 * (np.sin((xx + yy) / 5.0) > 0),
+                     0.9 - 0.1 * rng.random((side, side))], -1).astype(np.float32)
+
+
+def test_shipped_visual_model_rejects_a_material_it_never_saw():
+    """The head camera's patches of a built-in photograph (a material the shipped visual model was
+    trained on) are rarely rejected; patches of a synthetic material unlike any ground (saturated
+    magenta and cyan stripes) mostly are."""
+    from iartec_jax.mission import models
+
+    vis = models.load_models().visual
+    assert vis.novelty is not None
+    rng = np.random.default_rng(0)
+    world = SimpleNamespace(classes=np.zeros((16, 16), int), cell=0.5, origin=(-4.0, -4.0))
+    stripes = new_material()
+    g = NavGrid(origin=(-4.0, -4.0), cell=0.25, shape=(32, 32))
+    shares = {}
+    for name, tex in (("gravel", textures.load(textures.resolve("gravel"))), ("stripes", stripes)):
+        ground = textures.ground_image(world, [tex], [1.0], seed=1)
+        cam = remote.head_camera(remote.HeadCamera(), (0.0, 0.0, 0.25), 0.3)
+        img = remote.render(cam, *ground, remote.HeadCamera().size, rng)
+        P = remote.cell_patches(cam, img, g, vis.spec.size)
+        pc = remote.classify_patches(vis, P.patches)
+        assert pc.probs.shape == (len(P.cells), len(vis.classes)) and pc.unknown.shape == (len(P.cells),)
+        shares[name] = float(np.mean(pc.unknown))
+    assert shares["gravel"] < 0.2 and shares["stripes"] > 0.8, shares

@@ -86,3 +86,55 @@ def test_killed_writer_leaves_a_consistent_store(tmp_path):
         assert n["local_obs"] % 20 == 0
         assert st.conn.execute("SELECT status FROM runs").fetchone()[0] == "aborted"
         assert st.experience() == []                              # an aborted run is not learned from
+
+
+V1_SCHEMA = """
+CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE runs(id INTEGER PRIMARY KEY, started REAL NOT NULL, finished REAL, status TEXT NOT NULL, pid INTEGER,
+  world TEXT NOT NULL, scenario TEXT, iartec INTEGER NOT NULL, seed INTEGER, nav_cell REAL NOT NULL,
+  origin_x REAL NOT NULL, origin_y REAL NOT NULL, path_length_m REAL, reached_goal INTEGER, wall_s REAL);
+CREATE TABLE cells(id INTEGER PRIMARY KEY, world TEXT NOT NULL, ix INTEGER NOT NULL, iy INTEGER NOT NULL,
+  x REAL NOT NULL, y REAL NOT NULL, true_class TEXT, UNIQUE(world, ix, iy));
+CREATE TABLE remote_obs(id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL, cell_id INTEGER NOT NULL,
+  t REAL NOT NULL, class TEXT NOT NULL, confidence REAL NOT NULL, distribution TEXT NOT NULL);
+CREATE TABLE local_obs(id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL, cell_id INTEGER NOT NULL,
+  t0 REAL NOT NULL, t1 REAL NOT NULL, n_contacts INTEGER NOT NULL, class TEXT, confidence REAL,
+  sinkage REAL, slip REAL, vibration REAL, foot_vibration REAL, energy_per_m REAL, time_in_cell REAL);
+CREATE TABLE associations(id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL, cell_id INTEGER NOT NULL,
+  local_obs_id INTEGER NOT NULL, remote_class TEXT, remote_confidence REAL, local_class TEXT, agree INTEGER);
+INSERT INTO meta VALUES ('format', 'iartec-mission-store/1');
+INSERT INTO runs VALUES (1, 0, 1, 'complete', 1, 'w', 'old', 1, 0, 0.25, 0, 0, 3.0, 1, 1.0);
+INSERT INTO cells VALUES (1, 'w', 0, 0, 0.5, 0.5, 'tile');
+INSERT INTO remote_obs VALUES (1, 1, 1, 0.0, 'tile', 0.5, '{"tile": 1.0}');
+INSERT INTO local_obs VALUES (1, 1, 1, 0.0, 2.0, 10, 'tile', 0.9, 0.01, 0.0, 5.0, 20.0, NULL, 2.0);
+INSERT INTO associations VALUES (1, 1, 1, 1, 'tile', 0.5, 'tile', 1);
+"""
+
+
+def test_a_format_1_store_is_migrated_and_keeps_its_rows(tmp_path):
+    p = tmp_path / "old.sqlite"
+    c = sqlite3.connect(p)
+    c.executescript(V1_SCHEMA)
+    c.close()
+    with store.open_store(p) as st:
+        assert st.conn.execute("SELECT value FROM meta WHERE key = 'format'").fetchone()[0] == store.FORMAT
+        assert st.counts() == dict(runs=1, cells=1, remote_obs=1, local_obs=1, associations=1)
+        assert st.conn.execute("SELECT unknown FROM remote_obs").fetchone()[0] is None       # not known then
+        assert len(st.experience()) == 1
+        rid = st.begin_run("w", "new", True, 1, 0.25, (0.0, 0.0))
+        remote, obs = _rows(2)
+        remote[1]["unknown"] = True
+        obs[0]["remote_unknown"] = True
+        obs[1]["obs"] = local.CellObs(**{**obs[1]["obs"].__dict__, "unknown": True})
+        st.record(rid, "w", remote=remote, local=obs)
+    with store.open_store(p) as st:                                   # reopened: format /2, no second migration
+        q = lambda sql: [r[0] for r in st.conn.execute(sql).fetchall()]  # noqa: E731
+        assert q("SELECT unknown FROM remote_obs ORDER BY id") == [None, 0, 1]
+        assert q("SELECT unknown FROM local_obs ORDER BY id") == [None, 0, 1]
+        assert q("SELECT remote_unknown FROM associations ORDER BY id") == [None, 1, 0]
+    c = sqlite3.connect(p)
+    c.execute("UPDATE meta SET value = 'iartec-mission-store/9'")
+    c.commit()
+    c.close()
+    with pytest.raises(store.StoreError, match="store/9"):
+        store.open_store(p)
