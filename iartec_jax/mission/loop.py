@@ -5,8 +5,14 @@ Every `image_every` seconds of walking, for each run of a batch:
    classifier labels the visible cells (its reject option, where the model has one, marks views
    of a material it was not trained on), the views are fused into the run's remote map and stored;
 2. costs: Λ per class (the mission's MTCN, or learned from the store's associated experience,
-   `metric.learned_mtcn`) → J = 1/(τΛ) per cell; unseen cells, cells seen unknown (most of their
-   views rejected, `remote.seen_unknown`) and cells felt unknown by the mission's unknown strategy
+   `metric.learned_mtcn`) → J = 1/(τΛ) per cell (`map_lambda`); unseen cells and cells felt
+   unknown by the mission's unknown strategy; cells seen unknown (most of their views rejected,
+   `remote.seen_unknown`) too, until the robot has felt such cells of this world: with Λ learned,
+   what the feet felt where the camera saw the new material is its cost (near to far: the
+   store's `SEEN_UNKNOWN` experience) and the cells seen unknown ahead take it; a world's
+   exploring run ("explore" strategy) values a new material seen on enough cells but not felt
+   yet as it values a class seen but not felt (optimistically, `metric.learned_mtcn`), so the
+   robot goes and feels it
    (iARTEC off: a uniform map, Λ = 1 everywhere);
 3. planning: the navigation function (`plan.navfn.navigation`, or `replan` when only some cells
    changed) and the path from the robot's position (`plan.path.extract`);
@@ -28,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from iartec_jax.mission import analysis, local, metric, remote, textures, walk
+from iartec_jax.mission.store import SEEN_UNKNOWN
 from iartec_jax.mission import grid as G
 from iartec_jax.plan import follow, navfn, path as P
 from iartec_jax.sim import rollout
@@ -139,8 +146,34 @@ def _lam_for(trace: RunTrace, store, vis, cfg: LoopConfig, present) -> tuple[dic
     if m.mtcn is not None:
         return dict(m.mtcn), None
     explore = store.complete_runs(world_key(m), iartec=True) < metric.EXPLORE_RUNS
-    lam, ec = metric.learned_mtcn(store.experience([trace.run_id]), vis, present if explore else (), cfg.learn_metrics)
+    # a new material seen as a patch of enough cells is one to go and feel, where the mission explores
+    su = remote.seen_unknown(trace.remote, cfg.min_weight, cfg.max_unknown)
+    if m.unknown == "explore" and largest_patch(su) >= metric.MIN_CELLS:
+        present = list(present) + [SEEN_UNKNOWN]
+    present = present if explore else ()
+    lam, ec = metric.learned_mtcn(store.experience([trace.run_id], world=world_key(m)), list(vis) + [SEEN_UNKNOWN],
+                                  present, cfg.learn_metrics)
+    if SEEN_UNKNOWN not in ec and SEEN_UNKNOWN not in present:      # neither felt nor to be explored: unknown
+        lam.pop(SEEN_UNKNOWN)
     return lam, (metric.explore_lambda(lam, ec) if m.unknown == "explore" else None)
+
+
+def largest_patch(mask) -> int:
+    """Cells of the largest 4-connected patch of a (H, W) bool mask (0 if none): a new material
+    is a patch; the reject option's false alarms on known ground are scattered cells."""
+    from scipy import ndimage
+
+    lab, n = ndimage.label(np.asarray(mask, bool))
+    return int(np.bincount(lab.ravel())[1:].max()) if n else 0
+
+
+def map_lambda(rmap: remote.RemoteMap, lam: dict, vis, cfg: LoopConfig) -> np.ndarray:
+    """Λ per cell (H, W) of a remote map (NaN: unknown terrain, planned by the mission's strategy):
+    the soft class assignment of `metric.cell_lambda` under Λ per class `lam`; cells seen unknown
+    take lam[SEEN_UNKNOWN], the Λ learned from what the feet felt in such cells, where there is one
+    (else NaN)."""
+    lc = metric.cell_lambda(remote.distribution(rmap), rmap.weight, metric.lambda_vector(lam, vis), cfg.min_weight)
+    return np.where(remote.seen_unknown(rmap, cfg.min_weight, cfg.max_unknown), lam.get(SEEN_UNKNOWN, np.nan), lc)
 
 
 def check_reachable(mission, lam_by_name, unknown=None) -> None:
@@ -251,10 +284,7 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
                 store.record(tr.run_id, world_key(m), remote=rows)
                 present = metric.present_classes(remote.distribution(tr.remote), tr.remote.weight, vis, cfg.min_weight)
                 tr.lam, unseen = _lam_for(tr, store, vis, cfg, present)
-                lc = metric.cell_lambda(remote.distribution(tr.remote), tr.remote.weight, metric.lambda_vector(tr.lam, vis),
-                                        cfg.min_weight)
-                lc = np.where(remote.seen_unknown(tr.remote, cfg.min_weight, cfg.max_unknown), np.nan, lc)
-                lc = felt_unknown_lambda(lc, tr.felt_unknown)
+                lc = felt_unknown_lambda(map_lambda(tr.remote, tr.lam, vis, cfg), tr.felt_unknown)
                 if unseen is not None:
                     lc = np.where(np.isnan(lc), unseen, lc)
                 J = metric.lambda_cost(lc, m.unknown, g.cell, cfg.footprint)

@@ -31,6 +31,9 @@ from pathlib import Path
 
 FORMAT = "iartec-mission-store/2"
 #: columns format /2 added to /1's tables (a /1 store gains them, NULL, when opened)
+#: the experience label of felt cells the camera saw as unknown terrain (a material the visual
+#: model was not trained on): what the feet felt there is learned as that material's cost
+SEEN_UNKNOWN = "<seen unknown>"
 OLD_FORMAT = "iartec-mission-store/1"
 ADDED = (("remote_obs", "unknown"), ("local_obs", "unknown"), ("associations", "remote_unknown"))
 SCHEMA = """
@@ -140,20 +143,27 @@ class Store:
                                                           float(wall_s), run_id))
 
     # -- reading ---------------------------------------------------------------------------------
-    def experience(self, run_ids=(), min_confidence: float = 0.0, min_time: float = 1.0):
+    def experience(self, run_ids=(), min_confidence: float = 0.0, min_time: float = 1.0, world: str | None = None):
         """[(class label, {metric: value})] of the associated cells of complete runs and of `run_ids`
         that the feet were in for at least `min_time` [s] (a gait cycle: a cell grazed by one
         swing says little): the label is the cell's remote (visual) class where it was seen, else
-        its local class."""
+        its local class; `SEEN_UNKNOWN` where the camera saw it as unknown terrain, for the cells of
+        `world` only (the new material of one world is not another's; without `world`, none)."""
         ids = ",".join(str(int(i)) for i in run_ids) or "-1"
         rows = self.conn.execute(
             "SELECT COALESCE(a.remote_class, a.local_class), l.sinkage, l.slip, l.vibration, l.foot_vibration,"
-            " l.energy_per_m, l.time_in_cell"
+            " l.energy_per_m, l.time_in_cell, COALESCE(a.remote_unknown, 0), r.world"
             " FROM associations a JOIN local_obs l ON l.id = a.local_obs_id JOIN runs r ON r.id = a.run_id"
-            f" WHERE (r.status = 'complete' OR r.id IN ({ids})) AND COALESCE(a.remote_class, a.local_class) IS NOT NULL"
+            f" WHERE (r.status = 'complete' OR r.id IN ({ids}))"
+            " AND (COALESCE(a.remote_class, a.local_class) IS NOT NULL OR a.remote_unknown = 1)"
             " AND COALESCE(a.remote_confidence, l.confidence, 0) >= ? AND l.time_in_cell >= ?",
             (float(min_confidence), float(min_time))).fetchall()
-        return [(r[0], dict(zip(METRIC_COLUMNS, r[1:]))) for r in rows]
+        out = []
+        for r in rows:
+            label = (SEEN_UNKNOWN if r[-1] == world else None) if r[-2] else r[0]
+            if label is not None:
+                out.append((label, dict(zip(METRIC_COLUMNS, r[1:-2]))))
+        return out
 
     def complete_runs(self, world: str, iartec: bool) -> int:
         """Number of complete runs in `world` with iARTEC on (or off)."""

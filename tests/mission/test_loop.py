@@ -162,3 +162,63 @@ def test_bad_arguments(tmp_path, capsys):
     assert main(["mission", "--world", str(tmp_path / "nope.json")]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("iartec: error:") == 4
+
+
+def test_cells_seen_unknown_take_the_new_materials_learned_lambda(tmp_path):
+    """Near to far for a new material: cells the camera sees as unknown terrain are planned by the
+    mission's strategy (Λ NaN) until the feet have felt such cells of this world; then they take
+    the Λ learned from what was felt there (here: twice the foot vibration of tile, Λ = 0.5)."""
+    from types import SimpleNamespace
+
+    from iartec_jax.mission import grid as G, local, loop, remote, store
+
+    g = G.NavGrid(origin=(0.0, 0.0), cell=0.25, shape=(2, 2))
+    rmap = remote.fuse(remote.empty_map(g, 2), [(0, 0), (1, 0), (0, 1)], [[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]],
+                       [1.0, 1.0, 1.0], [False, False, True])
+    cfg = loop.LoopConfig()
+    vis = ["tile", "grass"]
+    mission = SimpleNamespace(mtcn=None, source="w.json", grid=g, unknown="avoid")
+    with store.open_store(tmp_path / "s.sqlite") as st:
+        rid = st.begin_run(loop.world_key(mission), "w.json", True, 0, 0.25, (0.0, 0.0))
+        trace = loop.RunTrace(mission, 0, True, rid, rmap)
+
+        def felt(label, vib, n=4, unknown=False):
+            return [dict(cell=(i, 0), xy=(0.0, 0.0), true_class=None, local_class=label, remote_class=None if unknown else label,
+                         remote_confidence=None if unknown else 1.0, remote_unknown=unknown,
+                         obs=local.CellObs(cell=(i, 0), t0=0.0, t1=2.0, n_contacts=10, local_confidence=0.9, local_class=0,
+                                           metrics=dict(sinkage=0.01, slip=0.0, vibration=1.0, foot_vibration=vib,
+                                                        energy_per_m=1.0, time_in_cell=2.0))) for i in range(n)]
+
+        st.record(rid, loop.world_key(mission), local=felt("tile", 10.0) + felt("grass", 10.0))
+        lam, _ = loop._lam_for(trace, st, vis, cfg, ())
+        assert store.SEEN_UNKNOWN not in lam
+        lc = loop.map_lambda(rmap, lam, vis, cfg)
+        assert np.isnan(lc[1, 0]) and lc[0, 0] == pytest.approx(1.0) and lc[0, 1] == pytest.approx(1.0)
+        assert np.isnan(lc[1, 1])                                              # unseen
+        st.record(rid, loop.world_key(mission), local=felt("tile", 20.0, unknown=True))
+        lam, _ = loop._lam_for(trace, st, vis, cfg, ())
+        assert lam[store.SEEN_UNKNOWN] == pytest.approx(0.5)
+        lc = loop.map_lambda(rmap, lam, vis, cfg)
+        assert lc[1, 0] == pytest.approx(0.5) and lc[0, 0] == pytest.approx(1.0) and np.isnan(lc[1, 1])
+
+
+def test_a_patch_seen_unknown_is_explored_scattered_false_alarms_are_not(tmp_path):
+    from types import SimpleNamespace
+
+    from iartec_jax.mission import grid as G, loop, metric, remote, store
+    from tests.mission.test_store import _rows
+
+    assert loop.largest_patch([[1, 1, 0], [0, 1, 0], [1, 0, 1]]) == 3 and loop.largest_patch(np.zeros((2, 2))) == 0
+    g = G.NavGrid(origin=(0.0, 0.0), cell=0.25, shape=(4, 4))
+    cfg, vis = loop.LoopConfig(), ["tile", "grass"]
+    for cells, explored in (([(0, 0), (1, 0), (2, 0)], True), ([(0, 0), (2, 0), (1, 2)], False)):
+        rmap = remote.fuse(remote.empty_map(g, 2), cells, [[1.0, 0.0]] * 3, [1.0] * 3, [True] * 3)
+        for strategy in ("explore", "avoid"):
+            mission = SimpleNamespace(mtcn=None, source=f"{strategy}.json", grid=g, unknown=strategy)
+            with store.open_store(tmp_path / f"{strategy}{explored}.sqlite") as st:
+                rid = st.begin_run(loop.world_key(mission), "w", True, 0, 0.25, (0.0, 0.0))
+                st.record(rid, loop.world_key(mission), local=_rows(4)[1])      # tile felt
+                lam, _ = loop._lam_for(loop.RunTrace(mission, 0, True, rid, rmap), st, vis, cfg, ["grass"])
+            # explored: the new material valued as the unfelt grass the camera sees (Λ 1, tile scaled down)
+            assert (lam.get(store.SEEN_UNKNOWN) == 1.0) == (explored and strategy == "explore"), (cells, strategy, lam)
+            assert lam["grass"] == 1.0 and lam["tile"] == pytest.approx(metric.OPTIMISM)

@@ -138,3 +138,18 @@ def test_a_format_1_store_is_migrated_and_keeps_its_rows(tmp_path):
     c.close()
     with pytest.raises(store.StoreError, match="store/9"):
         store.open_store(p)
+
+
+def test_felt_cells_seen_unknown_are_the_new_materials_experience_in_their_world_only(tmp_path):
+    with store.open_store(tmp_path / "s.sqlite") as st:
+        for world in ("w", "other"):
+            rid = st.begin_run(world, "test", True, 0, 0.25, (0.0, 0.0))
+            _, obs = _rows(4)
+            for o in obs[2:]:
+                o["remote_class"], o["remote_confidence"], o["remote_unknown"] = None, None, True
+            st.record(rid, world, local=obs)
+            st.finish_run(rid, 1.0, True, 1.0)
+        labels = lambda **kw: sorted(c for c, _ in st.experience(**kw))  # noqa: E731
+        # per world: its two cells seen unknown are the new material's; the other world's are left out
+        assert labels(world="w") == [store.SEEN_UNKNOWN] * 2 + ["tile"] * 4
+        assert labels() == ["tile"] * 4
