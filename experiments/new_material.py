@@ -53,6 +53,18 @@ def mission_with(line: str, feels: str, texture_path: str):
                           unknown="explore", seed=0, where=f"new material (feels like {feels})")
 
 
+def _check(a):
+    """An error message for bad arguments (before any output), or None."""
+    from iartec_jax.sim import world
+
+    if a.runs < 2:
+        return f"--runs must be at least 2 (the first explores), got {a.runs}"
+    bad = [t for t in [a.line] + a.feels.split(",") if t.strip() not in world.TERRAINS]
+    if bad or not a.feels.strip():
+        return f"--line/--feels: {', '.join(bad) or 'empty'}: not a built-in terrain ({', '.join(world.TERRAINS)})"
+    return None
+
+
 def main(argv=None):
     import cv2
 
@@ -61,9 +73,9 @@ def main(argv=None):
     ap = expargs.parser(__doc__)
     ap.add_argument("--line", default="pavement", help="the built-in terrain along the straight line (default pavement)")
     ap.add_argument("--feels", default="grass,sand", help="built-in terrains whose feel the new material takes, comma-separated")
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=3, help="iARTEC runs per variant, one after another (≥ 2)")
     ap.add_argument("--seed", type=int, default=0)
-    a, out = expargs.parse(ap, argv, "new_material_out")
+    a, out = expargs.parse(ap, argv, "new_material_out", check=_check)
     tex = out / "new_material_texture.png"
     cv2.imwrite(str(tex), (255 * new_texture(seed=a.seed)[..., ::-1]).astype(np.uint8))
     mdl = models.load_models()
