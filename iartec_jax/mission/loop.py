@@ -10,8 +10,8 @@ Every `image_every` seconds of walking, for each run of a batch:
    `remote.seen_unknown`) too, until the robot has felt such cells of this world: with Λ learned,
    what the feet felt where the camera saw the new material is its cost (near to far: the
    store's `SEEN_UNKNOWN` experience) and the cells seen unknown ahead take it; a world's
-   exploring run ("explore" strategy) values a new material seen on enough cells but not felt
-   yet as it values a class seen but not felt (optimistically, `metric.learned_mtcn`), so the
+   exploring run ("explore" strategy) values a new material seen as a patch of at least
+   `metric.MIN_CELLS` cells, not felt yet, as it values a class seen but not felt (optimistically, `metric.learned_mtcn`), so the
    robot goes and feels it
    (iARTEC off: a uniform map, Λ = 1 everywhere);
 3. planning: the navigation function (`plan.navfn.navigation`, or `replan` when only some cells
@@ -125,7 +125,7 @@ def loop_params(noise: float) -> walk.Static:
 
 
 def _class_under(tr: RunTrace, g, pose, vis, cfg: LoopConfig):
-    """The class the remote map reports in the robot's cell (None where it is not seen enough)."""
+    """The class the remote map reports in the robot's cell (None where it is not seen enough or seen unknown)."""
     c = G.cell_index(g, pose[:2])
     if c[0] < 0:
         return None

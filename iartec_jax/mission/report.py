@@ -24,7 +24,7 @@ from iartec_jax.mission import remote
 COLOURS = {"tile": "#9fb6cd", "pavement": "#7f7f7f", "grass": "#4caf50", "sand": "#f2d16b", "gravel": "#8d6e63"}
 #: colours of other classes (a world's own terrains), in turn: none close to the built-in ones
 OTHER_COLOURS = ("#ff7f0e", "#d62728", "#17becf", "#e377c2", "#bcbd22", "#9467bd", "#1f77b4")
-SEEN_UNKNOWN = "#212121"      # cells the visual reject option called a new material
+SEEN_UNKNOWN_COLOUR = "#212121"      # cells the visual reject option called a new material
 
 
 def _colour(name, i):
@@ -102,7 +102,7 @@ def maps_png(path, mission, trace, vis, min_weight, max_unknown):
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.6))
     ext = g.extent
     rm = _class_image(idx, names)
-    rm[su] = to_rgb(SEEN_UNKNOWN)
+    rm[su] = to_rgb(SEEN_UNKNOWN_COLOUR)
     for ax, img, title in ((axs[0], _class_image(true, mission.names), "true classes per navigation cell"),
                            (axs[1], rm, "remote (camera) map, grey = unseen")):
         ax.imshow(img, origin="lower", extent=(ext[0], ext[2], ext[1], ext[3]))
@@ -111,7 +111,7 @@ def maps_png(path, mission, trace, vis, min_weight, max_unknown):
         ax.set_ylabel("y [m]")
         ax.plot(*mission.start[:2], "ko", ms=6)
         ax.plot(*mission.goal, "k*", ms=10)
-    axs[1].legend(handles=_legend_patches(names) + [Patch(color=SEEN_UNKNOWN, label="seen unknown")],
+    axs[1].legend(handles=_legend_patches(names) + [Patch(color=SEEN_UNKNOWN_COLOUR, label="seen unknown")],
                   loc="upper right", fontsize=8)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=90)

@@ -30,11 +30,11 @@ import time
 from pathlib import Path
 
 FORMAT = "iartec-mission-store/2"
-#: columns format /2 added to /1's tables (a /1 store gains them, NULL, when opened)
 #: the experience label of felt cells the camera saw as unknown terrain (a material the visual
 #: model was not trained on): what the feet felt there is learned as that material's cost
 SEEN_UNKNOWN = "<seen unknown>"
 OLD_FORMAT = "iartec-mission-store/1"
+#: columns format /2 added to /1's tables (a /1 store gains them, NULL, when opened)
 ADDED = (("remote_obs", "unknown"), ("local_obs", "unknown"), ("associations", "remote_unknown"))
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
