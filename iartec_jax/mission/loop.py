@@ -44,6 +44,12 @@ GAIT_CYCLE = 1.0      # [s] the tripod gait's cycle (sim.gait default): walked l
                       # body track averaged over one cycle (the gait's sway removed)
 
 
+#: cost of unknown ground, × the dearest known cell's, where a plan must cross it (`_plan`): dearer
+#: than any known cell, and within the contrast the factored planner resolves (at 10 × its descent
+#: from a start inside such ground failed on a mostly unseen map)
+UNKNOWN_ESCAPE = 3.0
+
+
 class MissionRunError(RuntimeError):
     """A mission that cannot be run as given (unreachable goal, obstacle start): one line."""
 
@@ -196,8 +202,14 @@ def check_reachable(mission, lam_by_name, unknown=None) -> None:
                               f"({mission.start[0]:g}, {mission.start[1]:g}) m on the true map")
 
 
-def _plan(trace: RunTrace, J, pose, cfg: LoopConfig):
-    """(T, world path (k, 2)) from the body position; raises MissionRunError when unreachable."""
+def _plan(trace: RunTrace, J, pose, cfg: LoopConfig, unknown=None):
+    """World path (k, 2) from the body position (x, y) [m] to the goal under the cost map J (H, W)
+    [1/m]; raises MissionRunError when the goal cannot be reached. `unknown` (H, W) bool: the cells
+    of unknown terrain (unseen, seen or felt unknown). Under "avoid" they are obstacles, and the
+    robot may stand in one (its own cell under the body, which the camera does not see) or be cut
+    off by them: when the goal cannot be reached under J, they are made passable at
+    `UNKNOWN_ESCAPE` × the dearest known cost and the plan is made again, so the robot takes the
+    shortest way through unknown ground, and only then."""
     m = trace.mission
     g = m.grid
     gp = G.to_plan(g, m.goal)
@@ -206,11 +218,21 @@ def _plan(trace: RunTrace, J, pose, cfg: LoopConfig):
     else:
         T = navfn.navigation(J, gp, g.cell, order=cfg.order)
     T = np.asarray(T)
-    sp = G.to_plan(g, pose[:2])
+    sp = np.clip(G.to_plan(g, pose[:2]), 0.0, (np.array(g.shape[::-1]) - 1) * g.cell)
     try:
-        pts = P.extract(T, np.clip(sp, 0.0, (np.array(g.shape[::-1]) - 1) * g.cell), gp, g.cell)
+        pts = P.extract(T, sp, gp, g.cell)
     except ValueError as e:
-        raise MissionRunError(f"{m.source}: no path to the goal ({e})") from None
+        blocked = None if unknown is None else np.asarray(unknown, bool) & np.isinf(J)
+        if blocked is None or not blocked.any():
+            raise MissionRunError(f"{m.source}: no path to the goal from ({pose[0]:g}, {pose[1]:g}) m ({e})") from None
+        known = J[np.isfinite(J)]
+        J = np.where(blocked, UNKNOWN_ESCAPE * (float(known.max()) if known.size else 1.0), J).astype(np.asarray(J).dtype)
+        T = np.asarray(navfn.navigation(J, gp, g.cell, order=cfg.order))
+        try:
+            pts = P.extract(T, sp, gp, g.cell)
+        except ValueError as e2:
+            raise MissionRunError(f"{m.source}: no path to the goal from ({pose[0]:g}, {pose[1]:g}) m, "
+                                  f"not even through unknown ground ({e2})") from None
     trace.J, trace.T = J, T
     return G.from_plan(g, pts)
 
@@ -288,10 +310,11 @@ def run_batch(missions, models, cfg: LoopConfig, iartec: bool, seeds, store, pro
                 if unseen is not None:
                     lc = np.where(np.isnan(lc), unseen, lc)
                 J = metric.lambda_cost(lc, m.unknown, g.cell, cfg.footprint)
+                unk = np.isnan(lc)
             else:
                 tr.lam = {}
-                J = np.ones(g.shape, np.float32)
-            pts = _plan(tr, J, poses[i], cfg)
+                J, unk = np.ones(g.shape, np.float32), None
+            pts = _plan(tr, J, poses[i], cfg, unk)
             tr.plans.append((t, pts))
             paths.append(walk.fixed_path(pts))
         keys, sub = jax.vmap(lambda kk: tuple(jax.random.split(kk)))(keys)

@@ -222,3 +222,34 @@ def test_a_patch_seen_unknown_is_explored_scattered_false_alarms_are_not(tmp_pat
             # explored: the new material valued as the unfelt grass the camera sees (Λ 1, tile scaled down)
             assert (lam.get(store.SEEN_UNKNOWN) == 1.0) == (explored and strategy == "explore"), (cells, strategy, lam)
             assert lam["grass"] == 1.0 and lam["tile"] == pytest.approx(metric.OPTIMISM)
+
+
+def test_a_plan_crosses_unknown_ground_only_when_it_must():
+    """Under "avoid" unknown cells are obstacles, and the robot's own cell (under the body, not
+    seen by the camera) may be one: the plan then crosses unknown ground, as little as it can.
+    A start walled in by known obstacles is still an error, in world coordinates."""
+    from types import SimpleNamespace
+
+    from iartec_jax.mission import grid as G, loop, remote
+
+    g = G.NavGrid(origin=(-1.0, -1.0), cell=0.25, shape=(8, 16))
+    mission = SimpleNamespace(source="w.json", grid=g, goal=(2.5, -0.1))
+    J = np.full(g.shape, 2.0, np.float32)
+    unknown = np.zeros(g.shape, bool)
+    unknown[:, :6] = True                       # x < 0.5 m unseen, the robot in it at (0, 0)
+    unknown[2:, 9:11] = True                    # a wall of unknown ground with a gap at the bottom
+    J[unknown] = np.inf
+    trace = loop.RunTrace(mission, 0, True, 0, remote.empty_map(g, 2))
+    pts = loop._plan(trace, J, (0.0, 0.0), loop.LoopConfig(), unknown)
+    assert np.hypot(*(pts[-1] - np.asarray(mission.goal))) < 0.3
+    ix = ((pts[:, 0] - g.origin[0]) / g.cell).astype(int)
+    iy = ((pts[:, 1] - g.origin[1]) / g.cell).astype(int)
+    inside = unknown[iy.clip(0, 7), ix.clip(0, 15)]
+    # it leaves the unseen ground straight away and goes round the wall through the gap
+    assert inside[: 4].any() and not inside[(pts[:, 0] > 0.6)].any()
+    assert np.isfinite(trace.J).all() and trace.J.max() == pytest.approx(loop.UNKNOWN_ESCAPE * 2.0)
+    walled = np.full(g.shape, np.inf, np.float32)
+    walled[:, 10:] = 1.0
+    with pytest.raises(loop.MissionRunError, match=r"from \(0, 0\) m"):
+        loop._plan(loop.RunTrace(mission, 0, True, 0, remote.empty_map(g, 2)), walled, (0.0, 0.0), loop.LoopConfig(),
+                   np.zeros(g.shape, bool))
