@@ -271,7 +271,13 @@ def _quantile(v):
 
 
 def _quantile_or_zero(v):
-    return 0.0 if v.strip() in ("0", "0.0") else _quantile(v)
+    """argparse type: 0 (none) or a quantile strictly between 0 and 1."""
+    try:
+        if float(v) == 0.0:
+            return 0.0
+    except ValueError:
+        pass
+    return _quantile(v)
 
 
 def main(argv=None):
