@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from iartec_jax.mission import analysis, loop, metric
+from iartec_jax.mission.store import SEEN_UNKNOWN
 
 
 def validate(mission, models) -> None:
@@ -30,6 +31,22 @@ def validate(mission, models) -> None:
 def _finish(store, trace, cfg, vis, wall_s) -> None:
     r = loop.summarize(trace, cfg, vis, None, wall_s)
     store.finish_run(trace.run_id, r["path_length_m"], r["reached_goal"], wall_s)
+
+
+def mission_lambda(mission, store, run_ids, vis, cfg: loop.LoopConfig) -> dict:
+    """Λ per class name the α–β condition is judged by: the mission's, or what the store learned
+    by the end of the runs `run_ids`. A terrain of the world that is none of the visual classes
+    `vis` takes the Λ learned for the new material the camera saw as unknown in this world (the
+    store's `SEEN_UNKNOWN` experience), where the feet have felt it: the camera cannot name it, so
+    one new material per world is assumed."""
+    if mission.mtcn is not None:
+        return dict(mission.mtcn)
+    exp = store.experience(run_ids, world=loop.world_key(mission))
+    lam, ec = metric.learned_mtcn(exp, list(vis) + [SEEN_UNKNOWN], (), cfg.learn_metrics)
+    new = lam.pop(SEEN_UNKNOWN)
+    if SEEN_UNKNOWN in ec:
+        lam.update({n: new for n in mission.names if n not in vis})
+    return lam
 
 
 def _decision(summaries, better):
@@ -57,11 +74,7 @@ def run_mission(mission, models, cfg: loop.LoopConfig, store, *, iartec=(False, 
                 wall[id(x)] = dt / len(grp)
                 _finish(store, x, cfg, vis, wall[id(x)])      # complete: later runs learn from it
             traces += tr
-    # Λ the condition is judged by: the mission's, or what the store learned by the end
-    if mission.mtcn is not None:
-        lam = dict(mission.mtcn)
-    else:
-        lam, _ = metric.learned_mtcn(store.experience([t.run_id for t in traces]), vis, (), cfg.learn_metrics)
+    lam = mission_lambda(mission, store, [t.run_id for t in traces], vis, cfg)
     ab = analysis.alpha_beta_of(mission.world, mission.names, mission.start, mission.goal, lam)
     runs = [loop.summarize(t, cfg, vis, ab["better"], wall[id(t)]) for t in traces]
     decision = _decision(runs, ab["better"])

@@ -253,3 +253,36 @@ def test_a_plan_crosses_unknown_ground_only_when_it_must():
     with pytest.raises(loop.MissionRunError, match=r"from \(0, 0\) m"):
         loop._plan(loop.RunTrace(mission, 0, True, 0, remote.empty_map(g, 2)), walled, (0.0, 0.0), loop.LoopConfig(),
                    np.zeros(g.shape, bool))
+
+
+def test_the_alpha_beta_lambda_names_the_new_material_by_the_worlds_terrain(tmp_path):
+    """With Λ learned, the world's terrain that no visual class names takes the Λ learned for what
+    the camera saw as unknown there (twice tile's vibration: 0.5); before it is felt, it has none."""
+    from types import SimpleNamespace
+
+    from iartec_jax.mission import grid as G, loop, runner, store
+    from tests.mission.test_store import _rows
+
+    g = G.NavGrid(origin=(0.0, 0.0), cell=0.25, shape=(2, 2))
+    mission = SimpleNamespace(mtcn=None, source="w.json", grid=g, names=("tile", "wet"))
+    vis, cfg = ["tile", "grass"], loop.LoopConfig()
+    with store.open_store(tmp_path / "s.sqlite") as st:
+        rid = st.begin_run(loop.world_key(mission), "w.json", True, 0, 0.25, (0.0, 0.0))
+        st.record(rid, loop.world_key(mission), local=_rows(4)[1])              # tile, vibration 20
+        assert "wet" not in runner.mission_lambda(mission, st, [rid], vis, cfg)
+        _, wet = _rows(4)
+        for o in wet:
+            o["remote_class"], o["remote_confidence"], o["remote_unknown"] = None, None, True
+            o["obs"] = local_obs_with(o["obs"], foot_vibration=40.0)
+        st.record(rid, loop.world_key(mission), local=wet)
+        lam = runner.mission_lambda(mission, st, [rid], vis, cfg)
+        assert lam["wet"] == pytest.approx(0.5) and lam["tile"] == pytest.approx(1.0) and store.SEEN_UNKNOWN not in lam
+        given = SimpleNamespace(**(mission.__dict__ | dict(mtcn={"tile": 0.3})))
+        assert runner.mission_lambda(given, st, [rid], vis, cfg) == {"tile": 0.3}
+
+
+def local_obs_with(obs, **metrics):
+    """A copy of a local.CellObs with some of its metrics changed."""
+    import dataclasses
+
+    return dataclasses.replace(obs, metrics={**obs.metrics, **metrics})
