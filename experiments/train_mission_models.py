@@ -102,17 +102,19 @@ def train_visual(photo_dir, out, n_views, seed=0, reject=0.95) -> dict:
         held[idx[1::2]] = True
     te = held[g]
     t0 = time.perf_counter()
-    m = terrain.fit(VISUAL_SPEC, X[~te], y[~te], classes, seed, groups=g[~te])
-    acc = float(np.mean(terrain.predict(m, X[te]) == y[te]))
-    per = {c: float(np.mean(terrain.predict(m, X[te & (y == k)]) == k)) for k, c in enumerate(classes) if np.any(te & (y == k))}
+    descs = terrain.descriptors_of(VISUAL_SPEC, X)            # once: every fit and feature pass below reads them
+    m = terrain.fit(VISUAL_SPEC, X[~te], y[~te], classes, seed, groups=g[~te], descs=[D[~te] for D in descs])
+    pred = terrain.predict_features(m, terrain.features(m.spec, m.vocabs, X[te], [D[te] for D in descs]))
+    acc = float(np.mean(pred == y[te]))
+    per = {c: float(np.mean(pred[y[te] == k] == k)) for k, c in enumerate(classes) if np.any(te & (y == k))}
     print(f"visual: held-out photographs, patch accuracy {100 * acc:.1f} % "
           f"({', '.join(f'{c} {100 * v:.0f} %' for c, v in per.items())}), {time.perf_counter() - t0:.0f} s", flush=True)
     extra = {}
     if reject:
-        extra = visual_reject(m, X, y, g, te, classes, reject, seed)
-    m = terrain.fit(VISUAL_SPEC, X, y, classes, seed, groups=g)
+        extra = visual_reject(m, X, y, g, te, descs, classes, reject, seed)
+    m = terrain.fit(VISUAL_SPEC, X, y, classes, seed, groups=g, descs=descs)
     if reject:
-        F = terrain.features(m.spec, m.vocabs, X)
+        F = terrain.features(m.spec, m.vocabs, X, descs)
         m = dataclasses.replace(m, novelty=novelty.fit(F, y, g, reject, seed=seed))
     top = Path(photo_dir).resolve().parent
     prov = dict(trained_by="experiments/train_mission_models.py",
@@ -124,24 +126,24 @@ def train_visual(photo_dir, out, n_views, seed=0, reject=0.95) -> dict:
     return prov
 
 
-def visual_reject(m_half, X, y, g, te, classes, reject, seed) -> dict:
+def visual_reject(m_half, X, y, g, te, descs, classes, reject, seed) -> dict:
     """The visual reject option measured on the head camera's cell patches, printed and returned:
     (1) new photographs of known classes: the held-out model `m_half` (trained without the
     patches `te`) with a reject option fitted on its training patches (threshold calibrated on
     photo-grouped folds) — the share of the held-out photographs' patches it calls unknown;
     (2) new materials: each class left out of the vocabularies, the density and the threshold in
     turn (`novelty.leave_class_out`, photo-grouped) — the share of its patches called unknown and
-    that of the known classes' held-out photographs."""
+    that of the known classes' held-out photographs. descs: the patches' `terrain.descriptors_of`."""
     from iartec_jax.classify import novelty
 
     t0 = time.perf_counter()
-    nov = novelty.fit(terrain.features(m_half.spec, m_half.vocabs, X[~te]), y[~te], g[~te], reject, seed=seed)
-    unk = np.asarray(novelty.is_unknown(nov, terrain.features(m_half.spec, m_half.vocabs, X[te])))
+    half = lambda sel: terrain.features(m_half.spec, m_half.vocabs, X[sel], [D[sel] for D in descs])   # noqa: E731
+    nov = novelty.fit(half(~te), y[~te], g[~te], reject, seed=seed)
+    unk = np.asarray(novelty.is_unknown(nov, half(te)))
     yt = y[te]
     new_photo = {c: float(np.mean(unk[yt == k])) for k, c in enumerate(classes) if np.any(yt == k)}
     print(f"visual: held-out photographs of known classes called unknown {100 * np.mean(unk):.1f} % "
           f"({', '.join(f'{c} {100 * v:.0f}' for c, v in new_photo.items())} %)", flush=True)
-    descs = terrain.descriptors_of(VISUAL_SPEC, X)
 
     def features_of(c):
         vocabs = terrain.vocabularies(VISUAL_SPEC, [D[y != c] for D in descs], seed)

@@ -156,12 +156,20 @@ def _lam_for(trace: RunTrace, store, vis, cfg: LoopConfig, present) -> tuple[dic
     su = remote.seen_unknown(trace.remote, cfg.min_weight, cfg.max_unknown)
     if m.unknown == "explore" and largest_patch(su) >= metric.MIN_CELLS:
         present = list(present) + [SEEN_UNKNOWN]
-    present = present if explore else ()
-    lam, ec = metric.learned_mtcn(store.experience([trace.run_id], world=world_key(m)), list(vis) + [SEEN_UNKNOWN],
-                                  present, cfg.learn_metrics)
-    if SEEN_UNKNOWN not in ec and SEEN_UNKNOWN not in present:      # neither felt nor to be explored: unknown
-        lam.pop(SEEN_UNKNOWN)
+    lam, ec = learned_lambda(store, [trace.run_id], m, vis, cfg, present if explore else ())
     return lam, (metric.explore_lambda(lam, ec) if m.unknown == "explore" else None)
+
+
+def learned_lambda(store, run_ids, mission, vis, cfg: LoopConfig, present=()) -> tuple[dict, dict]:
+    """(Λ per class, `metric.embodied_costs`) learned from the store's experience of complete runs
+    and `run_ids` (`metric.learned_mtcn`), for the visual classes `vis` and this world's new
+    material (`SEEN_UNKNOWN`: kept only where it was felt or is in `present`, to be explored;
+    otherwise it is unknown terrain)."""
+    exp = store.experience(run_ids, world=world_key(mission))
+    lam, ec = metric.learned_mtcn(exp, list(vis) + [SEEN_UNKNOWN], present, cfg.learn_metrics)
+    if SEEN_UNKNOWN not in ec and SEEN_UNKNOWN not in present:
+        lam.pop(SEEN_UNKNOWN)
+    return lam, ec
 
 
 def largest_patch(mask) -> int:

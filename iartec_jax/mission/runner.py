@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from iartec_jax.mission import analysis, loop, metric
+from iartec_jax.mission import analysis, loop
 from iartec_jax.mission.store import SEEN_UNKNOWN
 
 
@@ -41,10 +41,9 @@ def mission_lambda(mission, store, run_ids, vis, cfg: loop.LoopConfig) -> dict:
     one new material per world is assumed."""
     if mission.mtcn is not None:
         return dict(mission.mtcn)
-    exp = store.experience(run_ids, world=loop.world_key(mission))
-    lam, ec = metric.learned_mtcn(exp, list(vis) + [SEEN_UNKNOWN], (), cfg.learn_metrics)
-    new = lam.pop(SEEN_UNKNOWN)
-    if SEEN_UNKNOWN in ec:
+    lam, _ = loop.learned_lambda(store, run_ids, mission, vis, cfg)
+    new = lam.pop(SEEN_UNKNOWN, None)
+    if new is not None:
         lam.update({n: new for n in mission.names if n not in vis})
     return lam
 

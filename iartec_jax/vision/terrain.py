@@ -165,15 +165,16 @@ class VisualModel:
 FIT_STAGES = ("descriptors", "vocabularies", "features", "choosing C", "final SVM")
 
 
-def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None, progress=None) -> VisualModel:
+def fit(spec: VisualSpec, views, labels, classes, seed: int = 0, groups=None, progress=None, descs=None) -> VisualModel:
     """Train on views (N, H, W, 3) with class indices `labels` (N,). Several C values are chosen by
     3-fold CV over `groups` (e.g. source photo; default: every view its own group). `progress`:
-    called with (stage index, stage name) as each of FIT_STAGES starts. Holds all views: a folder of
-    photographs trains in bounded memory through `vision.train.fit_photos`."""
+    called with (stage index, stage name) as each of FIT_STAGES starts. `descs`: the views'
+    `descriptors_of`, where the caller has them already. Holds all views: a folder of photographs
+    trains in bounded memory through `vision.train.fit_photos`."""
     step = progress or (lambda i, name: None)
     y = np.asarray(labels)
     step(0, FIT_STAGES[0])
-    descs = descriptors_of(spec, views)
+    descs = descriptors_of(spec, views) if descs is None else descs
     step(1, FIT_STAGES[1])
     vocabs = vocabularies(spec, descs, seed)
     step(2, FIT_STAGES[2])

@@ -1,6 +1,7 @@
 """The iARTEC loop end to end on a small mission world, through the CLI: walk without and with
 iARTEC, the store, the --json line, the HTML report opened in headless Chromium, and the error paths.
 One mission run (one MJX compile) serves every test of this module."""
+import dataclasses
 import json
 import shutil
 import sqlite3
@@ -273,16 +274,9 @@ def test_the_alpha_beta_lambda_names_the_new_material_by_the_worlds_terrain(tmp_
         _, wet = _rows(4)
         for o in wet:
             o["remote_class"], o["remote_confidence"], o["remote_unknown"] = None, None, True
-            o["obs"] = local_obs_with(o["obs"], foot_vibration=40.0)
+            o["obs"] = dataclasses.replace(o["obs"], metrics={**o["obs"].metrics, "foot_vibration": 40.0})
         st.record(rid, loop.world_key(mission), local=wet)
         lam = runner.mission_lambda(mission, st, [rid], vis, cfg)
         assert lam["wet"] == pytest.approx(0.5) and lam["tile"] == pytest.approx(1.0) and store.SEEN_UNKNOWN not in lam
         given = SimpleNamespace(**(mission.__dict__ | dict(mtcn={"tile": 0.3})))
         assert runner.mission_lambda(given, st, [rid], vis, cfg) == {"tile": 0.3}
-
-
-def local_obs_with(obs, **metrics):
-    """A copy of a local.CellObs with some of its metrics changed."""
-    import dataclasses
-
-    return dataclasses.replace(obs, metrics={**obs.metrics, **metrics})

@@ -1,3 +1,4 @@
+import dataclasses
 import signal
 import sqlite3
 import subprocess
@@ -125,7 +126,7 @@ def test_a_format_1_store_is_migrated_and_keeps_its_rows(tmp_path):
         remote, obs = _rows(2)
         remote[1]["unknown"] = True
         obs[0]["remote_unknown"] = True
-        obs[1]["obs"] = local.CellObs(**{**obs[1]["obs"].__dict__, "unknown": True})
+        obs[1]["obs"] = dataclasses.replace(obs[1]["obs"], unknown=True)
         st.record(rid, "w", remote=remote, local=obs)
     with store.open_store(p) as st:                                   # reopened: format /2, no second migration
         q = lambda sql: [r[0] for r in st.conn.execute(sql).fetchall()]  # noqa: E731
