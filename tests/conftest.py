@@ -7,13 +7,17 @@ import shutil
 import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# The suite compiles far more than it runs (hundreds of small programs, each run a few times), so it
-# asks XLA for LLVM's level-1 optimisation of the generated CPU code instead of level 2: the same
-# programs and results (no fast-math, no reassociation at either level), compiled faster and run
-# about as fast (measured: navfn replan tests 56 → 38 s, walks 137 → 105 s, fits unchanged; level 0
-# compiles faster still but runs the fits 3× slower). IARTEC_TEST_XLA_FULL_OPT=1 tests with the
-# default level users get. Subprocesses that tests start inherit the flags.
-FAST_COMPILE_FLAGS = "--xla_backend_optimization_level=1"
+# The suite compiles far more than it runs (hundreds of small programs, each run a few times:
+# measured with jax_log_compiles, ~90 % of the suite's time is tracing and compiling), so it asks
+# XLA for LLVM's level-0 optimisation of the generated CPU code instead of the default: the same
+# programs (no fast-math at any level) and results to float rounding (a sum can differ in its last
+# bit), compiled faster. Measured on
+# the whole suite (2 workers): 962 s at level 1, 875 s at level 0. The programs whose run time
+# outweighs their compilation (the CNN's training, the soil fits) are compiled at the default level
+# whatever the flags say (`iartec_jax.xla_options`): at level 0 alone they took 137 s more.
+# IARTEC_TEST_XLA_FULL_OPT=1 tests with the default level users get. Subprocesses that tests start
+# inherit the flags.
+FAST_COMPILE_FLAGS = "--xla_backend_optimization_level=0"
 if not os.environ.get("IARTEC_TEST_XLA_FULL_OPT") and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + FAST_COMPILE_FLAGS).strip()
 

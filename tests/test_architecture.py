@@ -4,7 +4,7 @@ import ast
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "iartec_jax"
-SHARED = {"io", "batching", "cluster", "compile_cache"}
+SHARED = {"io", "batching", "cluster", "compile_cache", "xla_options"}
 ALLOWED = {
     "soil": {"soil"},
     "sim": {"sim", "soil"},

@@ -27,6 +27,7 @@ import optax
 from sklearn.base import BaseEstimator, ClassifierMixin
 
 from iartec_jax.batching import in_chunks
+from iartec_jax.xla_options import jit_full_opt
 from iartec_jax.classify import svm
 
 
@@ -170,7 +171,7 @@ def train(arch: Arch, tr: Training, X, y, X_val=None, y_val=None, *, epochs: int
     best, best_loss, since, hist = params, np.inf, 0, []
     for e in range(epochs):
         key, ke = jax.random.split(key)
-        params, opt_state, tl = epoch(arch, tr, params, opt_state, Xp, yp, wp, ke)
+        params, opt_state, tl = _epoch_top(arch, tr, params, opt_state, Xp, yp, wp, ke)
         vl = float(val_loss(params)) if have_val else float("nan")
         hist.append(dict(epoch=e + 1, loss=float(tl), val_loss=vl))
         if not np.isfinite(float(tl)):
@@ -189,12 +190,16 @@ def train(arch: Arch, tr: Training, X, y, X_val=None, y_val=None, *, epochs: int
     return best, hist
 
 
-@functools.partial(jax.jit, static_argnums=0)
+# the training loop's calls, each the outermost jit (compiler options are refused on nested jits)
+_epoch_top = jit_full_opt(epoch, static_argnums=(0, 1))
+
+
+@jit_full_opt(static_argnums=0)
 def _loss(arch: Arch, params: CNNParams, X, y, w):
     return loss(params, arch, X, y, w)
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@jit_full_opt(static_argnums=0)
 def _logits(arch: Arch, params: CNNParams, X):
     return forward(params, arch, X)
 

@@ -28,6 +28,7 @@ import optax
 from iartec_jax.soil import lookup, soilfit, ptp
 from iartec_jax.soil.logs import trajectory_of
 from iartec_jax.soil.objects import Shape
+from iartec_jax.xla_options import jit_full_opt
 
 AXES = ("fx", "fy", "fz")
 NAMES = ("log_kphi_ref", "kc_ref_x100", "n", "c_raw", "tanphi_raw", "log_K", "log_B", "log_k_e")
@@ -141,7 +142,7 @@ def _with_value(*args):
 
 
 # compiled once per (shape, grid, n_levels, log length): repeated fits reuse it
-_jac = jax.jit(jax.jacfwd(_with_value, has_aux=True), static_argnums=(5, 6, 7))
+_jac = jit_full_opt(jax.jacfwd(_with_value, has_aux=True), static_argnums=(5, 6, 7))
 
 
 def residual_fn(case: LogCase, transport=None):
@@ -263,7 +264,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
         opt = optax.adam(0.03)
         state = opt.init(theta)
         fns = [residual_fn(c, transport) for c in cases]
-        vg = jax.jit(jax.value_and_grad(lambda th: sum(jnp.sum(f(th)[0] ** 2) for f in fns)))
+        vg = jit_full_opt(jax.value_and_grad(lambda th: sum(jnp.sum(f(th)[0] ** 2) for f in fns)))
         history, times = [], []
         for it in range(iters):
             v, g = vg(theta)
@@ -273,7 +274,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
             times.append(time.perf_counter() - t0)
             if progress:
                 progress(it + 1, iters, float(v))
-        preds = [np.asarray(jax.jit(lambda th, f=f: f(th)[1])(theta)) for f in fns]
+        preds = [np.asarray(jit_full_opt(lambda th, f=f: f(th)[1])(theta)) for f in fns]
     else:
         raise ValueError(f"unknown fit method {method!r} (lm, adam)")
     seconds = time.perf_counter() - t0
@@ -304,7 +305,7 @@ def _table_loss(q, theta, cases_data, statics):
     return total, preds
 
 
-_table_value_and_grad = jax.jit(jax.value_and_grad(_table_loss, argnums=(0, 1), has_aux=True), static_argnums=(3,))
+_table_value_and_grad = jit_full_opt(jax.value_and_grad(_table_loss, argnums=(0, 1), has_aux=True), static_argnums=(3,))
 
 
 def fit_table(logs: list[dict], shape: Shape, *, h: float = 0.004, iters: int = 150, lr: float = 0.03,
