@@ -1,7 +1,8 @@
-"""XLA compile options for the programs whose run time outweighs their compilation: training loops
-(the CNN's epochs) and the soil fits' Jacobians and gradients, each run hundreds of times.
+"""Per-program XLA compile options (`jit_with`; the walks' own are `sim.rollout.WALK_XLA_OPTIONS`),
+and those of the programs whose run time outweighs their compilation: training loops (the CNN's
+epochs) and the soil fits' Jacobians and gradients, each run hundreds of times (`jit_full_opt`).
 
-They are compiled at XLA's default backend optimisation level (LLVM -O3 for the CPU code) even
+The run-bound ones are compiled at XLA's default backend optimisation level (LLVM -O3 for the CPU code) even
 where the process asks for less with `XLA_FLAGS=--xla_backend_optimization_level=N`, as the test
 suite does to compile its hundreds of small programs faster: at level 0 a 1-D convolution runs
 ~40× slower on CPU (measured), which would make the CNN's training the slowest part of any run
@@ -20,8 +21,14 @@ import jax
 FULL_OPT = {"xla_backend_optimization_level": 3}
 
 
-def jit_full_opt(fn=None, **kw):
-    """jax.jit with FULL_OPT (same arguments as jax.jit; usable as a decorator with keywords)."""
+def jit_with(options: dict, fn=None, **kw):
+    """jax.jit of `fn` compiled with the XLA `options` (a dict of XLA debug options; the same other
+    arguments as jax.jit; with fn None, a decorator). The outermost jit only (see above)."""
     if fn is None:
-        return lambda f: jax.jit(f, compiler_options=FULL_OPT, **kw)
-    return jax.jit(fn, compiler_options=FULL_OPT, **kw)
+        return lambda f: jax.jit(f, compiler_options=options, **kw)
+    return jax.jit(fn, compiler_options=options, **kw)
+
+
+def jit_full_opt(fn=None, **kw):
+    """jit_with(FULL_OPT, ...): for a run-bound program."""
+    return jit_with(FULL_OPT, fn, **kw)

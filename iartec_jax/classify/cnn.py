@@ -132,6 +132,11 @@ def epoch(arch: Arch, tr: Training, params: CNNParams, opt_state, X, y, w, key):
     return params, opt_state, jnp.mean(losses)
 
 
+# the training loop's call: the outermost jit (compiler options are refused on nested jits), so
+# `epoch` itself stays a plain jit that composes
+_epoch_top = jit_full_opt(epoch, static_argnums=(0, 1))
+
+
 def _pad(X, y, w, multiple: int):
     n = len(y)
     m = max(multiple, -(-n // multiple) * multiple)
@@ -188,10 +193,6 @@ def train(arch: Arch, tr: Training, X, y, X_val=None, y_val=None, *, epochs: int
             if since >= patience:
                 break
     return best, hist
-
-
-# the training loop's calls, each the outermost jit (compiler options are refused on nested jits)
-_epoch_top = jit_full_opt(epoch, static_argnums=(0, 1))
 
 
 @jit_full_opt(static_argnums=0)

@@ -21,6 +21,7 @@ import numpy as np
 from mujoco import mjx
 
 from iartec_jax import cluster
+from iartec_jax.xla_options import jit_with
 from iartec_jax.sim import mjx_rules
 from iartec_jax.sim.blocks import FeetOnBed, feet_on_bed, ptp_feet_step, step_from_kinematics
 from iartec_jax.sim.crex import (JOINTS, LEG_NAMES, CrexGeometry, foot_body_ids, foot_wrench, load_model,
@@ -229,7 +230,7 @@ STEP_REMAT_POLICY = small_products_saveable
 
 def jit_walk(fn, **kw):
     """jax.jit for a program that walks the robot (compiled with WALK_XLA_OPTIONS)."""
-    return jax.jit(fn, compiler_options=WALK_XLA_OPTIONS, **kw)
+    return jit_with(WALK_XLA_OPTIONS, fn, **kw)
 
 
 class MjxBlocks(NamedTuple):

@@ -274,7 +274,7 @@ def fit(logs: list[dict], shape: Shape | list[Shape], *, h: float = 0.004, metho
             times.append(time.perf_counter() - t0)
             if progress:
                 progress(it + 1, iters, float(v))
-        preds = [np.asarray(jit_full_opt(lambda th, f=f: f(th)[1])(theta)) for f in fns]
+        preds = [np.asarray(jax.jit(lambda th, f=f: f(th)[1])(theta)) for f in fns]
     else:
         raise ValueError(f"unknown fit method {method!r} (lm, adam)")
     seconds = time.perf_counter() - t0
