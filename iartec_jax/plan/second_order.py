@@ -131,7 +131,8 @@ def jacobi_update2(T, J, fac: E.Factor, fixed, h):
 
 class Sheared2(NamedTuple):
     """The static arrays of one second-order sweep orientation, sheared so that each row is one
-    anti-diagonal (D, H): cost, fixed mask, T0 and its gradient (gy, gx); and per diagonal (D,)
+    anti-diagonal (D, H; `prepare2` stacks K orientations on a leading axis): cost, fixed mask,
+    T0 and its gradient (gy, gx); and per diagonal (D,)
     whether a cell on it has a neighbour of another cost (`jump`: the interface correction is
     computed only there)."""
 
@@ -151,8 +152,9 @@ def _jumps(J, fixed):
     return ok & functools.reduce(jnp.logical_or, [jnp.isfinite(n) & (n != J) for n in nb])
 
 
-def prepare2(J, fac: E.Factor, fixed, orientations=L.ORIENTATIONS) -> tuple:
-    """Per orientation, the Sheared2 arrays of a second-order sweep."""
+def prepare2(J, fac: E.Factor, fixed, orientations=L.ORIENTATIONS) -> Sheared2:
+    """The Sheared2 arrays of the second-order sweeps in `orientations`, stacked on a leading
+    axis (K, D, H) (jump: (K, D)), one orientation per row, in its own sweep order."""
     jumps = _jumps(J, fixed)
     out = []
     for fr, fc in orientations:
@@ -161,7 +163,21 @@ def prepare2(J, fac: E.Factor, fixed, orientations=L.ORIENTATIONS) -> tuple:
         out.append(Sheared2(L.shear(L.flip(J, fr, fc), INF), L.shear(L.flip(fixed, fr, fc), True),
                             L.shear(L.flip(fac.T0, fr, fc), 1.0), L.shear(gy, 0.0), L.shear(gx, 0.0),
                             jnp.any(L.shear(L.flip(jumps, fr, fc), False), axis=1)))
-    return tuple(out)
+    return jax.tree.map(lambda *a: jnp.stack(a), *out)
+
+
+def sweep_round2(T, prepared: Sheared2, h, orientations=L.ORIENTATIONS):
+    """One Gauss–Seidel sweep per orientation, in turn (each from the field the one before left),
+    as one `lax.scan` over the orientations: the sweep is compiled once, not once per
+    orientation (its program is the largest part of a second-order solve's compile time). The
+    field enters and leaves each sweep flipped into that orientation's order (`lax.switch`)."""
+    flips = [functools.partial(L.flip, fr=fr, fc=fc) for fr, fc in orientations]
+
+    def one(T, x):
+        k, st = x
+        return jax.lax.switch(k, flips, _sweep2(jax.lax.switch(k, flips, T), st, h)), None
+
+    return jax.lax.scan(one, T, (jnp.arange(len(orientations)), prepared))[0]
 
 
 def _nbrs(m1, m2, p1, p2, fill):
@@ -219,8 +235,7 @@ def solve2(T_init, J, fac: E.Factor, fixed, h: float, tol: float = 1e-6, max_rou
 
     def body(c):
         T, k, _, best, best_res, stale = c
-        for (fr, fc), st in zip(orientations, prepared):
-            T = L.flip(_sweep2(L.flip(T, fr, fc), st, h), fr, fc)
+        T = sweep_round2(T, prepared, h, orientations)
         Tj = jacobi_update2(T, J, fac, fixed, h)
         both = jnp.isfinite(Tj) & jnp.isfinite(T)
         d = jnp.where(both, jnp.abs(Tj - jnp.where(both, T, 0.0)), 0.0) / (1.0 + jnp.where(both, jnp.abs(T), 0.0))
