@@ -11,7 +11,8 @@ Replanning: a 10 × 10-cell cost change (raise ×5, new obstacle, lowering ×0.5
 quadrant (`replan_ratio`: their mean), `navfn.replan` from the previous solution against a full
 solve of the changed map; then the same changes at random places (`replan_random`: median, p90,
 max of the ratio). `patches`: three maps of high-contrast cost patches (no exact answer), both
-orders' time and mean difference against scikit-fmm.
+orders' time and mean difference against scikit-fmm. `order2_profile`: where order 2's time goes at
+the largest size (rounds, the sweeps' time per diagonal step, the Jacobi stop test).
 Usage: python benchmarks/plan.py [--json] [--quick] [--sizes 256,512,1024] [--random-changes 8]
 """
 from __future__ import annotations
@@ -25,6 +26,8 @@ import jax
 import numpy as np
 
 from iartec_jax.plan import analytic, navfn
+from iartec_jax.plan import eikonal as E
+from iartec_jax.plan import second_order as S2
 from timing import best_of_each
 
 
@@ -71,6 +74,39 @@ def patch_maps(skfmm, reps, n=256, seeds=(0, 1, 2)):
               f"order 2 {d[2]:.2e} (mean T {S.mean():.3f})")
     return dict(n=n, maps=rows, time_ratio_order1=float(np.median([r["time_ratio_order1"] for r in rows])),
                 time_ratio_order2=float(np.median([r["time_ratio_order2"] for r in rows])))
+
+
+def order2_profile(n, reps):
+    """Where order 2's time goes on each exact case at n²: the rounds of sweeps `solve2` takes, and
+    per part (compiled separately, best of `reps`): the whole `navigation(order=2)`, the sheared
+    statics (`prepare2`), one round of the four sweeps (`sweep_round2`, from the goal values), one
+    Jacobi pass (the stop test after each round); per diagonal step of a sweep, and the share of
+    the solve in sweeps (rounds × round ÷ whole)."""
+    h, gi, gj, goal, cs = cases(n)
+    out = {}
+    for name, (Jn, _) in cs.items():
+        J = jax.numpy.asarray(Jn, jax.numpy.float32)
+        fixed, dist = (jax.numpy.asarray(a) for a in navfn.goal_cells(J.shape, (goal,), h))
+        T0 = jax.numpy.where(fixed, J * dist, jax.numpy.inf)
+        fac = E.factor_of(E.Source(jax.numpy.asarray([gi, gj], jax.numpy.float32), J[gi, gj]), J.shape, h)
+        nav = jax.jit(lambda J: navfn.navigation(J, goal, h, order=2))
+        prep = jax.jit(lambda J, fac, fixed: S2.prepare2(J, fac, fixed))
+        rnd = jax.jit(lambda T, p: S2.sweep_round2(T, p, h))
+        jac = jax.jit(lambda T, J, fac, fixed: S2.jacobi_update2(T, J, fac, fixed, h))
+        rounds = int(jax.jit(lambda T0, J, fac, fixed: S2.solve2(T0, J, fac, fixed, h)[1])(T0, J, fac, fixed))
+        P = prep(J, fac, fixed)
+        t_nav, t_prep, t_round, t_jac = best_of_each([lambda: nav(J).block_until_ready(),
+                                                     lambda: jax.block_until_ready(prep(J, fac, fixed)),
+                                                     lambda: rnd(T0, P).block_until_ready(),
+                                                     lambda: jac(T0, J, fac, fixed).block_until_ready()], reps)
+        steps = 4 * (2 * n - 1)
+        out[name] = dict(rounds=rounds, solve_s=t_nav, prepare_s=t_prep, round_s=t_round, jacobi_s=t_jac,
+                         step_us=1e6 * t_round / steps, sweep_share=rounds * t_round / t_nav)
+        print(f"order 2 profile {name:<10} n={n}: {rounds} round(s); solve {1e3 * t_nav:.1f} ms = prepare "
+              f"{1e3 * t_prep:.1f} + {rounds} × round {1e3 * t_round:.1f} (4 sweeps × {2 * n - 1} diagonals, "
+              f"{1e6 * t_round / steps:.1f} µs per diagonal of {n} lanes) + {rounds} × Jacobi {1e3 * t_jac:.1f}; "
+              f"sweeps {100 * rounds * t_round / t_nav:.0f} % of the solve")
+    return out
 
 
 def main(argv=None):
@@ -183,6 +219,7 @@ def main(argv=None):
         print(f"replan at {a.random_changes} random places × 3 kinds, n={n}: ratio median {q[0]:.3f}, p90 {q[1]:.3f}, "
               f"max {q[2]:.3f}; max |ΔT| vs full solve {worst:.1e}")
     patches = patch_maps(skfmm, reps)
+    profile = order2_profile(sizes[-1], reps)
     out = dict(time_ratio_vs_skfmm=time_ratio, time_ratio_linear=res[1]["time_linear"], replan_random=rand,
                error_ratio_vs_skfmm=err_ratio, max_error_ratio_vs_skfmm=max_ratio,
                replan_ratio=float(np.mean([v["ratio"] for v in rep.values()])), replan=rep,
@@ -193,7 +230,7 @@ def main(argv=None):
                order2=dict(time_ratio_vs_skfmm=res[2]["time"], time_ratio_linear=res[2]["time_linear"],
                            error_ratio_vs_skfmm=res[2]["err"],
                            max_error_ratio_vs_skfmm=res[2]["maxr"], empirical_order=orders[2], mean_error=res[2]["errs"]),
-               order2_time_ratio_vs_skfmm=res[2]["time"], patches=patches, **info)
+               order2_time_ratio_vs_skfmm=res[2]["time"], order2_profile=profile, patches=patches, **info)
     if a.json:
         print(json.dumps(out, separators=(",", ":")))
     return out
