@@ -59,6 +59,19 @@ def point_values(r, c, s0, h: float):
     return s0 * h * d, jnp.where(d > 0, s0 * r / safe, 0.0), jnp.where(d > 0, s0 * c / safe, 0.0)
 
 
+def factor_slowness(J, cell):
+    """The slowness s0 [cost/m] of the point factor T0 = s0·|x − goal| for a goal in `cell` (row,
+    col) of costs J (H, W): the goal cell's cost. Where that is 0 (free ground at the goal), T0
+    would vanish everywhere and the factored update could reach no cell; any s0 > 0 gives the same
+    field up to the discretisation (τ = T/T0 absorbs it), so the smallest positive finite cost of
+    the map is taken, and 1 where there is none (T is then 0 wherever it is finite). jnp or numpy
+    J; jit-able with a traced cell."""
+    s = J[cell[0], cell[1]]
+    pos = jnp.isfinite(J) & (J > 0)
+    alt = jnp.where(jnp.any(pos), jnp.min(jnp.where(pos, J, jnp.inf)), 1.0)
+    return jnp.where(s > 0, s, alt)
+
+
 def point_factor(shape, goal_rc, s0, h: float) -> Factor:
     """T0 = s0·|x − goal| for a goal at fractional (row, col) `goal_rc`, slowness s0 [cost/m]."""
     r = jnp.arange(shape[0], dtype=jnp.float32)[:, None] - goal_rc[0]

@@ -66,7 +66,8 @@ class Statics(NamedTuple):
 
 class Goal(NamedTuple):
     """The traced goal of a solve: fractional (row, col) `rc` (2,) of the (first) goal point and
-    the (row, col) `cell` (2,) int32 nearest to it (its cost is the factored scheme's slowness)."""
+    the (row, col) `cell` (2,) int32 nearest to it (its cost is the factored scheme's slowness, see
+    `eikonal.factor_slowness`)."""
 
     rc: jax.Array
     cell: jax.Array
@@ -76,7 +77,7 @@ def _source(J, goal: Goal, st: Statics):
     """The factor in closed form: the point goal of the factored scheme (one goal), else the
     plain scheme's."""
     if st.factored and st.n_goals == 1:
-        return E.Source(goal.rc, J[goal.cell[0], goal.cell[1]])
+        return E.Source(goal.rc, E.factor_slowness(J, goal.cell))
     return E.Source()
 
 
@@ -210,7 +211,7 @@ def _box_solve(T_prev, J, fixed, reset, goal_rc, s0, near_at, h, tol, max_rounds
     ended by a Jacobi check: (0) one pass of those one-way sweeps over the box, full rounds on the
     small box `near` around the change (its rim held: values there are upper bounds), the one-way
     pass again; (1) `_fan`; (2) full rounds over the whole box. goal_rc: the (single) goal's
-    fractional (row, col) relative to the box and s0 its cell's cost, for the factored scheme;
+    fractional (row, col) relative to the box and s0 the factor's slowness (`eikonal.factor_slowness`);
     near_at (2,) int32: the near box's first (row, col) in the box (traced: a change elsewhere
     reuses the compilation), near_size its (rows, cols).
     Returns (T, rounds of sweeps over the box, the stage that converged)."""
@@ -318,7 +319,7 @@ def replan(T_prev, cost_prev, cost_new, goal, h: float = 1.0, factored: bool = T
     fixed_goal, dist = goal_cells((H, W), goals, h)
     factored = bool(factored) and len(goals) == 1
     (gx_, gy_), = goals[:1]
-    s0 = float(Jn[E.cell_of((gx_, gy_), (H, W), h, "goal")])
+    s0 = float(E.factor_slowness(Jn, E.cell_of((gx_, gy_), (H, W), h, "goal")))
     Tn = Tp.copy()
     Tn[fixed_goal] = Jn[fixed_goal] * dist[fixed_goal]
     rr, cc = np.nonzero(changed)

@@ -180,6 +180,40 @@ def test_obstacles_unreachable_and_walls():
         eikonal.validate_cost(-np.ones((3, 3)))
 
 
+def test_free_ground_at_the_goal():
+    """A goal cell of cost 0 (free ground): the factored scheme's T0 = J_goal·|x − goal| would vanish
+    and, before `eikonal.factor_slowness`, the field was inf everywhere but the goal. In uniform
+    cost 1 the field is the distance (as with J_goal = 1: the goal cell's cost enters only its own
+    value, 0); a zero-cost strip through the goal is reached at cost 0 (and by the plain scheme
+    beside it as a line source: the factored one, whose factor is the point's, is up to 15 % low
+    five cells off it); an all-zero map is 0; replanning from such a field equals a full solve."""
+    n, h = 24, 0.5
+    goal = (5 * h, 7 * h)                                      # the centre of cell (7, 5)
+    y, x = np.mgrid[0:n, 0:n] * h
+    dist = np.hypot(x - goal[0], y - goal[1])
+    J = np.ones((n, n), np.float32)
+    J[7, 5] = 0.0
+    strip = J.copy()
+    strip[7, :] = 0.0
+    for order in (1, 2):
+        for factored in ((True, False) if order == 1 else (True,)):
+            T = np.asarray(navfn.navigation(J, goal, h, factored=factored, order=order))
+            assert np.isfinite(T).all() and T[7, 5] == 0.0
+            one = np.asarray(navfn.navigation(np.ones((n, n)), goal, h, factored=factored, order=order))
+            np.testing.assert_allclose(T, one, rtol=1e-6, atol=1e-6)
+            if factored:
+                np.testing.assert_allclose(T, dist, atol=1e-5)
+            Ts = np.asarray(navfn.navigation(strip, goal, h, factored=factored, order=order))
+            assert np.isfinite(Ts).all() and np.abs(Ts[7]).max() < 1e-6
+            if not factored:                          # the plain scheme: the strip is a line source
+                np.testing.assert_allclose(Ts[12], 5 * h, rtol=0.05)     # five cells from it
+        assert not np.asarray(navfn.navigation(np.zeros((n, n)), goal, h, order=order)).any()
+    J2 = J.copy()
+    J2[14:18, 10:14] = 3.0
+    rep = np.asarray(navfn.replan(navfn.navigation(J, goal, h), J, J2, goal, h)[0])
+    np.testing.assert_allclose(rep, np.asarray(navfn.navigation(J2, goal, h)), rtol=1e-4, atol=1e-6)
+
+
 def _start_cost(goal, start, h=1.0, **kw):
     i, j = start
     return lambda J: navfn.navigation(J, goal, h, **kw)[i, j]
