@@ -88,7 +88,7 @@ def order2_profile(n, reps):
         J = jax.numpy.asarray(Jn, jax.numpy.float32)
         fixed, dist = (jax.numpy.asarray(a) for a in navfn.goal_cells(J.shape, (goal,), h))
         T0 = jax.numpy.where(fixed, J * dist, jax.numpy.inf)
-        fac = E.factor_of(E.Source(jax.numpy.asarray([gi, gj], jax.numpy.float32), J[gi, gj]), J.shape, h)
+        fac = E.factor_of(E.Source(jax.numpy.asarray([gi, gj], jax.numpy.float32), E.factor_slowness(J, (gi, gj))), J.shape, h)
         nav = jax.jit(lambda J: navfn.navigation(J, goal, h, order=2))
         prep = jax.jit(lambda J, fac, fixed: S2.prepare2(J, fac, fixed))
         rnd = jax.jit(lambda T, p: S2.sweep_round2(T, p, h))
